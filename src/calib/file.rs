@@ -1,0 +1,173 @@
+//! `calib.json` (`"format": "uwsld-calibration/1"`): the one calibration file every stage reads.
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+pub const CALIBRATION_FORMAT: &str = "uwsld-calibration/1";
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct CalibrationFile {
+    pub format: String,
+    pub camera: CameraCalib,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub laser: Option<LaserCalib>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub extrinsics: Option<Extrinsics>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct CameraCalib {
+    /// "pinhole-brown" (single-viewpoint, refraction folded into K and dist) or "flat-port".
+    pub model: String,
+    pub width: u32,
+    pub height: u32,
+    /// [fx, fy, cx, cy, skew] in pixels.
+    #[serde(rename = "K")]
+    pub k: [f64; 5],
+    /// [k1, k2, p1, p2, k3], OpenCV order, on normalised in-air image coordinates.
+    pub dist: [f64; 5],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub port: Option<FlatPort>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rms_px: Option<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub per_view_rms_px: Vec<f64>,
+    /// Standard deviations of [fx, fy, cx, cy, skew, k1, k2, p1, p2, k3] when estimated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub std_dev: Option<Vec<f64>>,
+}
+
+/// A flat window in front of the lens; all vectors in the camera frame.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct FlatPort {
+    /// Unit normal of the glass pointing from the camera into the water.
+    pub normal: [f64; 3],
+    /// Distance from the lens centre to the inner glass face along `normal`, m.
+    pub d0_m: f64,
+    pub glass_thickness_m: f64,
+    pub n_glass: f64,
+    pub n_water: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct LaserCalib {
+    /// Light plane a x + b y + c z + d = 0 in the camera frame at servo angle 0; (a, b, c) unit, d in m.
+    pub plane: [f64; 4],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axis: Option<Axis>,
+    #[serde(default)]
+    pub angle_offset_rad: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Axis {
+    pub point: [f64; 3],
+    pub direction: [f64; 3],
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Extrinsics {
+    /// Pose of the camera in the IMU (= vehicle body, `base`) frame, 4x4 row-major.
+    #[serde(rename = "T_imu_camera")]
+    pub t_imu_camera: [f64; 16],
+    /// Pose of the DVL in the camera frame, 4x4 row-major.
+    #[serde(rename = "T_camera_dvl")]
+    pub t_camera_dvl: [f64; 16],
+    #[serde(default)]
+    pub time_offset_camera_imu_s: f64,
+}
+
+impl CalibrationFile {
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let file: CalibrationFile = serde_json::from_str(&text)
+            .map_err(|e| Error::input(path, format!("not a valid calibration file: {e}")))?;
+        file.validate(path)?;
+        Ok(file)
+    }
+
+    /// Reject files that parse but cannot describe a camera, naming the field.
+    pub fn validate(&self, path: &Path) -> Result<()> {
+        let bad =
+            |field: &str, why: &str| Err(Error::input(path, format!("field `{field}`: {why}")));
+        if self.format != CALIBRATION_FORMAT {
+            return bad(
+                "format",
+                &format!(
+                    "expected \"{CALIBRATION_FORMAT}\", found \"{}\"",
+                    self.format
+                ),
+            );
+        }
+        let c = &self.camera;
+        if c.model != "pinhole-brown" && c.model != "flat-port" {
+            return bad(
+                "camera.model",
+                &format!(
+                    "unknown model \"{}\" (expected pinhole-brown or flat-port)",
+                    c.model
+                ),
+            );
+        }
+        if c.width == 0 || c.height == 0 {
+            return bad("camera.width/height", "must be positive");
+        }
+        if c.k.iter().chain(c.dist.iter()).any(|v| !v.is_finite()) {
+            return bad("camera.K/dist", "contains a non-finite number");
+        }
+        if c.k[0] <= 0.0 || c.k[1] <= 0.0 {
+            return bad("camera.K", "focal lengths must be positive");
+        }
+        if c.model == "flat-port" {
+            match &c.port {
+                None => return bad("camera.port", "required for model flat-port"),
+                Some(p) => {
+                    let n =
+                        (p.normal[0].powi(2) + p.normal[1].powi(2) + p.normal[2].powi(2)).sqrt();
+                    if !(0.5..=1.5).contains(&n) || p.normal[2] <= 0.0 {
+                        return bad(
+                            "camera.port.normal",
+                            "must be a unit vector pointing forward (+z)",
+                        );
+                    }
+                    if !(p.d0_m >= 0.0
+                        && p.glass_thickness_m >= 0.0
+                        && p.n_glass >= 1.0
+                        && p.n_water >= 1.0)
+                    {
+                        return bad(
+                            "camera.port",
+                            "d0_m and glass_thickness_m must be ≥ 0, indices ≥ 1",
+                        );
+                    }
+                }
+            }
+        }
+        if let Some(l) = &self.laser {
+            let n = (l.plane[0].powi(2) + l.plane[1].powi(2) + l.plane[2].powi(2)).sqrt();
+            if !l.plane.iter().all(|v| v.is_finite()) || (n - 1.0).abs() > 1e-3 {
+                return bad(
+                    "laser.plane",
+                    "normal (a, b, c) must be a finite unit vector",
+                );
+            }
+        }
+        if let Some(x) = &self.extrinsics {
+            if x.t_imu_camera
+                .iter()
+                .chain(x.t_camera_dvl.iter())
+                .any(|v| !v.is_finite())
+            {
+                return bad("extrinsics", "contains a non-finite number");
+            }
+        }
+        Ok(())
+    }
+
+    /// Write atomically (temporary name, then rename).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let text =
+            serde_json::to_string_pretty(self).map_err(|e| Error::Internal(e.to_string()))?;
+        crate::fsutil::write_atomic(path, text.as_bytes())
+    }
+}

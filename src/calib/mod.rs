@@ -1,0 +1,3 @@
+//! Calibration: the `calib.json` format (and, in later issues, its estimation).
+pub mod file;
+pub use file::*;

@@ -1,0 +1,1 @@
+//! The stage sequence of `reconstruct`.
