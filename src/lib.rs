@@ -10,6 +10,7 @@ pub mod error;
 pub mod eval;
 pub mod fsutil;
 pub mod log;
+pub mod nav;
 pub mod pipeline;
 pub mod report;
 pub mod scan;

@@ -1,1 +1,154 @@
-//! (module under construction)
+//! `uwsld evaluate`: a reconstruction against the simulator's ground truth. Distances are to
+//! the analytic true surface, never to another reconstruction.
+use crate::error::{Error, Result};
+use crate::report::{read_ply, PipeReport};
+use crate::sim::Truth;
+use nalgebra::Point3;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::path::Path;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SurfaceErrors {
+    pub points: usize,
+    pub rmse_mm: f64,
+    pub p95_mm: f64,
+    pub max_mm: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct LengthError {
+    pub name: String,
+    pub measured_mm: f64,
+    pub truth_mm: f64,
+    pub error_mm: f64,
+    pub relative_error_pct: f64,
+}
+
+impl LengthError {
+    fn new(name: impl Into<String>, measured_mm: f64, truth_mm: f64) -> Self {
+        LengthError {
+            name: name.into(),
+            measured_mm,
+            truth_mm,
+            error_mm: measured_mm - truth_mm,
+            relative_error_pct: 100.0 * (measured_mm - truth_mm) / truth_mm,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Evaluation {
+    /// Every cloud point against the nearest true surface (pipe or seabed).
+    pub surface_all: SurfaceErrors,
+    /// Points nearer the pipe than the seabed, against the pipe surface.
+    pub surface_pipe: SurfaceErrors,
+    pub diameter: Option<LengthError>,
+    pub length: Option<LengthError>,
+    pub segments: Vec<LengthError>,
+    pub warnings: Vec<String>,
+}
+
+fn stats(mut d_mm: Vec<f64>) -> SurfaceErrors {
+    if d_mm.is_empty() {
+        return SurfaceErrors {
+            points: 0,
+            rmse_mm: f64::NAN,
+            p95_mm: f64::NAN,
+            max_mm: f64::NAN,
+        };
+    }
+    let n = d_mm.len();
+    let rmse = (d_mm.iter().map(|d| d * d).sum::<f64>() / n as f64).sqrt();
+    d_mm.sort_by(f64::total_cmp);
+    let p95 = d_mm[((n as f64 * 0.95).ceil() as usize).clamp(1, n) - 1];
+    SurfaceErrors {
+        points: n,
+        rmse_mm: rmse,
+        p95_mm: p95,
+        max_mm: d_mm[n - 1],
+    }
+}
+
+pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
+    let truth = Truth::load(truth_path)?;
+    let cloud_path = out_dir.join("cloud.ply");
+    let report_path = out_dir.join("report.json");
+    let cloud = read_ply(&cloud_path)?;
+    let report_text =
+        std::fs::read_to_string(&report_path).map_err(|e| Error::io(&report_path, e))?;
+    let report: serde_json::Value = serde_json::from_str(&report_text)
+        .map_err(|e| Error::input(&report_path, format!("not valid JSON: {e}")))?;
+    if report.get("format").and_then(|f| f.as_str()) != Some(crate::report::REPORT_FORMAT) {
+        return Err(Error::input(
+            &report_path,
+            "field `format`: not a uwsld-report/1 file",
+        ));
+    }
+    let pipe: Option<PipeReport> = match report.get("pipe") {
+        Some(v) if !v.is_null() => Some(
+            serde_json::from_value(v.clone())
+                .map_err(|e| Error::input(&report_path, format!("field `pipe`: {e}")))?,
+        ),
+        _ => None,
+    };
+    let scene = truth.scene();
+    let t_sim_world = truth.t_sim_world();
+    let (all, pipe_only): (Vec<f64>, Vec<Option<f64>>) = cloud
+        .par_iter()
+        .map(|c| {
+            let p = t_sim_world * Point3::new(c.p[0] as f64, c.p[1] as f64, c.p[2] as f64);
+            let d_all = scene.surface_distance(p);
+            let d_pipe = scene.pipe_surface_distance(p);
+            (
+                d_all * 1e3,
+                (d_pipe <= d_all + 1e-12).then_some(d_pipe * 1e3),
+            )
+        })
+        .unzip();
+    let mut warnings = Vec::new();
+    let (diameter, length, segments) = match &pipe {
+        None => {
+            warnings.push("the report has no pipe model: only surface errors are evaluated".into());
+            (None, None, Vec::new())
+        }
+        Some(p) => {
+            let t = &truth.pipe;
+            let mut segs = Vec::new();
+            if p.segments.len() == t.segments.len() {
+                for (i, (m, s)) in p.segments.iter().zip(&t.segments).enumerate() {
+                    if m.kind != s.kind {
+                        warnings.push(format!(
+                            "segment {i}: measured {} but truth is {}",
+                            m.kind, s.kind
+                        ));
+                    }
+                    segs.push(LengthError::new(
+                        format!("{} {}", s.kind, i + 1),
+                        m.length_mm,
+                        s.length_mm,
+                    ));
+                }
+            } else {
+                warnings.push(format!(
+                    "the report has {} segments, the truth {}: segments not compared one by one",
+                    p.segments.len(),
+                    t.segments.len()
+                ));
+            }
+            (
+                Some(LengthError::new("diameter", p.diameter_mm, t.diameter_mm)),
+                Some(LengthError::new("length", p.length_mm, t.length_mm)),
+                segs,
+            )
+        }
+    };
+    Ok(Evaluation {
+        surface_all: stats(all),
+        surface_pipe: stats(pipe_only.into_iter().flatten().collect()),
+        diameter,
+        length,
+        segments,
+        warnings,
+    })
+}

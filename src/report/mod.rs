@@ -1,1 +1,9 @@
-//! (module under construction)
+//! Output files of `reconstruct`: `cloud.ply`, `report.json`, `trajectory.csv`. Each is written
+//! under a temporary name and renamed, so a crash never leaves a half-written file.
+pub mod cloud;
+pub mod json;
+pub mod trajectory;
+
+pub use cloud::{read_ply, write_ply, CloudPoint};
+pub use json::*;
+pub use trajectory::{write_trajectory_csv, TrajectorySample};

@@ -1,0 +1,229 @@
+//! `report.json` (`"format": "uwsld-report/1"`): what an integrity team reads. Lengths are mm
+//! and say so in their names; `truth.json` uses the same names for the same quantities.
+use crate::assess::PipeModel;
+use crate::calib::CalibrationFile;
+use crate::error::{Error, Result};
+use crate::scan::RejectCounts;
+use serde::{Deserialize, Serialize};
+use std::io::Read;
+use std::path::Path;
+
+pub const REPORT_FORMAT: &str = "uwsld-report/1";
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub format: String,
+    pub tool: ToolInfo,
+    pub input: InputSummary,
+    pub calibration: CalibrationSummary,
+    pub mode: String,
+    pub motion: MotionSummary,
+    pub pipe: Option<PipeReport>,
+    pub defects: Vec<serde_json::Value>,
+    pub quality: Quality,
+    pub timings_s: Timings,
+    pub warnings: Vec<String>,
+}
+
+impl Report {
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let text =
+            serde_json::to_string_pretty(self).map_err(|e| Error::Internal(e.to_string()))?;
+        crate::fsutil::write_atomic(path, text.as_bytes())
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ToolInfo {
+    pub name: String,
+    pub version: String,
+}
+
+impl ToolInfo {
+    pub fn current() -> Self {
+        ToolInfo {
+            name: "uwsld".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct InputSummary {
+    pub path: String,
+    pub sha256: String,
+    pub camera_topic: String,
+    pub start_stamp_ns: Option<i64>,
+    pub end_stamp_ns: Option<i64>,
+    pub duration_s: f64,
+    pub frames_total: usize,
+    pub frames_used: usize,
+    pub frames_dropped: usize,
+}
+
+impl InputSummary {
+    pub fn describe(
+        log_path: &Path,
+        camera_topic: &str,
+        start: Option<i64>,
+        end: Option<i64>,
+        frames_total: usize,
+        frames_used: usize,
+    ) -> Result<Self> {
+        Ok(InputSummary {
+            path: log_path.display().to_string(),
+            sha256: sha256_of_log(log_path)?,
+            camera_topic: camera_topic.to_string(),
+            start_stamp_ns: start,
+            end_stamp_ns: end,
+            duration_s: match (start, end) {
+                (Some(a), Some(b)) => (b - a) as f64 * 1e-9,
+                _ => 0.0,
+            },
+            frames_total,
+            frames_used,
+            frames_dropped: frames_total - frames_used,
+        })
+    }
+}
+
+/// SHA-256 of the `.mcap` (for a rosbag2 directory, of every `.mcap` in it, in name order).
+fn sha256_of_log(path: &Path) -> Result<String> {
+    use sha2::Digest;
+    let mut files = Vec::new();
+    if path.is_dir() {
+        let entries = std::fs::read_dir(path).map_err(|e| Error::io(path, e))?;
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.extension().is_some_and(|x| x == "mcap") {
+                files.push(p);
+            }
+        }
+        files.sort();
+    } else {
+        files.push(path.to_path_buf());
+    }
+    let mut hasher = sha2::Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    for f in files {
+        let mut file = std::fs::File::open(&f).map_err(|e| Error::io(&f, e))?;
+        loop {
+            let n = file.read(&mut buf).map_err(|e| Error::io(&f, e))?;
+            if n == 0 {
+                break;
+            }
+            hasher.update(&buf[..n]);
+        }
+    }
+    Ok(hasher
+        .finalize()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect())
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct CalibrationSummary {
+    pub path: String,
+    pub model: String,
+    pub width: u32,
+    pub height: u32,
+    #[serde(rename = "K")]
+    pub k: [f64; 5],
+    pub dist: [f64; 5],
+    pub rms_px: Option<f64>,
+    pub laser_plane: Option<[f64; 4]>,
+}
+
+impl CalibrationSummary {
+    pub fn from_file(path: &Path, c: &CalibrationFile) -> Self {
+        CalibrationSummary {
+            path: path.display().to_string(),
+            model: c.camera.model.clone(),
+            width: c.camera.width,
+            height: c.camera.height,
+            k: c.camera.k,
+            dist: c.camera.dist,
+            rms_px: c.camera.rms_px,
+            laser_plane: c.laser.as_ref().map(|l| l.plane),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct MotionSummary {
+    /// "speed" (known uniform speed) or "dvl" (integrated DVL velocity).
+    pub source: String,
+    pub speed_m_s: Option<f64>,
+    pub distance_m: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SegmentReport {
+    /// "section" or "flange"
+    pub kind: String,
+    pub start_mm: f64,
+    pub end_mm: f64,
+    pub length_mm: f64,
+    pub diameter_mm: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct AxisReport {
+    pub point: [f64; 3],
+    pub direction: [f64; 3],
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct PipeReport {
+    pub diameter_mm: f64,
+    pub axis: AxisReport,
+    pub length_mm: f64,
+    pub segments: Vec<SegmentReport>,
+    pub fit_rmse_mm: f64,
+    pub points: u64,
+}
+
+impl PipeReport {
+    pub fn from_model(m: &PipeModel) -> Self {
+        PipeReport {
+            diameter_mm: m.diameter_mm,
+            axis: AxisReport {
+                point: m.axis.point,
+                direction: m.axis.direction,
+            },
+            length_mm: m.length_mm,
+            segments: m
+                .segments
+                .iter()
+                .map(|s| SegmentReport {
+                    kind: s.kind.as_str().to_string(),
+                    start_mm: s.start_mm,
+                    end_mm: s.end_mm,
+                    length_mm: s.length_mm,
+                    diameter_mm: s.diameter_mm,
+                })
+                .collect(),
+            fit_rmse_mm: m.fit_rmse_mm,
+            points: m.pipe_points as u64,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Quality {
+    pub points: u64,
+    pub pipe_points: Option<u64>,
+    pub rejected_columns: RejectCounts,
+    pub registration_rmse_mm: Option<f64>,
+    pub dvl_outage_s: Option<f64>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Timings {
+    pub motion: f64,
+    pub frames: f64,
+    pub pipe_model: f64,
+    pub write: f64,
+    pub total: f64,
+}

@@ -1,0 +1,214 @@
+//! Sub-pixel laser stripe centre per image column.
+//!
+//! The stripe runs across the image, so each column holds at most one stripe crossing. A column
+//! is rejected when it shows no stripe (peak too low above the local background), when the
+//! peak is saturated (its centre is then unknowable to sub-pixel), or when a second, comparable
+//! peak exists (a reflection or a glint: picking either could be wrong by many millimetres).
+use crate::log::GrayFrame;
+use serde::Serialize;
+
+/// Every default of stripe extraction, in one place.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StripeConfig {
+    /// Minimum peak height above the local background, in 8-bit DN. Read noise is ~1.5 DN and
+    /// ambient texture varies by tens of DN, so 25 DN keeps texture from passing as stripe.
+    pub min_peak_dn: f32,
+    /// Half-width in rows of the centroid window. The stripe's Gaussian σ is 1–2 px after
+    /// scattering blur; ±4 rows hold > 99.5 % of its energy at σ = 1.5.
+    pub half_window: usize,
+    /// Rows between the peak and where the background is sampled, each side.
+    pub background_gap: usize,
+    /// More than this many saturated pixels in the window rejects the column.
+    pub max_saturated: usize,
+    /// A second peak at least this fraction of the first (outside the window) is a reflection.
+    pub reflection_ratio: f32,
+    /// Columns within this many pixels of the left/right border are skipped (blur and
+    /// vignetting make them unreliable).
+    pub border: usize,
+}
+
+impl Default for StripeConfig {
+    fn default() -> Self {
+        StripeConfig {
+            min_peak_dn: 25.0,
+            half_window: 4,
+            background_gap: 7,
+            max_saturated: 1,
+            reflection_ratio: 0.6,
+            border: 2,
+        }
+    }
+}
+
+/// One stripe centre: column `u` (integer pixel centre) and sub-pixel row `v`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StripePoint {
+    pub u: f64,
+    pub v: f64,
+    /// Peak height above background, DN.
+    pub peak: f32,
+}
+
+/// Why columns were rejected, summed over frames for the report.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct RejectCounts {
+    pub no_stripe: u64,
+    pub saturated: u64,
+    pub reflection: u64,
+}
+
+impl RejectCounts {
+    pub fn add(&mut self, other: &RejectCounts) {
+        self.no_stripe += other.no_stripe;
+        self.saturated += other.saturated;
+        self.reflection += other.reflection;
+    }
+}
+
+/// Extracts the stripe of one frame. Works row-major (one pass keeps each column's brightest
+/// row) so the whole frame streams through the cache once.
+pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint>, RejectCounts) {
+    let w = frame.width as usize;
+    let h = frame.height as usize;
+    let px = &frame.pixels;
+    let mut rejects = RejectCounts::default();
+    if w == 0 || h == 0 || px.len() < w * h {
+        return (Vec::new(), rejects);
+    }
+    let mut best = vec![f32::MIN; w];
+    let mut best_row = vec![0u32; w];
+    for (r, row) in px.chunks_exact(w).take(h).enumerate() {
+        for ((b, br), &v) in best.iter_mut().zip(best_row.iter_mut()).zip(row) {
+            if v > *b {
+                *b = v;
+                *br = r as u32;
+            }
+        }
+    }
+    let hw = cfg.half_window;
+    let gap = cfg.background_gap.max(hw + 1);
+    // Second pass, also row-major: the brightest value of each column away from its peak.
+    // A stripe's own shoulder `gap` rows out is below e^-6 of its peak, so whatever is found
+    // here that is comparable to the peak is a second light source (a reflection).
+    let mut second = vec![f32::MIN; w];
+    for (r, row) in px.chunks_exact(w).take(h).enumerate() {
+        for ((s, &br), &v) in second.iter_mut().zip(&best_row).zip(row) {
+            if (r as u32).abs_diff(br) as usize > gap && v > *s {
+                *s = v;
+            }
+        }
+    }
+    let at = |r: usize, c: usize| px[r * w + c];
+    let sat = frame.saturation - 0.5;
+    let mut out = Vec::with_capacity(w);
+    for c in cfg.border..w.saturating_sub(cfg.border) {
+        let r0 = best_row[c] as usize;
+        // Local background: the lower of the two sides, so a stripe edge on one side or a
+        // bright texture patch does not lift it.
+        let side = |r: Option<usize>| r.filter(|&r| r < h).map(|r| at(r, c));
+        let bg = match (side(r0.checked_sub(gap)), side(Some(r0 + gap))) {
+            (Some(a), Some(b)) => a.min(b),
+            (Some(a), None) | (None, Some(a)) => a,
+            (None, None) => 0.0,
+        };
+        let height = best[c] - bg;
+        if height < cfg.min_peak_dn {
+            rejects.no_stripe += 1;
+            continue;
+        }
+        let lo = r0.saturating_sub(hw);
+        let hi = (r0 + hw).min(h - 1);
+        if (lo..=hi).filter(|&r| at(r, c) >= sat).count() > cfg.max_saturated {
+            rejects.saturated += 1;
+            continue;
+        }
+        if second[c] - bg >= cfg.reflection_ratio * height {
+            rejects.reflection += 1;
+            continue;
+        }
+        let (mut sw, mut swr) = (0.0f64, 0.0f64);
+        for r in lo..=hi {
+            let wgt = (at(r, c) - bg).max(0.0) as f64;
+            sw += wgt;
+            swr += wgt * r as f64;
+        }
+        if sw <= 0.0 {
+            rejects.no_stripe += 1;
+            continue;
+        }
+        out.push(StripePoint {
+            u: c as f64,
+            v: swr / sw,
+            peak: height,
+        });
+    }
+    (out, rejects)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame_with_stripe(
+        w: usize,
+        h: usize,
+        centre: impl Fn(usize) -> f64,
+        sigma: f64,
+    ) -> GrayFrame {
+        let mut pixels = vec![20.0f32; w * h];
+        for c in 0..w {
+            let v0 = centre(c);
+            // Pixel-integrated Gaussian: average of 16 sub-samples per pixel.
+            for r in 0..h {
+                let mut acc = 0.0;
+                for s in 0..16 {
+                    let y = r as f64 - 0.5 + (s as f64 + 0.5) / 16.0;
+                    acc += (-(y - v0).powi(2) / (2.0 * sigma * sigma)).exp();
+                }
+                pixels[r * w + c] += (180.0 * acc / 16.0) as f32;
+            }
+        }
+        GrayFrame {
+            stamp_ns: 0,
+            width: w as u32,
+            height: h as u32,
+            pixels,
+            saturation: 255.0,
+        }
+    }
+
+    #[test]
+    fn centre_is_sub_pixel_accurate_on_an_analytic_stripe() {
+        let truth = |c: usize| 30.0 + 0.137 * c as f64;
+        let f = frame_with_stripe(64, 80, truth, 1.3);
+        let (pts, rej) = extract_stripe(&f, &StripeConfig::default());
+        assert_eq!(pts.len(), 60);
+        assert_eq!(rej, RejectCounts::default());
+        let worst = pts
+            .iter()
+            .map(|p| (p.v - truth(p.u as usize)).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 0.01, "worst error {worst} px");
+    }
+
+    #[test]
+    fn empty_saturated_and_double_columns_are_rejected() {
+        let mut f = frame_with_stripe(20, 60, |_| 20.0, 1.0);
+        let w = 20;
+        // Column 5: no stripe.
+        for r in 0..60 {
+            f.pixels[r * w + 5] = 20.0;
+        }
+        // Column 8: saturated plateau.
+        for r in 18..23 {
+            f.pixels[r * w + 8] = 255.0;
+        }
+        // Column 11: a reflection as bright as the stripe, far below it.
+        f.pixels[45 * w + 11] = f.pixels[20 * w + 11];
+        let (pts, rej) = extract_stripe(&f, &StripeConfig::default());
+        assert_eq!(rej.no_stripe, 1);
+        assert_eq!(rej.saturated, 1);
+        assert_eq!(rej.reflection, 1);
+        assert_eq!(pts.len(), 16 - 3);
+    }
+}
