@@ -77,7 +77,6 @@ pub struct ReconstructOutcome {
 
 struct FrameResult {
     index: u32,
-    stamp_ns: i64,
     points: Vec<CloudPoint>,
     rejects: RejectCounts,
 }
@@ -446,7 +445,6 @@ fn process_frame(
         .collect();
     Ok(FrameResult {
         index,
-        stamp_ns: frame.stamp_ns,
         points,
         rejects,
     })
