@@ -9,6 +9,16 @@
 //!   corrupt tail yields one `Err` naming where it stopped, then ends.
 //! - `decode_gray(&Message)` turns Image / CompressedImage into a `GrayFrame`.
 //! - `LogWriter` writes ros2msg schemas, CDR messages, zstd chunks, qos metadata.
+pub mod cdr;
+mod gray;
 pub mod msg;
+mod reader;
+pub mod schema;
+mod summary;
+mod writer;
 
+pub use gray::decode_gray;
 pub use msg::*;
+pub use reader::{topic_flag, LogItem, LogReader, TopicInfo};
+pub use summary::{Gap, LogSummary, TopicSummary, GAP_FACTOR, LARGEST_GAPS};
+pub use writer::{LogWriter, TopicId, WriterOptions};
