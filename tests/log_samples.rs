@@ -25,7 +25,9 @@ pub fn one_of_each(i: i64) -> Vec<(&'static str, Message)> {
                 encoding: "mono8".into(),
                 is_bigendian: false,
                 step: 5,
-                data: (0..15).map(|k| (k * 17 + i as u8) as u8).collect(),
+                data: (0..15u8)
+                    .map(|k| k.wrapping_mul(17).wrapping_add(i as u8))
+                    .collect(),
             }),
         ),
         (
@@ -99,7 +101,7 @@ pub fn one_of_each(i: i64) -> Vec<(&'static str, Message)> {
             Message::Pose(PoseStampedMsg {
                 header: header(t + 6, "world"),
                 position: [1.25, -2.5, 0.375 + f],
-                orientation: [0.0, 0.0, 0.7071067811865476, 0.7071067811865476],
+                orientation: [0.0, 0.0, 0.6, 0.8],
             }),
         ),
         (
