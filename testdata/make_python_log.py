@@ -192,7 +192,7 @@ MESSAGES = [
     }),
     ("/laser/joint_states", "sensor_msgs/msg/JointState", 1_000_000_700, {
         "header": hdr(1700000004, 250000000, ""),
-        "name": ["laser_servo", "pan"], "position": [0.3927, -0.1],
+        "name": ["laser_servo", "pan"], "position": [0.4125, -0.1],
         "velocity": [], "effort": [0.5],
     }),
     ("/ground_truth/pose", "geometry_msgs/msg/PoseStamped", 1_000_000_800, {

@@ -106,7 +106,7 @@ fn check_joint_state(m: &Message) {
     assert_eq!(m.header.stamp_ns, ns(1700000004, 250000000));
     assert_eq!(m.header.frame_id, "");
     assert_eq!(m.name, vec!["laser_servo", "pan"]);
-    assert_eq!(m.position, vec![0.3927, -0.1]);
+    assert_eq!(m.position, vec![0.4125, -0.1]);
     assert!(m.velocity.is_empty());
     assert_eq!(m.effort, vec![0.5]);
 }
