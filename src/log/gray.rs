@@ -16,7 +16,7 @@ fn from_raw(m: &ImageMsg) -> Result<GrayFrame> {
     let bpp = match m.encoding.as_str() {
         "mono8" | "8UC1" => 1,
         "mono16" | "16UC1" => 2,
-        "rgb8" | "bgr8" | "8UC3" => 3,
+        "rgb8" | "bgr8" => 3,
         other => {
             return Err(bad(format!(
                 "unsupported image encoding '{other}' (supported: mono8, mono16, rgb8, bgr8)"

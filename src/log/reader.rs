@@ -13,7 +13,7 @@ use std::borrow::Cow;
 use std::cmp::Reverse;
 use std::collections::{BTreeMap, BinaryHeap};
 use std::path::{Path, PathBuf};
-use std::sync::Arc as Rc;
+use std::sync::Arc;
 
 const MAGIC: &[u8] = mcap::MAGIC;
 const OP_HEADER: u8 = 0x01;
@@ -245,7 +245,7 @@ fn decompress<'a>(c: &ChunkParts<'a>) -> std::result::Result<Cow<'a, [u8]>, Stri
 
 /// Records found inside one block.
 struct Loaded<'a> {
-    buf: Rc<Cow<'a, [u8]>>,
+    buf: Arc<Cow<'a, [u8]>>,
     /// (channel, log time, payload start, payload end) into `buf`.
     msgs: Vec<(u16, u64, usize, usize)>,
 }
@@ -332,7 +332,7 @@ fn load_block<'a>(
             })
             .map_err(|(p, e)| format!("at byte {p}: {e}"))?;
             return Ok(Loaded {
-                buf: Rc::new(Cow::Borrowed(map)),
+                buf: Arc::new(Cow::Borrowed(map)),
                 msgs,
             });
         }
@@ -359,7 +359,7 @@ fn load_block<'a>(
     })
     .map_err(|(p, e)| format!("inside the chunk at record offset {p}: {e}"))?;
     Ok(Loaded {
-        buf: Rc::new(buf),
+        buf: Arc::new(buf),
         msgs,
     })
 }
@@ -913,7 +913,7 @@ fn opt_max(a: Option<i64>, b: Option<i64>) -> Option<i64> {
 pub(crate) struct RawMsg<'a> {
     pub(crate) log_time: u64,
     pub(crate) channel: u16,
-    buf: Rc<Cow<'a, [u8]>>,
+    buf: Arc<Cow<'a, [u8]>>,
     start: usize,
     end: usize,
 }
