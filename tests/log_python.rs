@@ -37,7 +37,7 @@ fn topics_of_the_python_log() {
     assert_eq!(r.topics().len(), 13);
     let imu = r.topics().iter().find(|t| t.topic == "/imu/data").unwrap();
     assert_eq!(imu.kind, Some(MessageKind::Imu));
-    assert_eq!(imu.ros_type, "sensor_msgs/msg/Imu");
+    assert_eq!(imu.type_name, "sensor_msgs/msg/Imu");
     assert_eq!(imu.message_count, 3);
     assert_eq!(imu.first_log_time_ns, Some(1_000_000_300));
     assert_eq!(imu.last_log_time_ns, Some(1_000_001_000));

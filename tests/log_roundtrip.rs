@@ -25,7 +25,7 @@ fn every_type_round_trips_in_both_endiannesses() {
         for t in r.topics() {
             assert_eq!(t.message_count, 3, "{}", t.topic);
             let kind = t.kind.expect("every written type is known");
-            assert_eq!(t.ros_type, kind.ros_type());
+            assert_eq!(t.type_name, kind.ros_type());
             assert_eq!(t.message_encoding, "cdr");
             assert!(t.first_log_time_ns.unwrap() < t.last_log_time_ns.unwrap());
         }
@@ -338,4 +338,71 @@ fn summary_reports_rates_gaps_and_stamp_anomalies() {
     assert!(s.damage.is_none());
     let json = serde_json::to_string(&s).unwrap();
     assert!(json.contains("\"largest_gaps\""));
+    let text = s.to_text();
+    assert!(
+        text.contains("/imu") && text.contains("gap of 0.510 s"),
+        "{text}"
+    );
+    assert!(
+        text.contains("1 stamps out of order, 1 duplicated"),
+        "{text}"
+    );
+}
+
+#[test]
+fn unknown_types_are_listed_but_skipped_and_bad_payloads_name_their_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("mixed.mcap");
+    let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+    let mut w = mcap::WriteOptions::new()
+        .profile("ros2")
+        .create(file)
+        .unwrap();
+    let s = w
+        .add_schema("std_msgs/msg/String", "ros2msg", b"string data\n")
+        .unwrap();
+    let strings = w
+        .add_channel(s, "/chatter", "cdr", &Default::default())
+        .unwrap();
+    let def = uwsld::log::schema::definition(MessageKind::Imu);
+    let s = w
+        .add_schema("sensor_msgs/msg/Imu", "ros2msg", def.as_bytes())
+        .unwrap();
+    let imu = w
+        .add_channel(s, "/imu", "cdr", &Default::default())
+        .unwrap();
+    let (_, good) = one_of_each(0).swap_remove(2);
+    let good = uwsld::log::cdr::encode(&good, false).unwrap();
+    let put = |w: &mut mcap::Writer<_>, ch, t: u64, data: &[u8]| {
+        let h = mcap::records::MessageHeader {
+            channel_id: ch,
+            sequence: 0,
+            log_time: t,
+            publish_time: t,
+        };
+        w.write_to_known_channel(&h, data).unwrap();
+    };
+    put(&mut w, strings, 1, &[0, 1, 0, 0, 3, 0, 0, 0, b'h', b'i', 0]);
+    put(&mut w, imu, 2, &good);
+    put(&mut w, imu, 3, &good[..40]);
+    put(&mut w, imu, 4, &good);
+    w.finish().unwrap();
+    drop(w);
+
+    let r = LogReader::open(&path).unwrap();
+    let chatter = r.topics().iter().find(|t| t.topic == "/chatter").unwrap();
+    assert_eq!(chatter.kind, None);
+    assert_eq!(chatter.type_name, "std_msgs/msg/String");
+    assert_eq!(chatter.message_count, 1);
+    let items: Vec<_> = r.messages(&[]).collect();
+    assert_eq!(items.len(), 3, "the String message is skipped");
+    assert!(items[0].is_ok() && items[2].is_ok());
+    let e = items[1].as_ref().unwrap_err().to_string();
+    assert!(
+        e.contains("/imu") && e.contains("sensor_msgs/msg/Imu") && e.contains("log time 3"),
+        "{e}"
+    );
+    let s = r.summary().unwrap();
+    let chatter = s.topics.iter().find(|t| t.topic == "/chatter").unwrap();
+    assert_eq!((chatter.count, chatter.decoded), (1, false));
 }

@@ -34,7 +34,7 @@ const MAX_CHUNK_BYTES: u64 = 2 << 30;
 pub struct TopicInfo {
     pub topic: String,
     /// The schema name, e.g. `sensor_msgs/msg/Image` (empty when the channel has no schema).
-    pub ros_type: String,
+    pub type_name: String,
     /// `None` for types uwsld does not decode (or a message encoding other than `cdr`).
     #[serde(serialize_with = "ser_kind")]
     pub kind: Option<MessageKind>,
@@ -634,7 +634,7 @@ impl LogReader {
             let last = s.last.map(to_i64);
             if let Some(t) = topics
                 .iter_mut()
-                .find(|t| t.topic == c.topic && t.ros_type == c.schema_name && t.kind == c.kind)
+                .find(|t| t.topic == c.topic && t.type_name == c.schema_name && t.kind == c.kind)
             {
                 t.message_count += s.count;
                 t.first_log_time_ns = opt_min(t.first_log_time_ns, first);
@@ -643,7 +643,7 @@ impl LogReader {
             } else {
                 topics.push(TopicInfo {
                     topic: c.topic.clone(),
-                    ros_type: c.schema_name.clone(),
+                    type_name: c.schema_name.clone(),
                     kind: c.kind,
                     message_encoding: c.message_encoding.clone(),
                     message_count: s.count,
@@ -653,7 +653,7 @@ impl LogReader {
                 });
             }
         }
-        topics.sort_by(|a, b| a.topic.cmp(&b.topic).then(a.ros_type.cmp(&b.ros_type)));
+        topics.sort_by(|a, b| a.topic.cmp(&b.topic).then(a.type_name.cmp(&b.type_name)));
         self.blocks = blocks;
         self.channels = channels;
         self.topics = topics;
@@ -704,7 +704,7 @@ impl LogReader {
         let list: Vec<String> = self
             .topics
             .iter()
-            .map(|t| format!("{} ({})", t.topic, t.ros_type))
+            .map(|t| format!("{} ({})", t.topic, t.type_name))
             .collect();
         format!("topics in the log: {}", list.join(", "))
     }

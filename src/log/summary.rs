@@ -18,7 +18,7 @@ pub struct Gap {
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct TopicSummary {
     pub topic: String,
-    pub ros_type: String,
+    pub type_name: String,
     /// Whether uwsld decodes this type (stamps of other types are MCAP log times).
     pub decoded: bool,
     pub count: u64,
@@ -105,7 +105,7 @@ impl LogReader {
                 (
                     TopicSummary {
                         topic: t.topic.clone(),
-                        ros_type: t.ros_type.clone(),
+                        type_name: t.type_name.clone(),
                         decoded: t.kind.is_some(),
                         count: 0,
                         first_ns: None,
@@ -137,7 +137,7 @@ impl LogReader {
             };
             let Some(slot) = self.topics().iter().position(|t| {
                 t.topic == c.topic
-                    && t.ros_type == c.schema_name
+                    && t.type_name == c.schema_name
                     && t.channel_ids.contains(&raw.channel)
             }) else {
                 continue;
@@ -178,5 +178,108 @@ impl LogReader {
             topics,
             damage,
         })
+    }
+}
+
+fn stamp_text(ns: Option<i64>) -> String {
+    match ns {
+        Some(ns) => format!(
+            "{}.{:09} s",
+            ns.div_euclid(1_000_000_000),
+            ns.rem_euclid(1_000_000_000)
+        ),
+        None => "-".into(),
+    }
+}
+
+fn size_text(bytes: u64) -> String {
+    const UNITS: [&str; 4] = ["B", "KiB", "MiB", "GiB"];
+    let mut v = bytes as f64;
+    let mut u = 0;
+    while v >= 1024.0 && u < UNITS.len() - 1 {
+        v /= 1024.0;
+        u += 1;
+    }
+    if u == 0 {
+        format!("{bytes} B")
+    } else {
+        format!("{v:.1} {}", UNITS[u])
+    }
+}
+
+impl LogSummary {
+    /// Human-readable form, in the spirit of `ros2 bag info`.
+    pub fn to_text(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(s, "File:      {}", self.path);
+        let _ = writeln!(s, "Size:      {}", size_text(self.size_bytes));
+        let _ = writeln!(s, "Duration:  {:.3} s", self.duration_s);
+        let _ = writeln!(s, "Start:     {}", stamp_text(self.start_ns));
+        let _ = writeln!(s, "End:       {}", stamp_text(self.end_ns));
+        let _ = writeln!(s, "Messages:  {}", self.message_count);
+        if self.message_count == 0 {
+            let _ = writeln!(s, "The log holds no messages.");
+        }
+        let _ = writeln!(s, "Topics:");
+        let w = self.topics.iter().map(|t| t.topic.len()).max().unwrap_or(0);
+        let tw = self
+            .topics
+            .iter()
+            .map(|t| t.type_name.len())
+            .max()
+            .unwrap_or(0);
+        for t in &self.topics {
+            let rate = t.rate_hz.map_or("-".into(), |r| format!("{r:.2} Hz"));
+            let period = t
+                .median_period_s
+                .map_or("-".into(), |p| format!("{:.2} ms", p * 1e3));
+            let max_gap = t.max_gap_s.map_or("-".into(), |g| format!("{g:.3} s"));
+            let _ = writeln!(
+                s,
+                "  {:<w$}  {:<tw$}  {:>7} msgs  {:>11}  median period {:>9}  max interval {:>9}  gaps {}",
+                t.topic,
+                if t.type_name.is_empty() { "(no schema)" } else { &t.type_name },
+                t.count,
+                rate,
+                period,
+                max_gap,
+                t.gap_count,
+            );
+            for g in &t.largest_gaps {
+                let _ = writeln!(
+                    s,
+                    "  {:<w$}    gap of {:.3} s after {}",
+                    "",
+                    g.length_s,
+                    stamp_text(Some(g.start_ns))
+                );
+            }
+            if t.out_of_order > 0 || t.duplicates > 0 {
+                let _ = writeln!(
+                    s,
+                    "  {:<w$}    {} stamps out of order, {} duplicated",
+                    "", t.out_of_order, t.duplicates
+                );
+            }
+            if t.undecodable > 0 {
+                let _ = writeln!(
+                    s,
+                    "  {:<w$}    {} headers could not be decoded (log time used)",
+                    "", t.undecodable
+                );
+            }
+            if !t.decoded {
+                let _ = writeln!(
+                    s,
+                    "  {:<w$}    type not used by uwsld; times are MCAP log times",
+                    ""
+                );
+            }
+        }
+        if let Some(d) = &self.damage {
+            let _ = writeln!(s, "Warning: {d}");
+        }
+        s
     }
 }
