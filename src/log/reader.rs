@@ -715,7 +715,7 @@ impl LogReader {
         &self,
         kind: MessageKind,
         explicit: Option<&str>,
-    ) -> Result<Option<TopicInfo>> {
+    ) -> Result<Option<&TopicInfo>> {
         self.find_topic_of(&[kind], explicit, topic_flag(kind))
     }
 
@@ -726,7 +726,7 @@ impl LogReader {
         kinds: &[MessageKind],
         explicit: Option<&str>,
         flag: &str,
-    ) -> Result<Option<TopicInfo>> {
+    ) -> Result<Option<&TopicInfo>> {
         let types: Vec<&str> = kinds.iter().map(|k| k.ros_type()).collect();
         let types = types.join(" or ");
         if let Some(name) = explicit {
@@ -741,7 +741,7 @@ impl LogReader {
                 .into_iter()
                 .find(|t| t.kind.is_some_and(|k| kinds.contains(&k)))
             {
-                Some(t) => Ok(Some(t.clone())),
+                Some(t) => Ok(Some(t)),
                 None => Err(Error::input(
                     &self.path,
                     format!("topic {name} does not carry {types}; {}", self.topic_list()),
@@ -755,7 +755,7 @@ impl LogReader {
             .collect();
         match found.len() {
             0 => Ok(None),
-            1 => Ok(Some(found[0].clone())),
+            1 => Ok(Some(found[0])),
             _ => {
                 let names: Vec<&str> = found.iter().map(|t| t.topic.as_str()).collect();
                 Err(Error::input(
