@@ -406,3 +406,19 @@ fn unknown_types_are_listed_but_skipped_and_bad_payloads_name_their_message() {
     let chatter = s.topics.iter().find(|t| t.topic == "/chatter").unwrap();
     assert_eq!((chatter.count, chatter.decoded), (1, false));
 }
+
+#[test]
+fn reader_and_streams_can_cross_threads() {
+    fn send<T: Send>(_: &T) {}
+    fn sync<T: Sync>(_: &T) {}
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("t.mcap");
+    write_log(&path, 1, false, 1 << 20);
+    let r = LogReader::open(&path).unwrap();
+    sync(&r);
+    send(&r);
+    let it = r.messages(&[]);
+    send(&it);
+    let n = std::thread::scope(|s| s.spawn(move || it.count()).join().unwrap());
+    assert_eq!(n, 8);
+}
