@@ -107,7 +107,7 @@ pub fn reconstruct(
     }
 
     let reader = LogReader::open(log_path)?;
-    let camera_topic = find_camera_topic(&reader, log_path, cfg.topic_camera.as_deref())?;
+    let camera_topic = find_camera_topic(&reader, cfg.topic_camera.as_deref())?;
     let calib_path = cfg.calib.clone().ok_or_else(|| {
         Error::Usage(
             "no calibration given: pass --calib calib.json (a CameraInfo in the log has no \
@@ -149,10 +149,10 @@ pub fn reconstruct(
                         log_path,
                         format!(
                         "no DVL topic (types {} or {}) and no --speed given: the motion along the \
-                         pipe is unknown. Topics found: {}",
+                         pipe is unknown; {}",
                         MessageKind::Dvl.ros_type(),
                         MessageKind::TwistWithCovarianceStamped.ros_type(),
-                        topic_list(&reader)
+                        reader.topic_list()
                     ),
                     )
                 })?;
@@ -190,7 +190,7 @@ pub fn reconstruct(
     let total_frames = reader
         .topics()
         .iter()
-        .find(|t| t.topic == camera_topic.0)
+        .find(|t| t.topic == camera_topic)
         .map(|t| t.message_count as usize)
         .unwrap_or(0);
     let mut results: Vec<FrameResult> = Vec::new();
@@ -217,7 +217,7 @@ pub fn reconstruct(
                 .collect()
         };
     let mut stream_error = None;
-    for item in reader.messages(&[camera_topic.0.as_str()]) {
+    for item in reader.messages(&[camera_topic.as_str()]) {
         let item = match item {
             Ok(item) => item,
             Err(e) => {
@@ -267,7 +267,7 @@ pub fn reconstruct(
     if frames_seen == 0 {
         return Err(Error::input(
             log_path,
-            format!("camera topic {} holds no messages", camera_topic.0),
+            format!("camera topic {} holds no messages", camera_topic),
         ));
     }
     if !decode_errors.is_empty() {
@@ -300,7 +300,7 @@ pub fn reconstruct(
             format!(
                 "no laser stripe found in any of {frames_seen} frames on {} (columns rejected: \
                  {} without stripe, {} saturated, {} reflections)",
-                camera_topic.0, rejects.no_stripe, rejects.saturated, rejects.reflection
+                camera_topic, rejects.no_stripe, rejects.saturated, rejects.reflection
             ),
         ));
     }
@@ -352,7 +352,7 @@ pub fn reconstruct(
 
     let input = report::InputSummary::describe(
         log_path,
-        &camera_topic.0,
+        &camera_topic,
         stamps.first().copied(),
         stamps.last().copied(),
         frames_seen,
@@ -450,90 +450,26 @@ fn process_frame(
     })
 }
 
-/// (topic, kind) of the one camera stream.
-fn find_camera_topic(
-    reader: &LogReader,
-    log_path: &Path,
-    explicit: Option<&str>,
-) -> Result<(String, MessageKind)> {
-    let raw = reader.find_topic(
-        MessageKind::Image,
-        explicit.filter(|t| is_kind(reader, t, MessageKind::Image)),
-    );
-    let compressed = reader.find_topic(
-        MessageKind::CompressedImage,
-        explicit.filter(|t| is_kind(reader, t, MessageKind::CompressedImage)),
-    );
-    if let Some(t) = explicit {
-        if !is_kind(reader, t, MessageKind::Image)
-            && !is_kind(reader, t, MessageKind::CompressedImage)
-        {
-            return Err(Error::input(
-                log_path,
-                format!(
-                    "--topic-camera {t}: no image topic of that name. Topics found: {}",
-                    topic_list(reader)
-                ),
-            ));
-        }
-    }
-    match (raw?, compressed?) {
-        (Some(a), Some(b)) => Err(Error::input(
-            log_path,
+/// The one camera stream (Image or CompressedImage).
+fn find_camera_topic(reader: &LogReader, explicit: Option<&str>) -> Result<String> {
+    let kinds = [MessageKind::Image, MessageKind::CompressedImage];
+    match reader.find_topic_of(&kinds, explicit, "--topic-camera")? {
+        Some(t) => Ok(t.topic.clone()),
+        None => Err(Error::input(
+            reader.path(),
             format!(
-                "two camera topics ({} and {}); choose one with --topic-camera",
-                a.topic, b.topic
-            ),
-        )),
-        (Some(a), None) => Ok((a.topic.clone(), MessageKind::Image)),
-        (None, Some(b)) => Ok((b.topic.clone(), MessageKind::CompressedImage)),
-        (None, None) => Err(Error::input(
-            log_path,
-            format!(
-                "no camera topic (sensor_msgs/msg/Image or CompressedImage). Topics found: {}",
-                topic_list(reader)
+                "no camera topic (sensor_msgs/msg/Image or CompressedImage); {}",
+                reader.topic_list()
             ),
         )),
     }
 }
 
 fn find_dvl_topic(reader: &LogReader, explicit: Option<&str>) -> Result<Option<String>> {
-    let a = reader.find_topic(
-        MessageKind::Dvl,
-        explicit.filter(|t| is_kind(reader, t, MessageKind::Dvl)),
-    )?;
-    let b = reader.find_topic(
-        MessageKind::TwistWithCovarianceStamped,
-        explicit.filter(|t| is_kind(reader, t, MessageKind::TwistWithCovarianceStamped)),
-    )?;
-    match (a, b) {
-        (Some(a), Some(b)) => Err(Error::Usage(format!(
-            "two DVL topics ({} and {}); choose one with --topic-dvl",
-            a.topic, b.topic
-        ))),
-        (Some(t), None) | (None, Some(t)) => Ok(Some(t.topic.clone())),
-        (None, None) => Ok(None),
-    }
-}
-
-fn is_kind(reader: &LogReader, topic: &str, kind: MessageKind) -> bool {
-    reader
-        .topics()
-        .iter()
-        .any(|t| t.topic == topic && t.kind == Some(kind))
-}
-
-fn topic_list(reader: &LogReader) -> String {
-    let list: Vec<String> = reader
-        .topics()
-        .iter()
-        .map(|t| format!("{} [{}]", t.topic, t.type_name))
-        .collect();
-    if list.is_empty() {
-        "none".into()
-    } else {
-        list.join(", ")
-    }
+    let kinds = [MessageKind::Dvl, MessageKind::TwistWithCovarianceStamped];
+    Ok(reader
+        .find_topic_of(&kinds, explicit, "--topic-dvl")?
+        .map(|t| t.topic.clone()))
 }
 
 pub fn isometry_from_row_major(m: &[f64; 16], path: &Path, field: &str) -> Result<Isometry3<f64>> {

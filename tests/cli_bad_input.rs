@@ -23,7 +23,10 @@ fn image(stamp_ns: i64, encoding: &str, w: u32, h: u32) -> Message {
         _ => 1,
     };
     Message::Image(ImageMsg {
-        header: Header { stamp_ns, frame_id: "camera".into() },
+        header: Header {
+            stamp_ns,
+            frame_id: "camera".into(),
+        },
         height: h,
         width: w,
         encoding: encoding.into(),
@@ -55,7 +58,9 @@ struct Case {
 
 impl Case {
     fn new() -> Self {
-        Case { dir: tempfile::tempdir().unwrap() }
+        Case {
+            dir: tempfile::tempdir().unwrap(),
+        }
     }
     fn path(&self, name: &str) -> PathBuf {
         self.dir.path().join(name)
@@ -68,11 +73,12 @@ impl Case {
         if !calib.exists() {
             std::fs::write(&calib, VALID_CALIB).unwrap();
         }
+        let out = self.out();
         let mut args = vec![
             "reconstruct",
             log.to_str().unwrap(),
             "--out",
-            self.out().to_str().unwrap(),
+            out.to_str().unwrap(),
             "--speed",
             "0.01",
         ];
@@ -103,7 +109,10 @@ fn not_an_mcap_file() {
     std::fs::write(&log, b"this is a text file, not a log\n").unwrap();
     let (code, err) = c.reconstruct(&log, &[]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("notes.mcap") && err.to_lowercase().contains("mcap"), "{err}");
+    assert!(
+        err.contains("notes.mcap") && err.to_lowercase().contains("mcap"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -136,7 +145,10 @@ fn no_camera_topic_lists_the_topics_found() {
         id,
         5,
         &Message::Imu(uwsld::log::ImuMsg {
-            header: Header { stamp_ns: 5, frame_id: "imu".into() },
+            header: Header {
+                stamp_ns: 5,
+                frame_id: "imu".into(),
+            },
             orientation: [0.0, 0.0, 0.0, 1.0],
             orientation_covariance: [0.0; 9],
             angular_velocity: [0.0; 3],
@@ -149,7 +161,10 @@ fn no_camera_topic_lists_the_topics_found() {
     w.finish().unwrap();
     let (code, err) = c.reconstruct(&log, &[]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("no camera topic") && err.contains("/imu/data"), "{err}");
+    assert!(
+        err.contains("no camera topic") && err.contains("/imu/data"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -166,11 +181,16 @@ fn unsupported_image_encoding_is_named() {
 fn two_image_topics_need_topic_camera() {
     let c = Case::new();
     let log = c.path("two.mcap");
-    write_log(&log, &[("/left/image_raw", "mono8"), ("/right/image_raw", "mono8")]);
+    write_log(
+        &log,
+        &[("/left/image_raw", "mono8"), ("/right/image_raw", "mono8")],
+    );
     let (code, err) = c.reconstruct(&log, &[]);
     assert_eq!(code, 2, "{err}");
     assert!(
-        err.contains("/left/image_raw") && err.contains("/right/image_raw") && err.contains("--topic-camera"),
+        err.contains("/left/image_raw")
+            && err.contains("/right/image_raw")
+            && err.contains("--topic-camera"),
         "{err}"
     );
 }

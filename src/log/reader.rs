@@ -697,7 +697,8 @@ impl LogReader {
         self.used_summary
     }
 
-    fn topic_list(&self) -> String {
+    /// "topics in the log: /a (type), ..." for error messages that must list what was found.
+    pub fn topic_list(&self) -> String {
         if self.topics.is_empty() {
             return "the log has no topics".into();
         }
