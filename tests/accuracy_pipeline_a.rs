@@ -1,0 +1,84 @@
+//! Accuracy of translation-mode reconstruction on simulated Pipeline A (paper section 7.4,
+//! table 10), judged against the simulator's analytic surface and true dimensions.
+//!
+//! Until camera calibration lands (next issue) the reconstruction is fed the simulator's
+//! `truth_calib.json`; the simulator itself renders with exact refraction and distortion.
+use std::path::Path;
+use uwsld::eval::{evaluate, Evaluation};
+use uwsld::pipeline::{reconstruct, ReconstructConfig};
+use uwsld::sim::{simulate, SimOptions, Truth};
+
+/// Pipeline A at a test-sized resolution and frame rate; speed 10 mm/s so the log stays small.
+fn simulate_pipeline_a(dir: &Path, seed: u64) -> Truth {
+    let opts = SimOptions {
+        scenario: "pipeline-a".into(),
+        seed,
+        width: Some(640),
+        height: Some(480),
+        fps: Some(10.0),
+        speed_m_s: Some(0.01),
+    };
+    simulate(&opts, dir, &mut |_, _| {}).expect("simulate pipeline-a");
+    Truth::load(&dir.join("truth.json")).expect("truth.json")
+}
+
+fn run(dir: &Path, speed: Option<f64>, out: &str) -> Evaluation {
+    let cfg = ReconstructConfig {
+        calib: Some(dir.join("truth_calib.json")),
+        out_dir: dir.join(out),
+        speed_m_s: speed,
+        ..ReconstructConfig::default()
+    };
+    reconstruct(&dir.join("log.mcap"), &cfg, &mut |_| {}).expect("reconstruct");
+    evaluate(&dir.join(out), &dir.join("truth.json")).expect("evaluate")
+}
+
+fn describe(e: &Evaluation) -> String {
+    let mut s = format!(
+        "surface RMSE {:.3} mm (pipe {:.3}), p95 {:.3}, max {:.3}",
+        e.surface_all.rmse_mm, e.surface_pipe.rmse_mm, e.surface_all.p95_mm, e.surface_all.max_mm
+    );
+    for l in e.diameter.iter().chain(e.length.iter()).chain(e.segments.iter()) {
+        s += &format!(
+            "\n  {:<10} {:>8.2} vs {:>8.2} mm: {:+.3} mm ({:+.3} %)",
+            l.name, l.measured_mm, l.truth_mm, l.error_mm, l.relative_error_pct
+        );
+    }
+    s
+}
+
+#[test]
+fn pipeline_a_with_known_speed_meets_the_paper_targets() {
+    let dir = tempfile::tempdir().unwrap();
+    let truth = simulate_pipeline_a(dir.path(), 11);
+    let e = run(dir.path(), Some(truth.motion.speed_m_s), "known_speed");
+    let text = describe(&e);
+    eprintln!("known speed:\n{text}");
+    assert!(e.surface_all.rmse_mm <= 0.5, "{text}");
+    let d = e.diameter.as_ref().expect("diameter");
+    assert!(d.relative_error_pct.abs() <= 0.5, "{text}");
+    let l = e.length.as_ref().expect("length");
+    assert!(l.relative_error_pct.abs() <= 0.1, "{text}");
+    assert_eq!(e.segments.len(), 5, "{text}");
+    for s in &e.segments {
+        assert!(s.error_mm.abs() <= 0.5, "{}: {text}", s.name);
+    }
+}
+
+#[test]
+fn pipeline_a_with_dvl_speed_reports_its_figures() {
+    // The DVL's 1 mm/s noise integrates to ~1 % along-track error at these speeds (design,
+    // sensor table); the fusion issue closes that gap. Here the figures are reported, and only
+    // what must hold regardless of along-track scale is asserted.
+    let dir = tempfile::tempdir().unwrap();
+    simulate_pipeline_a(dir.path(), 12);
+    let e = run(dir.path(), None, "dvl");
+    let text = describe(&e);
+    eprintln!("DVL speed:\n{text}");
+    let d = e.diameter.as_ref().expect("diameter");
+    // The cross-section does not depend on along-track motion.
+    assert!(d.relative_error_pct.abs() <= 0.5, "{text}");
+    let l = e.length.as_ref().expect("length");
+    // A DVL scale error of more than 5 % would mean a wrong frame or sign, not noise.
+    assert!(l.relative_error_pct.abs() <= 5.0, "{text}");
+}
