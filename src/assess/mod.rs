@@ -1,1 +1,359 @@
-//! (module under construction)
+//! Pipe model from a registered world-frame point cloud: seabed surface, robust cylinder fit,
+//! axial extent, radius profile and the section / flange segmentation.
+//!
+//! The cloud comes from a downward-looking scanner, so only the upper arc of the pipe is present
+//! and the seabed surrounds it. Stages: seabed fit → pipe candidates (clearly above the seabed) →
+//! robust cylinder → per-point axial coordinate and radius → profile → segments with edges
+//! refined from the points themselves (not from bin centres).
+mod cylinder;
+mod seabed;
+mod segment;
+
+use nalgebra::{Point3, Vector3};
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+
+pub use seabed::SeabedModel;
+
+/// Every tunable of [`fit_pipe`]. The defaults are chosen for inspection-class clouds
+/// (pipe OD 20–500 mm, noise ≤ 1 mm, point spacing ≤ a few mm); see each field.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PipeFitConfig {
+    /// Seabed grid cell size. Default 20 mm: small enough to follow sand ripples, large enough
+    /// that every cell beside the pipe holds plenty of sand points.
+    pub seabed_cell_mm: f64,
+    /// Height quantile of a cell's points that stands for the seabed in that cell. Default 0.1:
+    /// cells half covered by the pipe still report sand, and 1–2 % low outliers cannot pull it.
+    pub seabed_quantile: f64,
+    /// A point belongs to the pipe candidates when it is this far above the seabed surface.
+    /// Default 8 mm: above sand relief of a few mm, far below the lowest visible pipe point
+    /// (≈ 0.66 R above the pipe bottom for a ±70° visible arc).
+    pub pipe_clearance_mm: f64,
+    /// The clearance is raised to this many seabed-fit sigmas when the sand is rougher than the
+    /// default assumes. Default 4.
+    pub clearance_seabed_sigmas: f64,
+    /// Fewer candidate points than this: no pipe. Default 200 (a cylinder has 5 parameters;
+    /// a few hundred points keep stray outliers from posing as a pipe).
+    pub min_pipe_points: usize,
+    /// Fewer cylinder inliers than this raises a warning. Default 5000.
+    pub warn_pipe_points: usize,
+    /// Minimum share of candidate points that must fit the cylinder for it to count as a pipe.
+    /// Default 0.3: flanges and defects are a small share; scattered outliers fit nothing.
+    pub min_inlier_fraction: f64,
+    /// Gauss–Newton / IRLS iteration cap of the cylinder fit. Default 60.
+    pub max_iterations: usize,
+    /// Points used for the coarse cylinder iterations (the final ones use all). Default 60 000.
+    pub coarse_points: usize,
+    /// Tukey biweight constant in robust sigmas. Default 4.685 (95 % Gaussian efficiency);
+    /// flanges, dents and growths lie many sigmas off and get zero weight.
+    pub tukey_c: f64,
+    /// Inlier threshold of the cylinder fit, in robust sigmas. Default 3.
+    pub inlier_sigmas: f64,
+    /// Floor of the robust residual scale. Default 0.01 mm (avoids a zero scale on
+    /// noise-free synthetic data).
+    pub min_scale_mm: f64,
+    /// Radius profile bin width along the axis. Default 0.5 mm.
+    pub profile_bin_mm: f64,
+    /// Points between these multiples of the pipe radius from the axis form the profile
+    /// and the segmentation. Default 0.5 (deep dents stay in) …
+    pub shell_min_factor: f64,
+    /// … and 2.5 (flanges up to 2.5× the pipe OD stay in; seabed points are already gone).
+    pub shell_max_factor: f64,
+    /// A bin is flange when its median radius exceeds the pipe radius by this much. Default
+    /// 5 mm: a flange is a full-circumference step of ≥ 10 mm on inspection pipes; local growths
+    /// do not move a bin's median, and coatings or welds of 2–3 mm stay sections.
+    pub flange_min_excess_mm: f64,
+    /// Shorter flange-like runs are ignored. Default 2 mm.
+    pub flange_min_length_mm: f64,
+    /// Half-width of the radial band that assigns a point to a surface (section or flange) when
+    /// refining edges; the band is at least 5 robust sigmas. Default 1 mm.
+    pub surface_band_mm: f64,
+    /// Axial window outside a coarse edge searched for that surface's points. Default 3 mm
+    /// (a few bins plus the flange shadow and the noise).
+    pub edge_window_mm: f64,
+    /// Margin inside a coarse edge before the plateau density is measured. Default 1.5 mm.
+    pub edge_margin_mm: f64,
+    /// Plateau length used to measure the point density beside a pipe end. Default 10 mm.
+    pub density_span_mm: f64,
+    /// A profile bin counts as pipe when it holds at least this share of the median bin count;
+    /// the pipe starts at the first run of such bins. Default 0.2.
+    pub end_min_density_fraction: f64,
+    /// Bins in a row needed to start (or end) the pipe. Default 4 (2 mm at 0.5 mm bins).
+    pub end_min_run_bins: usize,
+}
+
+impl Default for PipeFitConfig {
+    fn default() -> Self {
+        Self {
+            seabed_cell_mm: 20.0,
+            seabed_quantile: 0.1,
+            pipe_clearance_mm: 8.0,
+            clearance_seabed_sigmas: 4.0,
+            min_pipe_points: 200,
+            warn_pipe_points: 5000,
+            min_inlier_fraction: 0.3,
+            max_iterations: 60,
+            coarse_points: 60_000,
+            tukey_c: 4.685,
+            inlier_sigmas: 3.0,
+            min_scale_mm: 0.01,
+            profile_bin_mm: 0.5,
+            shell_min_factor: 0.5,
+            shell_max_factor: 2.5,
+            flange_min_excess_mm: 5.0,
+            flange_min_length_mm: 2.0,
+            surface_band_mm: 1.0,
+            edge_window_mm: 3.0,
+            edge_margin_mm: 1.5,
+            density_span_mm: 10.0,
+            end_min_density_fraction: 0.2,
+            end_min_run_bins: 4,
+        }
+    }
+}
+
+/// The pipe axis in the world frame (metres). `point` is on the axis at the pipe start, so
+/// every axial position in the model (`*_mm`) is measured from the pipe start.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Axis {
+    pub point: Point3<f64>,
+    /// Unit vector, oriented toward world +x (toward +y when the pipe runs exactly across x).
+    pub direction: Vector3<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SegmentKind {
+    Section,
+    Flange,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Segment {
+    pub kind: SegmentKind,
+    /// Axial positions from the pipe start.
+    pub start_mm: f64,
+    pub end_mm: f64,
+    pub length_mm: f64,
+    /// Twice the median radius of the segment's surface points.
+    pub diameter_mm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ProfileBin {
+    /// Bin centre, from the pipe start (negative / beyond `length_mm` outside the pipe).
+    pub axial_mm: f64,
+    /// Median distance of the bin's points from the axis; NaN (serialised as null) when empty.
+    pub median_radius_mm: f64,
+    pub count: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RadiusProfile {
+    pub bin_mm: f64,
+    pub bins: Vec<ProfileBin>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PipeModel {
+    /// Outer diameter of the sections (the cylinder fit, flanges and defects excluded).
+    pub diameter_mm: f64,
+    pub axis: Axis,
+    /// RMS radial residual of the cylinder inliers.
+    pub rmse_mm: f64,
+    /// Robust (MAD) sigma of the radial residuals.
+    pub sigma_mm: f64,
+    pub inliers: usize,
+    /// Points clearly above the seabed (the cylinder fit's input).
+    pub pipe_points: usize,
+    /// Finite input points.
+    pub points: usize,
+    /// Distance between the pipe's start and end along the axis.
+    pub length_mm: f64,
+    pub seabed: SeabedModel,
+    pub profile: RadiusProfile,
+    /// In order from the start; they tile `[0, length_mm]`.
+    pub segments: Vec<Segment>,
+    pub warnings: Vec<String>,
+}
+
+/// Fits the pipe model to a world-frame cloud (metres, z up). Non-finite points are skipped.
+///
+/// Errors: [`Error::Input`] when the cloud holds no pipe (nothing clearly above the seabed, or
+/// nothing there that a cylinder fits).
+pub fn fit_pipe(points: &[Point3<f64>], cfg: &PipeFitConfig) -> Result<PipeModel> {
+    check_config(cfg)?;
+    let mut warnings = Vec::new();
+    let pts: Vec<Point3<f64>> = points
+        .iter()
+        .filter(|p| p.x.is_finite() && p.y.is_finite() && p.z.is_finite())
+        .copied()
+        .collect();
+    if pts.len() < points.len() {
+        warnings.push(format!(
+            "{} non-finite points skipped",
+            points.len() - pts.len()
+        ));
+    }
+    let n = pts.len();
+    if n == 0 {
+        return Err(no_pipe(n, 0, cfg.pipe_clearance_mm, ""));
+    }
+
+    let seabed = seabed::fit_seabed(&pts, cfg, &mut warnings);
+    let clearance_mm = cfg
+        .pipe_clearance_mm
+        .max(cfg.clearance_seabed_sigmas * seabed.sigma_mm);
+    let clearance = clearance_mm * 1e-3;
+    let cand: Vec<Point3<f64>> = {
+        use rayon::prelude::*;
+        pts.par_iter()
+            .filter(|p| p.z - seabed.height_at(p.x, p.y) > clearance)
+            .copied()
+            .collect()
+    };
+    if cand.is_empty() {
+        return Err(no_pipe(n, 0, clearance_mm, ""));
+    }
+    if cand.len() < cfg.min_pipe_points {
+        return Err(no_pipe(
+            n,
+            cand.len(),
+            clearance_mm,
+            &format!(", fewer than the {} a pipe needs", cfg.min_pipe_points),
+        ));
+    }
+
+    let cyl = cylinder::fit_cylinder(&cand, cfg)
+        .ok_or_else(|| no_pipe(n, cand.len(), clearance_mm, ", and no cylinder fits them"))?;
+    if (cyl.inliers as f64) < cfg.min_inlier_fraction * cand.len() as f64
+        || cyl.inliers < cfg.min_pipe_points
+    {
+        return Err(no_pipe(
+            n,
+            cand.len(),
+            clearance_mm,
+            &format!(
+                ", but only {} of them lie on one cylinder (radius {:.1} mm)",
+                cyl.inliers,
+                cyl.radius * 1e3
+            ),
+        ));
+    }
+    if cyl.inliers < cfg.warn_pipe_points {
+        warnings.push(format!(
+            "only {} points on the pipe surface: diameter and lengths are less certain",
+            cyl.inliers
+        ));
+    }
+    if !cyl.converged {
+        warnings.push("cylinder fit did not converge within the iteration limit".into());
+    }
+    let yaw_deg = cyl.direction.x.clamp(-1.0, 1.0).acos().to_degrees();
+    if yaw_deg > 30.0 {
+        warnings.push(format!(
+            "pipe axis is {yaw_deg:.1}° off the world x axis (direction of travel)"
+        ));
+    }
+
+    let seg = segment::segment_pipe(&cand, &pts, &cyl, cfg, &mut warnings)?;
+    let axis_point = cyl.point + cyl.direction * (seg.start_mm * 1e-3);
+    Ok(PipeModel {
+        diameter_mm: 2.0 * cyl.radius * 1e3,
+        axis: Axis {
+            point: axis_point,
+            direction: cyl.direction,
+        },
+        rmse_mm: cyl.rmse * 1e3,
+        sigma_mm: cyl.sigma * 1e3,
+        inliers: cyl.inliers,
+        pipe_points: cand.len(),
+        points: n,
+        length_mm: seg.end_mm - seg.start_mm,
+        seabed,
+        profile: seg.profile,
+        segments: seg.segments,
+        warnings,
+    })
+}
+
+fn no_pipe(n: usize, above: usize, clearance_mm: f64, tail: &str) -> Error {
+    let what = if above == 0 {
+        "none".to_string()
+    } else {
+        format!("{above}")
+    };
+    Error::input(
+        "point cloud",
+        format!(
+            "no pipe found in the cloud: {n} points, {what} above the seabed by more than \
+             {clearance_mm:.1} mm{tail}"
+        ),
+    )
+}
+
+fn check_config(cfg: &PipeFitConfig) -> Result<()> {
+    let positive = [
+        ("seabed_cell_mm", cfg.seabed_cell_mm),
+        ("profile_bin_mm", cfg.profile_bin_mm),
+        ("tukey_c", cfg.tukey_c),
+        ("inlier_sigmas", cfg.inlier_sigmas),
+        ("min_scale_mm", cfg.min_scale_mm),
+        ("surface_band_mm", cfg.surface_band_mm),
+        ("edge_window_mm", cfg.edge_window_mm),
+        ("density_span_mm", cfg.density_span_mm),
+        ("shell_max_factor", cfg.shell_max_factor),
+    ];
+    for (name, v) in positive {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::Usage(format!(
+                "pipe fit: {name} must be a positive number, got {v}"
+            )));
+        }
+    }
+    let finite = [
+        ("pipe_clearance_mm", cfg.pipe_clearance_mm),
+        ("clearance_seabed_sigmas", cfg.clearance_seabed_sigmas),
+        ("flange_min_excess_mm", cfg.flange_min_excess_mm),
+        ("flange_min_length_mm", cfg.flange_min_length_mm),
+        ("edge_margin_mm", cfg.edge_margin_mm),
+        ("shell_min_factor", cfg.shell_min_factor),
+        ("min_inlier_fraction", cfg.min_inlier_fraction),
+        ("end_min_density_fraction", cfg.end_min_density_fraction),
+    ];
+    for (name, v) in finite {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(Error::Usage(format!(
+                "pipe fit: {name} must be a non-negative number, got {v}"
+            )));
+        }
+    }
+    if !(cfg.seabed_quantile >= 0.0 && cfg.seabed_quantile <= 1.0) {
+        return Err(Error::Usage(format!(
+            "pipe fit: seabed_quantile must be in [0, 1], got {}",
+            cfg.seabed_quantile
+        )));
+    }
+    if cfg.shell_min_factor >= cfg.shell_max_factor {
+        return Err(Error::Usage(
+            "pipe fit: shell_min_factor must be below shell_max_factor".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Median of a scratch slice (reordered). NaN-free input assumed; empty → NaN.
+pub(crate) fn median_mut(v: &mut [f64]) -> f64 {
+    quantile_mut(v, 0.5)
+}
+
+/// Nearest-rank quantile of a scratch slice (reordered). Empty → NaN.
+pub(crate) fn quantile_mut(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let k = ((v.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
+    let (_, x, _) = v.select_nth_unstable_by(k, |a, b| a.total_cmp(b));
+    *x
+}

@@ -1,0 +1,354 @@
+//! Axial extent, radius profile and section / flange segmentation.
+//!
+//! Bins only locate edges coarsely. Each edge is then placed from the points of the surface
+//! that ends there: near an edge the points of one surface (a flange's outer surface, or the
+//! section at a pipe end) have a density that steps from zero to a plateau ρ. Counting that
+//! surface's points N between a reference position `m` inside the plateau and beyond the edge
+//! gives the edge at `m − N/ρ`. Symmetric noise only blurs the step, so unlike the outermost
+//! point or a bin boundary this is unbiased, and a stray point moves it by just 1/ρ.
+//! The section side of a flange edge is not used: the flange shadows it.
+use nalgebra::Point3;
+use rayon::prelude::*;
+
+use super::cylinder::Cylinder;
+use super::{
+    median_mut, quantile_mut, PipeFitConfig, ProfileBin, RadiusProfile, Segment, SegmentKind,
+};
+use crate::error::{Error, Result};
+
+pub(crate) struct Segmentation {
+    /// Axial positions relative to the cylinder's axis point (mm).
+    pub start_mm: f64,
+    pub end_mm: f64,
+    /// Relative to the pipe start.
+    pub profile: RadiusProfile,
+    pub segments: Vec<Segment>,
+}
+
+/// Shell points sorted by axial coordinate (mm, mm).
+struct Shell {
+    t: Vec<f64>,
+    r: Vec<f64>,
+}
+
+impl Shell {
+    fn range(&self, t0: f64, t1: f64) -> std::ops::Range<usize> {
+        let a = self.t.partition_point(|t| *t < t0);
+        let b = self.t.partition_point(|t| *t < t1);
+        a..b.max(a)
+    }
+    /// Points in `[t0, t1)` whose radius is within `band` of `rc`.
+    fn count_band(&self, t0: f64, t1: f64, rc: f64, band: f64) -> usize {
+        let rg = self.range(t0, t1);
+        self.r[rg]
+            .iter()
+            .filter(|r| (**r - rc).abs() < band)
+            .count()
+    }
+}
+
+pub(crate) fn segment_pipe(
+    cand: &[Point3<f64>],
+    all: &[Point3<f64>],
+    cyl: &Cylinder,
+    cfg: &PipeFitConfig,
+    warnings: &mut Vec<String>,
+) -> Result<Segmentation> {
+    let radius = cyl.radius * 1e3;
+    let sigma = cyl.sigma * 1e3;
+    let (rmin, rmax) = (cfg.shell_min_factor * radius, cfg.shell_max_factor * radius);
+    let mut tr: Vec<(f64, f64)> = cand
+        .par_iter()
+        .filter_map(|p| {
+            let w = p - cyl.point;
+            let t = w.dot(&cyl.direction);
+            let r = (w - cyl.direction * t).norm() * 1e3;
+            (r >= rmin && r <= rmax).then_some((t * 1e3, r))
+        })
+        .collect();
+    tr.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let shell = Shell {
+        t: tr.iter().map(|x| x.0).collect(),
+        r: tr.iter().map(|x| x.1).collect(),
+    };
+    drop(tr);
+    if shell.t.len() < cfg.min_pipe_points {
+        return Err(Error::input(
+            "point cloud",
+            format!(
+                "no pipe found in the cloud: only {} points near the fitted cylinder \
+                 (radius {radius:.1} mm)",
+                shell.t.len()
+            ),
+        ));
+    }
+
+    // Bin range: robust quantiles widened generously, so the true ends are inside while a few
+    // far strays along the axis cannot stretch the profile.
+    let n = shell.t.len();
+    let q = |f: f64| shell.t[((n - 1) as f64 * f).round() as usize];
+    let (q_lo, q_hi) = (q(0.001), q(0.999));
+    let pad = 0.05 * (q_hi - q_lo) + 2.0 * cfg.edge_window_mm + 10.0;
+    let bw = cfg.profile_bin_mm;
+    let lo = ((q_lo - pad) / bw).floor() * bw;
+    let nb = (((q_hi + pad - lo) / bw).ceil() as usize).clamp(1, 20_000_000);
+    let bins: Vec<(usize, f64)> = (0..nb)
+        .into_par_iter()
+        .map(|i| {
+            let rg = shell.range(lo + i as f64 * bw, lo + (i + 1) as f64 * bw);
+            let count = rg.len();
+            let mut rs = shell.r[rg].to_vec();
+            (count, median_mut(&mut rs))
+        })
+        .collect();
+    let bin_lo = |i: usize| lo + i as f64 * bw;
+
+    // Coarse ends: the outermost runs of well-populated bins.
+    let mut counts: Vec<f64> = bins
+        .iter()
+        .filter(|b| b.0 > 0)
+        .map(|b| b.0 as f64)
+        .collect();
+    let med_count = median_mut(&mut counts);
+    let thr = (cfg.end_min_density_fraction * med_count).max(1.0);
+    let k = cfg.end_min_run_bins.max(1);
+    let dense = |i: usize| bins[i].0 as f64 >= thr;
+    let run_at = |i: usize| i + k <= nb && (i..i + k).all(dense);
+    let Some(first) = (0..nb).find(|&i| run_at(i)) else {
+        return Err(Error::input(
+            "point cloud",
+            "no pipe found in the cloud: the points near the fitted cylinder form no \
+             continuous pipe along its axis",
+        ));
+    };
+    let last = (0..nb)
+        .rev()
+        .find(|&i| i + 1 >= k && run_at(i + 1 - k))
+        .unwrap_or(first);
+    let (coarse_start, coarse_end) = (bin_lo(first), bin_lo(last + 1));
+
+    // Flange runs: bins whose median radius clearly exceeds the section radius. Up to two
+    // sparse bins may interrupt a run (a flange's shadow thins the bins beside it).
+    let min_count = (0.1 * med_count).max(3.0);
+    let is_flange =
+        |i: usize| bins[i].0 as f64 >= min_count && bins[i].1 > radius + cfg.flange_min_excess_mm;
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    let mut i = first;
+    while i <= last {
+        if !is_flange(i) {
+            i += 1;
+            continue;
+        }
+        let s = i;
+        let mut e = i;
+        let mut j = i + 1;
+        while j <= last {
+            if is_flange(j) {
+                e = j;
+                j += 1;
+            } else if (j..=(j + 2).min(last)).any(is_flange)
+                && (j..=(j + 2).min(last)).all(|x| is_flange(x) || (bins[x].0 as f64) < min_count)
+            {
+                j += 1;
+            } else {
+                break;
+            }
+        }
+        if ((e + 1 - s) as f64) * bw >= cfg.flange_min_length_mm {
+            runs.push((s, e));
+        }
+        i = e + 1;
+    }
+
+    let band = cfg.surface_band_mm.max(5.0 * sigma);
+    let w = cfg.edge_window_mm;
+    let m = cfg.edge_margin_mm;
+
+    // Flange edges.
+    struct Fl {
+        a: f64,
+        b: f64,
+        radius: f64,
+    }
+    let mut flanges: Vec<Fl> = Vec::new();
+    for &(s, e) in &runs {
+        let (a, b) = (bin_lo(s), bin_lo(e + 1));
+        let (ia, ib) = if b - a - 2.0 * m >= 1.0 {
+            (a + m, b - m)
+        } else {
+            (a, b)
+        };
+        let rg = shell.range(ia, ib);
+        let mut rs: Vec<f64> = shell.r[rg]
+            .iter()
+            .copied()
+            .filter(|r| *r > radius + cfg.flange_min_excess_mm)
+            .collect();
+        let rf = median_mut(&mut rs);
+        let rho = shell.count_band(ia, ib, rf, band) as f64 / (ib - ia);
+        let mid = 0.5 * (a + b);
+        let (mut e0, mut e1) = (a, b);
+        if rho > 0.0 {
+            e0 = mid - shell.count_band(a - w, mid, rf, band) as f64 / rho;
+            e1 = mid + shell.count_band(mid, b + w, rf, band) as f64 / rho;
+        }
+        flanges.push(Fl {
+            a: e0,
+            b: e1,
+            radius: rf,
+        });
+    }
+    let starts_with_flange = runs.first().is_some_and(|r| r.0 < first + k);
+    let ends_with_flange = runs.last().is_some_and(|r| r.1 + k > last);
+
+    // Pipe ends. A flange at an end already has both edges refined.
+    let end_estimate = |forward: bool, rc: f64, coarse: f64, limit: f64| -> f64 {
+        // `limit`: the nearest inner coarse edge, so the plateau stays on this surface.
+        let span = cfg.density_span_mm.min((limit - coarse).abs() - m - w);
+        if span < 1.0 {
+            return coarse;
+        }
+        let (p0, p1) = if forward {
+            (coarse + m, coarse + m + span)
+        } else {
+            (coarse - m - span, coarse - m)
+        };
+        let rho = shell.count_band(p0, p1, rc, band) as f64 / span;
+        if rho <= 0.0 {
+            return coarse;
+        }
+        if forward {
+            p0 - shell.count_band(coarse - w, p0, rc, band) as f64 / rho
+        } else {
+            p1 + shell.count_band(p1, coarse + w, rc, band) as f64 / rho
+        }
+    };
+    let start = if starts_with_flange {
+        flanges[0].a
+    } else {
+        let limit = runs.first().map_or(coarse_end, |r| bin_lo(r.0));
+        end_estimate(true, radius, coarse_start, limit)
+    };
+    let end = if ends_with_flange {
+        flanges[flanges.len() - 1].b
+    } else {
+        let limit = runs.last().map_or(coarse_start, |r| bin_lo(r.1 + 1));
+        end_estimate(false, radius, coarse_end, limit)
+    };
+
+    // Edges in order; a refinement that breaks the order falls back to the coarse edges.
+    let mut chain = vec![start];
+    for f in &flanges {
+        chain.extend([f.a, f.b]);
+    }
+    chain.push(end);
+    if starts_with_flange {
+        chain.remove(0);
+    }
+    if ends_with_flange {
+        chain.pop();
+    }
+    let (start, end) = if chain.windows(2).all(|p| p[1] > p[0]) {
+        (start, end)
+    } else {
+        warnings.push(
+            "flange edge refinement was inconsistent: segment edges taken from the profile bins"
+                .into(),
+        );
+        for (f, &(s, e)) in flanges.iter_mut().zip(&runs) {
+            f.a = bin_lo(s);
+            f.b = bin_lo(e + 1);
+        }
+        let s = if starts_with_flange {
+            flanges[0].a
+        } else {
+            coarse_start
+        };
+        let e = if ends_with_flange {
+            flanges[flanges.len() - 1].b
+        } else {
+            coarse_end
+        };
+        (s, e)
+    };
+
+    // (edge, kind of the segment that starts there, its radius)
+    let mut edges: Vec<(f64, SegmentKind, f64)> = Vec::new();
+    let mut cur = start;
+    for (idx, f) in flanges.iter().enumerate() {
+        if !(idx == 0 && starts_with_flange) {
+            edges.push((cur, SegmentKind::Section, radius));
+        }
+        edges.push((f.a.max(cur), SegmentKind::Flange, f.radius));
+        cur = f.b.max(cur);
+    }
+    if !ends_with_flange {
+        edges.push((cur, SegmentKind::Section, radius));
+    }
+    let mut segments = Vec::new();
+    for (idx, &(a, kind, rf)) in edges.iter().enumerate() {
+        let b = edges.get(idx + 1).map_or(end, |e| e.0).max(a);
+        let diameter_mm = match kind {
+            SegmentKind::Flange => 2.0 * rf,
+            SegmentKind::Section => {
+                // Median of the bin medians inside the section: defects and the flanges'
+                // transitions stay out of it.
+                let (ia, ib) = (a + m + w, b - m - w);
+                let mut meds: Vec<f64> = (0..nb)
+                    .filter(|&i| bin_lo(i) >= ia && bin_lo(i + 1) <= ib)
+                    .filter(|&i| bins[i].0 as f64 >= min_count)
+                    .map(|i| bins[i].1)
+                    .collect();
+                let d = median_mut(&mut meds);
+                if d.is_finite() {
+                    2.0 * d
+                } else {
+                    2.0 * radius
+                }
+            }
+        };
+        segments.push(Segment {
+            kind,
+            start_mm: a - start,
+            end_mm: b - start,
+            length_mm: b - a,
+            diameter_mm,
+        });
+    }
+
+    // Does the pipe reach the edge of the scanned strip? Then it may continue beyond it.
+    let step = (all.len() / 200_000).max(1);
+    let mut ts: Vec<f64> = all
+        .iter()
+        .step_by(step)
+        .map(|p| (p - cyl.point).dot(&cyl.direction) * 1e3)
+        .collect();
+    let (scan_lo, scan_hi) = (quantile_mut(&mut ts, 0.0005), quantile_mut(&mut ts, 0.9995));
+    if start - scan_lo < 2.0 * w {
+        warnings.push(
+            "the pipe start lies at the edge of the scan: the pipe may continue before it".into(),
+        );
+    }
+    if scan_hi - end < 2.0 * w {
+        warnings.push(
+            "the pipe end lies at the edge of the scan: the pipe may continue beyond it".into(),
+        );
+    }
+
+    let profile = RadiusProfile {
+        bin_mm: bw,
+        bins: (first.saturating_sub(2 * k)..(last + 2 * k + 1).min(nb))
+            .map(|i| ProfileBin {
+                axial_mm: bin_lo(i) + 0.5 * bw - start,
+                median_radius_mm: bins[i].1,
+                count: bins[i].0,
+            })
+            .collect(),
+    };
+    Ok(Segmentation {
+        start_mm: start,
+        end_mm: end,
+        profile,
+        segments,
+    })
+}

@@ -1,0 +1,521 @@
+//! Pipe model against an analytic scene scanned the way a laser-stripe scanner scans it.
+//!
+//! Scene (pipe frame: axis along x', origin at the pipe start): sections of OD 50 mm and flanges
+//! of OD 80 mm, 160 + 10 + 160 + 10 + 160 = 500 mm, closed ends; a 3 mm dent and a 4 mm growth;
+//! the pipe rests on its flanges (sections suspended ≈ 15 mm) over an undulating sand bed
+//! (±3.5 mm), yawed 3° and tilted 1° from world +x. The scanner (camera at the origin of the
+//! scanner, laser 100 mm ahead, both 0.4 m above the sand) moves along world +x; its sheet
+//! is tilted forward so it meets the sand under the camera and turned 5° about z. Every ray
+//! of the sheet is cast into the scene; a hit is kept only when the camera sees it (normal
+//! facing the camera, no other solid on the way), so flange shadows and the visible arc come
+//! from the geometry, not from a rule. Noise is isotropic Gaussian (also along the axis, the
+//! harder case for edges).
+use nalgebra::{Point3, Rotation3, Vector3};
+use uwsld::assess::{fit_pipe, PipeFitConfig, PipeModel, SegmentKind};
+
+struct Rng(u64);
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn gauss(&mut self) -> f64 {
+        let u1 = self.uniform().max(1e-300);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+const R_SEC: f64 = 0.025;
+const R_FL: f64 = 0.040;
+/// (start, end, radius) in the pipe frame, metres.
+const SOLIDS: [(f64, f64, f64); 5] = [
+    (0.000, 0.160, R_SEC),
+    (0.160, 0.170, R_FL),
+    (0.170, 0.330, R_SEC),
+    (0.330, 0.340, R_FL),
+    (0.340, 0.500, R_SEC),
+];
+const SAND_Z: f64 = -0.4;
+
+struct Defect {
+    t: f64,
+    clock: f64,
+    length: f64,
+    width: f64,
+    /// Radial offset at the centre (negative: dent).
+    height: f64,
+}
+const DEFECTS: [Defect; 2] = [
+    Defect {
+        t: 0.080,
+        clock: 0.35,
+        length: 0.015,
+        width: 0.012,
+        height: -0.003,
+    },
+    Defect {
+        t: 0.420,
+        clock: -0.25,
+        length: 0.012,
+        width: 0.010,
+        height: 0.004,
+    },
+];
+
+struct Scene {
+    rot: Rotation3<f64>,
+    origin: Point3<f64>,
+}
+
+fn sand(x: f64, y: f64) -> f64 {
+    use std::f64::consts::TAU;
+    SAND_Z
+        + 0.002 * (TAU * x / 0.17).sin() * (TAU * y / 0.23).cos()
+        + 0.0015 * (TAU * (x + y) / 0.09 + 1.0).sin()
+}
+
+impl Scene {
+    fn new(yaw_deg: f64, tilt_deg: f64) -> Self {
+        // Tilt raises the far end (rotation about the pipe-frame y' by −tilt), then yaw.
+        let rot = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw_deg.to_radians())
+            * Rotation3::from_axis_angle(&Vector3::y_axis(), -tilt_deg.to_radians());
+        let dir = rot * Vector3::x();
+        // The first flange's bottom sits on the mean sand level (+1 mm).
+        let t_rest = 0.165;
+        let y0 = -0.25 * dir.y / dir.x;
+        let z_rest = SAND_Z + R_FL + 0.001;
+        let origin = Point3::new(-0.0, y0, z_rest - t_rest * dir.z);
+        Scene { rot, origin }
+    }
+    fn axis_dir(&self) -> Vector3<f64> {
+        self.rot * Vector3::x()
+    }
+    /// First hit of a world ray with the pipe: (s, local hit, solid index, on the side surface).
+    fn hit_pipe(
+        &self,
+        o: &Point3<f64>,
+        d: &Vector3<f64>,
+    ) -> Option<(f64, Point3<f64>, usize, bool)> {
+        let lo = self.rot.inverse() * (o - self.origin);
+        let ld = self.rot.inverse() * d;
+        let mut best: Option<(f64, Point3<f64>, usize, bool)> = None;
+        for (k, &(a, b, r)) in SOLIDS.iter().enumerate() {
+            if let Some((s_in, s_out, side)) = solid_interval(&lo, &ld, a, b, r) {
+                if s_in > 1e-9 && s_in <= s_out && best.is_none_or(|h| s_in < h.0) {
+                    best = Some((s_in, Point3::from(lo + ld * s_in), k, side));
+                }
+            }
+        }
+        best
+    }
+    /// Does the world segment p→q pass through any solid other than `skip`?
+    fn occluded(&self, p: &Point3<f64>, q: &Point3<f64>, skip: usize) -> bool {
+        let lo = self.rot.inverse() * (p - self.origin);
+        let ld = self.rot.inverse() * (q - p);
+        SOLIDS.iter().enumerate().any(|(k, &(a, b, r))| {
+            k != skip
+                && solid_interval(&lo, &ld, a, b, r)
+                    .is_some_and(|(s0, s1, _)| s0.max(1e-9) < s1.min(1.0))
+        })
+    }
+}
+
+/// Parameter interval of a (local) ray inside the finite solid cylinder; `side` tells whether
+/// it enters through the curved surface (else through an end disk).
+fn solid_interval(
+    o: &Vector3<f64>,
+    d: &Vector3<f64>,
+    a: f64,
+    b: f64,
+    r: f64,
+) -> Option<(f64, f64, bool)> {
+    let qa = d.y * d.y + d.z * d.z;
+    let qb = 2.0 * (o.y * d.y + o.z * d.z);
+    let qc = o.y * o.y + o.z * o.z - r * r;
+    let (c0, c1) = if qa < 1e-18 {
+        if qc > 0.0 {
+            return None;
+        }
+        (f64::NEG_INFINITY, f64::INFINITY)
+    } else {
+        let disc = qb * qb - 4.0 * qa * qc;
+        if disc <= 0.0 {
+            return None;
+        }
+        let sq = disc.sqrt();
+        ((-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa))
+    };
+    let (x0, x1) = if d.x.abs() < 1e-18 {
+        if o.x < a || o.x > b {
+            return None;
+        }
+        (f64::NEG_INFINITY, f64::INFINITY)
+    } else {
+        let u = (a - o.x) / d.x;
+        let v = (b - o.x) / d.x;
+        (u.min(v), u.max(v))
+    };
+    let s0 = c0.max(x0);
+    let s1 = c1.min(x1);
+    (s0 < s1).then_some((s0, s1, c0 >= x0))
+}
+
+fn defect_offset(t: f64, clock: f64) -> f64 {
+    DEFECTS
+        .iter()
+        .map(|df| {
+            let u = (t - df.t) / (0.5 * df.length);
+            let v = R_SEC * (clock - df.clock) / (0.5 * df.width);
+            let rho = (u * u + v * v).sqrt();
+            if rho < 1.0 {
+                df.height * (0.5 * std::f64::consts::PI * rho).cos().powi(2)
+            } else {
+                0.0
+            }
+        })
+        .sum()
+}
+
+struct ScanSpec {
+    stripe_step: f64,
+    rays: usize,
+    noise: f64,
+    outlier_fraction: f64,
+    with_pipe: bool,
+    seed: u64,
+}
+
+fn scan(scene: &Scene, spec: &ScanSpec) -> Vec<Point3<f64>> {
+    let mut rng = Rng(spec.seed);
+    let baseline = 0.1;
+    let height = -SAND_Z;
+    let alpha = (baseline / height).atan();
+    let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), 5f64.to_radians());
+    let down = turn * Vector3::new(-alpha.sin(), 0.0, -alpha.cos());
+    let across = turn * Vector3::y();
+    let half_fan = 15f64.to_radians();
+    let mut out = Vec::new();
+    let stripes = ((0.62 / spec.stripe_step) as usize) + 1;
+    for k in 0..stripes {
+        let xs = -0.06 + k as f64 * spec.stripe_step;
+        let cam = Point3::new(xs, 0.0, 0.0);
+        let laser = Point3::new(xs + baseline, 0.0, 0.0);
+        for j in 0..spec.rays {
+            let g = -half_fan + 2.0 * half_fan * (j as f64 + 0.5) / spec.rays as f64;
+            let d = (down * g.cos() + across * g.sin()).normalize();
+            // Sand: fixed-point iteration on the height field (gentle slopes converge fast).
+            let mut s = (SAND_Z - laser.z) / d.z;
+            for _ in 0..6 {
+                let p = laser + d * s;
+                s = (sand(p.x, p.y) - laser.z) / d.z;
+            }
+            let mut hit = laser + d * s;
+            if spec.with_pipe {
+                if let Some((sp, local, k_solid, side)) = scene.hit_pipe(&laser, &d) {
+                    if sp < s {
+                        let mut lp = local;
+                        let normal_local = if side {
+                            Vector3::new(0.0, lp.y, lp.z).normalize()
+                        } else if (lp.x - SOLIDS[k_solid].0).abs() < 1e-9 {
+                            -Vector3::x()
+                        } else {
+                            Vector3::x()
+                        };
+                        if side && SOLIDS[k_solid].2 == R_SEC {
+                            let clock = lp.y.atan2(lp.z);
+                            let off = defect_offset(lp.x, clock);
+                            lp += normal_local * off;
+                        }
+                        let world = scene.origin + scene.rot * lp.coords;
+                        let n = scene.rot * normal_local;
+                        if n.dot(&(cam - world)) <= 0.0 || scene.occluded(&world, &cam, k_solid) {
+                            continue;
+                        }
+                        hit = world;
+                    }
+                }
+            }
+            if scene.occluded(&hit, &cam, usize::MAX) && (hit.z - sand(hit.x, hit.y)).abs() < 1e-6 {
+                continue; // sand in the pipe's camera shadow
+            }
+            out.push(hit + Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()) * spec.noise);
+        }
+    }
+    let n_out = (out.len() as f64 * spec.outlier_fraction) as usize;
+    if n_out > 0 {
+        let mut lo = out[0];
+        let mut hi = out[0];
+        for p in &out {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        for _ in 0..n_out {
+            let u = Vector3::new(rng.uniform(), rng.uniform(), rng.uniform());
+            out.push(lo + (hi - lo).component_mul(&u));
+        }
+    }
+    out
+}
+
+/// Truth: kinds and lengths (mm) in order.
+fn truth_segments() -> Vec<(SegmentKind, f64, f64)> {
+    SOLIDS
+        .iter()
+        .map(|&(a, b, r)| {
+            let kind = if r == R_SEC {
+                SegmentKind::Section
+            } else {
+                SegmentKind::Flange
+            };
+            (kind, (b - a) * 1e3, 2.0 * r * 1e3)
+        })
+        .collect()
+}
+
+struct Errors {
+    diameter_mm: f64,
+    axis_deg: f64,
+    total_rel: f64,
+    max_segment_mm: f64,
+}
+
+fn check(model: &PipeModel, scene: &Scene, label: &str) -> Errors {
+    let truth = truth_segments();
+    let kinds: Vec<SegmentKind> = model.segments.iter().map(|s| s.kind).collect();
+    let want: Vec<SegmentKind> = truth.iter().map(|t| t.0).collect();
+    assert_eq!(kinds, want, "{label}: segments {:#?}", model.segments);
+    let dir = scene.axis_dir();
+    let axis_deg = model
+        .axis
+        .direction
+        .dot(&dir)
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees();
+    let mut max_seg: f64 = 0.0;
+    for (s, t) in model.segments.iter().zip(&truth) {
+        max_seg = max_seg.max((s.length_mm - t.1).abs());
+    }
+    let e = Errors {
+        diameter_mm: model.diameter_mm - 2.0 * R_SEC * 1e3,
+        axis_deg,
+        total_rel: (model.length_mm - 500.0) / 500.0,
+        max_segment_mm: max_seg,
+    };
+    eprintln!(
+        "{label}: points {} pipe {} inliers {} | D {:.4} mm (err {:+.4}) rmse {:.3} | axis err \
+         {:.4}° | length {:.3} mm (rel {:+.4} %) | max segment err {:.3} mm",
+        model.points,
+        model.pipe_points,
+        model.inliers,
+        model.diameter_mm,
+        e.diameter_mm,
+        model.rmse_mm,
+        e.axis_deg,
+        model.length_mm,
+        100.0 * e.total_rel,
+        e.max_segment_mm
+    );
+    for s in &model.segments {
+        eprintln!(
+            "  {:?} {:8.3} .. {:8.3}  L {:8.3}  D {:7.3}",
+            s.kind, s.start_mm, s.end_mm, s.length_mm, s.diameter_mm
+        );
+    }
+    e
+}
+
+/// Targets (design / paper table 10): diameter 0.1 mm (0.2 % — tighter than the 0.5 % target;
+/// with ~10⁵ surface points of σ 0.2 mm the statistical error is ~10⁻³ mm, so 0.1 mm leaves
+/// room only for real bias), every segment length 0.5 mm, total length 0.1 %, axis 0.2°.
+fn assert_targets(e: &Errors, label: &str) {
+    assert!(
+        e.diameter_mm.abs() <= 0.1,
+        "{label}: diameter error {} mm",
+        e.diameter_mm
+    );
+    assert!(e.axis_deg <= 0.2, "{label}: axis error {}°", e.axis_deg);
+    assert!(
+        e.total_rel.abs() <= 1e-3,
+        "{label}: total length rel error {}",
+        e.total_rel
+    );
+    assert!(
+        e.max_segment_mm <= 0.5,
+        "{label}: segment length error {} mm",
+        e.max_segment_mm
+    );
+}
+
+#[test]
+fn flanged_pipe_dense_stripes() {
+    let scene = Scene::new(3.0, 1.0);
+    let pts = scan(
+        &scene,
+        &ScanSpec {
+            stripe_step: 0.0005,
+            rays: 480,
+            noise: 0.0002,
+            outlier_fraction: 0.0,
+            with_pipe: true,
+            seed: 1,
+        },
+    );
+    let model = fit_pipe(&pts, &PipeFitConfig::default()).expect("fit");
+    let e = check(&model, &scene, "dense 0.5 mm stripes");
+    assert_targets(&e, "dense");
+    // Axis point is on the axis at the pipe start: within a few tenths of a mm of the truth.
+    let truth_start = scene.origin;
+    let w = model.axis.point - truth_start;
+    let off_axis = (w - scene.axis_dir() * w.dot(&scene.axis_dir())).norm();
+    assert!(
+        off_axis < 2e-4,
+        "axis point off the true axis by {off_axis} m"
+    );
+    assert!(model.warnings.is_empty(), "warnings: {:?}", model.warnings);
+}
+
+#[test]
+fn flanged_pipe_sparse_stripes_with_outliers() {
+    let scene = Scene::new(3.0, 1.0);
+    let pts = scan(
+        &scene,
+        &ScanSpec {
+            stripe_step: 0.002,
+            rays: 640,
+            noise: 0.0003,
+            outlier_fraction: 0.01,
+            with_pipe: true,
+            seed: 2,
+        },
+    );
+    let model = fit_pipe(&pts, &PipeFitConfig::default()).expect("fit");
+    let e = check(&model, &scene, "2 mm stripes, σ 0.3 mm, 1 % outliers");
+    assert_targets(&e, "sparse+outliers");
+}
+
+#[test]
+fn flanged_pipe_1mm_stripes_outliers_nan() {
+    let scene = Scene::new(-2.0, -1.5);
+    let mut pts = scan(
+        &scene,
+        &ScanSpec {
+            stripe_step: 0.001,
+            rays: 400,
+            noise: 0.0002,
+            outlier_fraction: 0.01,
+            with_pipe: true,
+            seed: 3,
+        },
+    );
+    pts.push(Point3::new(f64::NAN, 0.0, 0.0));
+    pts.insert(10, Point3::new(0.0, f64::INFINITY, 0.0));
+    let model = fit_pipe(&pts, &PipeFitConfig::default()).expect("fit");
+    let e = check(
+        &model,
+        &scene,
+        "1 mm stripes, yaw −2°, tilt −1.5°, 1 % outliers, NaN",
+    );
+    assert_targets(&e, "1mm");
+    assert!(model.warnings.iter().any(|w| w.contains("non-finite")));
+    let json = serde_json::to_string(&model).expect("serialise");
+    assert!(json.contains("\"kind\":\"flange\""));
+}
+
+#[test]
+fn seabed_only_is_a_clear_error() {
+    let scene = Scene::new(3.0, 1.0);
+    let pts = scan(
+        &scene,
+        &ScanSpec {
+            stripe_step: 0.002,
+            rays: 300,
+            noise: 0.0002,
+            outlier_fraction: 0.01,
+            with_pipe: false,
+            seed: 4,
+        },
+    );
+    let err = fit_pipe(&pts, &PipeFitConfig::default()).expect_err("no pipe");
+    let msg = err.to_string();
+    assert!(msg.contains("no pipe found in the cloud"), "{msg}");
+    assert_eq!(err.exit_code(), 2);
+
+    let clean = scan(
+        &scene,
+        &ScanSpec {
+            stripe_step: 0.002,
+            rays: 300,
+            noise: 0.0002,
+            outlier_fraction: 0.0,
+            with_pipe: false,
+            seed: 5,
+        },
+    );
+    let msg = fit_pipe(&clean, &PipeFitConfig::default())
+        .expect_err("no pipe")
+        .to_string();
+    assert!(
+        msg.contains("none above the seabed by more than 8.0 mm"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn degenerate_inputs_do_not_panic() {
+    let cfg = PipeFitConfig::default();
+    assert!(fit_pipe(&[], &cfg).is_err());
+    assert!(fit_pipe(&[Point3::new(f64::NAN, 1.0, 2.0)], &cfg).is_err());
+    assert!(fit_pipe(&[Point3::origin(); 1000], &cfg).is_err());
+    let line: Vec<Point3<f64>> = (0..5000)
+        .map(|i| Point3::new(i as f64 * 1e-3, 0.0, 0.0))
+        .collect();
+    assert!(fit_pipe(&line, &cfg).is_err());
+    let mut rng = Rng(9);
+    let blob: Vec<Point3<f64>> = (0..20000)
+        .map(|_| Point3::new(rng.uniform(), rng.uniform(), rng.uniform()))
+        .collect();
+    let _ = fit_pipe(&blob, &cfg);
+    let bad = PipeFitConfig {
+        profile_bin_mm: 0.0,
+        ..PipeFitConfig::default()
+    };
+    assert!(fit_pipe(&line, &bad).is_err());
+}
+
+/// `cargo test --release --test assess_pipe -- --ignored --nocapture speed`
+#[test]
+#[ignore]
+fn speed_1m_points() {
+    let scene = Scene::new(3.0, 1.0);
+    let pts = scan(
+        &scene,
+        &ScanSpec {
+            stripe_step: 0.0005,
+            rays: 800,
+            noise: 0.0002,
+            outlier_fraction: 0.01,
+            with_pipe: true,
+            seed: 6,
+        },
+    );
+    let cfg = PipeFitConfig::default();
+    let _ = fit_pipe(&pts, &cfg).expect("fit");
+    let t0 = std::time::Instant::now();
+    let runs = 5;
+    let mut model = None;
+    for _ in 0..runs {
+        model = Some(fit_pipe(&pts, &cfg).expect("fit"));
+    }
+    let dt = t0.elapsed().as_secs_f64() / runs as f64;
+    let e = check(model.as_ref().unwrap(), &scene, "speed cloud");
+    eprintln!("{} points: {:.1} ms per fit", pts.len(), dt * 1e3);
+    assert_targets(&e, "speed");
+}
