@@ -323,6 +323,13 @@ fn check(model: &PipeModel, scene: &Scene, label: &str) -> Errors {
         100.0 * e.total_rel,
         e.max_segment_mm
     );
+    // Absolute edge errors: the true pipe start seen along the fitted axis.
+    let t0 = (scene.origin - model.axis.point).dot(&model.axis.direction) * 1e3;
+    let mut edge_err = vec![model.segments[0].start_mm - t0];
+    for (s, &(_, b, _)) in model.segments.iter().zip(&SOLIDS) {
+        edge_err.push(s.end_mm - (t0 + b * 1e3));
+    }
+    eprintln!("  edge errors (mm): {edge_err:.3?}");
     for s in &model.segments {
         eprintln!(
             "  {:?} {:8.3} .. {:8.3}  L {:8.3}  D {:7.3}",
@@ -518,4 +525,50 @@ fn speed_1m_points() {
     let e = check(model.as_ref().unwrap(), &scene, "speed cloud");
     eprintln!("{} points: {:.1} ms per fit", pts.len(), dt * 1e3);
     assert_targets(&e, "speed");
+}
+
+#[test]
+#[ignore]
+fn debug_edge_density() {
+    let scene = Scene::new(3.0, 1.0);
+    let pts = scan(
+        &scene,
+        &ScanSpec {
+            stripe_step: 0.0005,
+            rays: 480,
+            noise: 0.0,
+            outlier_fraction: 0.0,
+            with_pipe: true,
+            seed: 1,
+        },
+    );
+    let dir = scene.axis_dir();
+    let mut tr: Vec<(f64, f64)> = pts
+        .iter()
+        .map(|p| {
+            let w = p - scene.origin;
+            let t = w.dot(&dir);
+            ((t * 1e3), (w - dir * t).norm() * 1e3)
+        })
+        .collect();
+    tr.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (c, rc) in [
+        (160.0, 40.0),
+        (170.0, 40.0),
+        (330.0, 40.0),
+        (340.0, 40.0),
+        (0.0, 25.0),
+        (500.0, 25.0),
+    ] {
+        let mut line = format!("edge {c} r {rc}:");
+        for k in -16..16 {
+            let a = c + k as f64 * 0.5;
+            let n = tr
+                .iter()
+                .filter(|x| x.0 >= a && x.0 < a + 0.5 && (x.1 - rc).abs() < 1.0)
+                .count();
+            line += &format!(" {n}");
+        }
+        eprintln!("{line}");
+    }
 }

@@ -37,6 +37,21 @@ impl Shell {
         let b = self.t.partition_point(|t| *t < t1);
         a..b.max(a)
     }
+    /// Points of an end face (a flange's or the pipe's annular end) expected among the
+    /// surface points within `band` of `rc` in `[t0, t1)`. A face seen at grazing angle puts
+    /// points at the edge's axial position at every radius up to the rim, and the outermost
+    /// `band` of them would pass for surface points and push the edge outward. Their radial
+    /// density is measured just inside the band, where the surface itself has no points.
+    fn face_points(&self, t0: f64, t1: f64, rc: f64, band: f64, depth: f64) -> f64 {
+        if depth <= 0.0 {
+            return 0.0;
+        }
+        let rg = self.range(t0, t1);
+        let lo = rc - band - depth;
+        let hi = rc - band;
+        let n = self.r[rg].iter().filter(|r| **r >= lo && **r < hi).count();
+        n as f64 * band / depth
+    }
     /// Points in `[t0, t1)` whose radius is within `band` of `rc`.
     fn count_band(&self, t0: f64, t1: f64, rc: f64, band: f64) -> usize {
         let rg = self.range(t0, t1);
@@ -189,8 +204,13 @@ pub(crate) fn segment_pipe(
         let mid = 0.5 * (a + b);
         let (mut e0, mut e1) = (a, b);
         if rho > 0.0 {
-            e0 = mid - shell.count_band(a - w, mid, rf, band) as f64 / rho;
-            e1 = mid + shell.count_band(mid, b + w, rf, band) as f64 / rho;
+            let depth = (0.5 * (rf - radius) - band).min(5.0);
+            let n0 = shell.count_band(a - w, mid, rf, band) as f64
+                - shell.face_points(a - w, (a + w).min(mid), rf, band, depth);
+            let n1 = shell.count_band(mid, b + w, rf, band) as f64
+                - shell.face_points((b - w).max(mid), b + w, rf, band, depth);
+            e0 = mid - n0.max(0.0) / rho;
+            e1 = mid + n1.max(0.0) / rho;
         }
         flanges.push(Fl {
             a: e0,
@@ -217,10 +237,15 @@ pub(crate) fn segment_pipe(
         if rho <= 0.0 {
             return coarse;
         }
+        let depth = (0.4 * rc - band).min(5.0);
         if forward {
-            p0 - shell.count_band(coarse - w, p0, rc, band) as f64 / rho
+            let n = shell.count_band(coarse - w, p0, rc, band) as f64
+                - shell.face_points(coarse - w, coarse + w, rc, band, depth);
+            p0 - n.max(0.0) / rho
         } else {
-            p1 + shell.count_band(p1, coarse + w, rc, band) as f64 / rho
+            let n = shell.count_band(p1, coarse + w, rc, band) as f64
+                - shell.face_points(coarse - w, coarse + w, rc, band, depth);
+            p1 + n.max(0.0) / rho
         }
     };
     let start = if starts_with_flange {
