@@ -527,48 +527,53 @@ fn speed_1m_points() {
     assert_targets(&e, "speed");
 }
 
+/// Accuracy over stripe spacings, poses and seeds (figures for the report):
+/// `cargo test --release --test assess_pipe -- --ignored --nocapture sweep`
 #[test]
 #[ignore]
-fn debug_edge_density() {
-    let scene = Scene::new(3.0, 1.0);
-    let pts = scan(
-        &scene,
-        &ScanSpec {
-            stripe_step: 0.0005,
-            rays: 480,
-            noise: 0.0,
-            outlier_fraction: 0.0,
-            with_pipe: true,
-            seed: 1,
-        },
-    );
-    let dir = scene.axis_dir();
-    let mut tr: Vec<(f64, f64)> = pts
-        .iter()
-        .map(|p| {
-            let w = p - scene.origin;
-            let t = w.dot(&dir);
-            ((t * 1e3), (w - dir * t).norm() * 1e3)
-        })
-        .collect();
-    tr.sort_by(|a, b| a.0.total_cmp(&b.0));
-    for (c, rc) in [
-        (160.0, 40.0),
-        (170.0, 40.0),
-        (330.0, 40.0),
-        (340.0, 40.0),
-        (0.0, 25.0),
-        (500.0, 25.0),
-    ] {
-        let mut line = format!("edge {c} r {rc}:");
-        for k in -16..16 {
-            let a = c + k as f64 * 0.5;
-            let n = tr
-                .iter()
-                .filter(|x| x.0 >= a && x.0 < a + 0.5 && (x.1 - rc).abs() < 1.0)
-                .count();
-            line += &format!(" {n}");
+fn sweep_accuracy() {
+    for step in [0.0005, 0.001, 0.0015, 0.002] {
+        let (mut d, mut ax, mut tot, mut seg): (f64, f64, f64, f64) = (0.0, 0.0, 0.0, 0.0);
+        let mut fails = 0;
+        let runs = 8;
+        for seed in 0..runs {
+            let yaw = [3.0, -3.0, 1.0, -2.0][seed as usize % 4];
+            let tilt = [1.0, -1.0, 0.5, -1.5][(seed as usize / 2) % 4];
+            let scene = Scene::new(yaw, tilt);
+            let pts = scan(
+                &scene,
+                &ScanSpec {
+                    stripe_step: step,
+                    rays: 500,
+                    noise: 0.0002,
+                    outlier_fraction: 0.01,
+                    with_pipe: true,
+                    seed: 100 + seed,
+                },
+            );
+            let Ok(model) = fit_pipe(&pts, &PipeFitConfig::default()) else {
+                fails += 1;
+                continue;
+            };
+            let kinds_ok = model.segments.len() == 5;
+            if !kinds_ok {
+                fails += 1;
+                continue;
+            }
+            let e = check(
+                &model,
+                &scene,
+                &format!("step {step} seed {seed} yaw {yaw} tilt {tilt}"),
+            );
+            d = d.max(e.diameter_mm.abs());
+            ax = ax.max(e.axis_deg);
+            tot = tot.max(e.total_rel.abs());
+            seg = seg.max(e.max_segment_mm);
         }
-        eprintln!("{line}");
+        eprintln!(
+            "SWEEP step {:.1} mm: worst |dD| {d:.4} mm, axis {ax:.4}°, total {:.4} %, segment {seg:.3} mm, failures {fails}/{runs}",
+            step * 1e3,
+            100.0 * tot
+        );
     }
 }

@@ -179,7 +179,12 @@ pub(crate) fn segment_pipe(
     let w = cfg.edge_window_mm;
     let m = cfg.edge_margin_mm;
 
-    // Flange edges.
+    let refine = |rc: f64, coarse: f64, dir: f64, limit: f64, depth: f64| -> f64 {
+        let period = stripe_period(&shell, coarse, dir, cfg);
+        refine_edge(&shell, rc, band, depth, coarse, dir, limit, period, cfg)
+    };
+
+    // Flange edges, each from the flange's own outer-surface points.
     struct Fl {
         a: f64,
         b: f64,
@@ -200,65 +205,29 @@ pub(crate) fn segment_pipe(
             .filter(|r| *r > radius + cfg.flange_min_excess_mm)
             .collect();
         let rf = median_mut(&mut rs);
-        let rho = shell.count_band(ia, ib, rf, band) as f64 / (ib - ia);
-        let mid = 0.5 * (a + b);
-        let (mut e0, mut e1) = (a, b);
-        if rho > 0.0 {
-            let depth = (0.5 * (rf - radius) - band).min(5.0);
-            let n0 = shell.count_band(a - w, mid, rf, band) as f64
-                - shell.face_points(a - w, (a + w).min(mid), rf, band, depth);
-            let n1 = shell.count_band(mid, b + w, rf, band) as f64
-                - shell.face_points((b - w).max(mid), b + w, rf, band, depth);
-            e0 = mid - n0.max(0.0) / rho;
-            e1 = mid + n1.max(0.0) / rho;
-        }
+        let depth = (0.5 * (rf - radius) - band).min(5.0);
         flanges.push(Fl {
-            a: e0,
-            b: e1,
+            a: refine(rf, a, 1.0, b, depth),
+            b: refine(rf, b, -1.0, a, depth),
             radius: rf,
         });
     }
     let starts_with_flange = runs.first().is_some_and(|r| r.0 < first + k);
     let ends_with_flange = runs.last().is_some_and(|r| r.1 + k > last);
 
-    // Pipe ends. A flange at an end already has both edges refined.
-    let end_estimate = |forward: bool, rc: f64, coarse: f64, limit: f64| -> f64 {
-        // `limit`: the nearest inner coarse edge, so the plateau stays on this surface.
-        let span = cfg.density_span_mm.min((limit - coarse).abs() - m - w);
-        if span < 1.0 {
-            return coarse;
-        }
-        let (p0, p1) = if forward {
-            (coarse + m, coarse + m + span)
-        } else {
-            (coarse - m - span, coarse - m)
-        };
-        let rho = shell.count_band(p0, p1, rc, band) as f64 / span;
-        if rho <= 0.0 {
-            return coarse;
-        }
-        let depth = (0.4 * rc - band).min(5.0);
-        if forward {
-            let n = shell.count_band(coarse - w, p0, rc, band) as f64
-                - shell.face_points(coarse - w, coarse + w, rc, band, depth);
-            p0 - n.max(0.0) / rho
-        } else {
-            let n = shell.count_band(p1, coarse + w, rc, band) as f64
-                - shell.face_points(coarse - w, coarse + w, rc, band, depth);
-            p1 + n.max(0.0) / rho
-        }
-    };
+    // Pipe ends, from the end sections' points. A flange at an end has both edges already.
+    let depth = (0.4 * radius - band).min(5.0);
     let start = if starts_with_flange {
         flanges[0].a
     } else {
         let limit = runs.first().map_or(coarse_end, |r| bin_lo(r.0));
-        end_estimate(true, radius, coarse_start, limit)
+        refine(radius, coarse_start, 1.0, limit, depth)
     };
     let end = if ends_with_flange {
         flanges[flanges.len() - 1].b
     } else {
         let limit = runs.last().map_or(coarse_start, |r| bin_lo(r.1 + 1));
-        end_estimate(false, radius, coarse_end, limit)
+        refine(radius, coarse_end, -1.0, limit, depth)
     };
 
     // Edges in order; a refinement that breaks the order falls back to the coarse edges.
@@ -376,4 +345,173 @@ pub(crate) fn segment_pipe(
         profile,
         segments,
     })
+}
+
+/// Places one edge of a surface (radius `rc`) from its points. `dir` is +1 when the surface
+/// lies beyond the edge toward +t, −1 toward −t; `limit` is the coarse position of the
+/// surface's other end, so the plateau never leaves the surface.
+///
+/// N surface points lie between the far side of the edge and a reference `m` just inside.
+/// Plain estimate: edge = m − dir·N/ρ with ρ the plateau density. With a stripe period Δ the
+/// density ripples (each stripe crosses the surface as one curve), and the plain estimate
+/// errs by up to Δ/2π depending on where in the ripple the edge falls. The periodic estimate
+/// removes that: the density between edge and m repeats one whole number of periods inside
+/// the plateau, so the edge is where the same count N is reached there, shifted back.
+#[allow(clippy::too_many_arguments)]
+fn refine_edge(
+    shell: &Shell,
+    rc: f64,
+    band: f64,
+    depth: f64,
+    coarse: f64,
+    dir: f64,
+    limit: f64,
+    period: Option<f64>,
+    cfg: &PipeFitConfig,
+) -> f64 {
+    let (w, margin) = (cfg.edge_window_mm, cfg.edge_margin_mm);
+    let m = coarse + dir * margin;
+    let outer = coarse - dir * w;
+    let avail = (limit - m) * dir - margin;
+    if avail < 1.0 {
+        return coarse;
+    }
+    let (lo, hi) = if dir > 0.0 { (outer, m) } else { (m, outer) };
+    let n = shell.count_band(lo, hi, rc, band) as f64
+        - shell.face_points(coarse - w, coarse + w, rc, band, depth);
+    let n = n.max(0.0);
+
+    if let Some(p) = period {
+        let shift = ((w + margin) / p).ceil() * p;
+        if shift <= avail {
+            // Surface points in the shifted copy of [outer, m), sorted by t.
+            let (a, b) = if dir > 0.0 {
+                (m, m + shift)
+            } else {
+                (m - shift, m)
+            };
+            let rg = shell.range(a, b);
+            let ts: Vec<f64> = shell.t[rg.clone()]
+                .iter()
+                .zip(&shell.r[rg])
+                .filter(|(_, r)| (**r - rc).abs() < band)
+                .map(|(t, _)| *t)
+                .collect();
+            let k = n.round() as usize;
+            if k >= 1 && k < ts.len() {
+                // dir > 0: the k points nearest m + shift end at the shifted edge.
+                let pos = if dir > 0.0 {
+                    let j = ts.len() - k;
+                    0.5 * (ts[j - 1] + ts[j])
+                } else {
+                    0.5 * (ts[k - 1] + ts[k])
+                };
+                return pos - dir * shift;
+            }
+        }
+    }
+
+    let span = cfg.density_span_mm.min(avail);
+    let (p0, p1) = if dir > 0.0 {
+        (m, m + span)
+    } else {
+        (m - span, m)
+    };
+    let rho = shell.count_band(p0, p1, rc, band) as f64 / span;
+    if rho <= 0.0 {
+        return coarse;
+    }
+    m - dir * n / rho
+}
+
+/// Stripe period along the axis near an edge, from the autocorrelation of the surface-point
+/// density on the plateau side (fine bins). None when no clear period stands out, which is
+/// also when the ripple is too weak to matter (noise or dense stripes wash it out).
+fn stripe_period(shell: &Shell, coarse: f64, dir: f64, cfg: &PipeFitConfig) -> Option<f64> {
+    const FINE: f64 = 0.02;
+    const MAX_LAG_MM: f64 = 20.0;
+    // Both surfaces (this one and the section beyond a flange) share the stripe period, so
+    // use every shell point within a wide window on the plateau side.
+    let span = 100.0;
+    let (a, b) = if dir > 0.0 {
+        (coarse + cfg.edge_margin_mm, coarse + span)
+    } else {
+        (coarse - span, coarse - cfg.edge_margin_mm)
+    };
+    let rg = shell.range(a, b);
+    if rg.len() < 200 {
+        return None;
+    }
+    let nb = ((b - a) / FINE).ceil() as usize;
+    let mut h = vec![0.0f64; nb];
+    for t in &shell.t[rg] {
+        let i = (((t - a) / FINE) as usize).min(nb - 1);
+        h[i] += 1.0;
+    }
+    let mean = h.iter().sum::<f64>() / nb as f64;
+    h.iter_mut().for_each(|x| *x -= mean);
+    let var: f64 = h.iter().map(|x| x * x).sum();
+    if var <= 0.0 {
+        return None;
+    }
+    let max_lag = ((MAX_LAG_MM / FINE) as usize).min(nb / 4);
+    let min_lag = (0.25 / FINE) as usize;
+    if max_lag <= min_lag + 2 {
+        return None;
+    }
+    let ac: Vec<f64> = (0..=max_lag + 1)
+        .map(|l| {
+            h[..nb - l]
+                .iter()
+                .zip(&h[l..])
+                .map(|(x, y)| x * y)
+                .sum::<f64>()
+                / var
+        })
+        .collect();
+    // Skip the short-lag correlation of the noise blur: search only after it has decayed.
+    let l0 = (min_lag..=max_lag).find(|&l| ac[l] < 0.05)?;
+    // Harmonic comb: the period maximises the mean correlation at its multiples; many
+    // multiples pin it far better than the first peak alone. The smallest period scoring
+    // close to the best is the fundamental (its multiples score as well).
+    let at = |x: f64| {
+        let i = x.floor() as usize;
+        let f = x - i as f64;
+        if i + 1 > max_lag {
+            return f64::NAN;
+        }
+        ac[i] * (1.0 - f) + ac[i + 1] * f
+    };
+    let score = |p: f64| {
+        let k = ((max_lag as f64 - 1.0) / p).floor() as usize;
+        if k == 0 {
+            return f64::MIN;
+        }
+        (1..=k).map(|j| at(j as f64 * p)).sum::<f64>() / k as f64
+    };
+    let grid: Vec<(f64, f64)> = (0..)
+        .map(|i| l0 as f64 + i as f64 * 0.25)
+        .take_while(|p| *p <= (max_lag as f64) / 2.0)
+        .map(|p| (p, score(p)))
+        .collect();
+    let top = grid.iter().map(|g| g.1).fold(f64::MIN, f64::max);
+    // Significance: white noise leaves |ac| ≈ 1/√bins (≈ 0.015 here) and the comb averages
+    // it further; a real stripe ripple scores ≥ 0.07 even at σ 0.3 mm.
+    if top.is_nan() || top < 0.04 {
+        return None;
+    }
+    let &(p0, _) = grid.iter().find(|g| g.1 >= 0.9 * top)?;
+    // Local refinement around the chosen coarse period.
+    let mut bestp = p0;
+    let mut bests = score(p0);
+    let mut q = p0 - 0.5;
+    while q <= p0 + 0.5 {
+        let sq = score(q);
+        if sq > bests {
+            bests = sq;
+            bestp = q;
+        }
+        q += 0.01;
+    }
+    Some(bestp * FINE)
 }
