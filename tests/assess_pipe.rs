@@ -497,6 +497,66 @@ fn degenerate_inputs_do_not_panic() {
     assert!(fit_pipe(&line, &bad).is_err());
 }
 
+/// A cloud already cropped to the pipe (no seabed around it): the "seabed" then rests on the
+/// pipe's flanks, only the upper arc passes as pipe, and the model must still hold.
+#[test]
+fn pipe_only_cloud() {
+    let scene = Scene::new(3.0, 1.0);
+    let dir = scene.axis_dir();
+    let pts: Vec<Point3<f64>> = scan(
+        &scene,
+        &ScanSpec {
+            stripe_step: 0.001,
+            rays: 400,
+            noise: 0.0002,
+            outlier_fraction: 0.0,
+            with_pipe: true,
+            seed: 7,
+        },
+    )
+    .into_iter()
+    .filter(|p| {
+        let w = p - scene.origin;
+        (w - dir * w.dot(&dir)).norm() < 0.045
+    })
+    .collect();
+    let model = fit_pipe(&pts, &PipeFitConfig::default()).expect("fit");
+    let e = check(&model, &scene, "pipe-only cloud");
+    assert_targets(&e, "pipe-only");
+}
+
+#[test]
+fn absurd_coordinates_do_not_panic() {
+    let scene = Scene::new(3.0, 1.0);
+    let mut pts = scan(
+        &scene,
+        &ScanSpec {
+            stripe_step: 0.002,
+            rays: 300,
+            noise: 0.0002,
+            outlier_fraction: 0.0,
+            with_pipe: true,
+            seed: 8,
+        },
+    );
+    pts.push(Point3::new(1e300, -1e300, 1e300));
+    pts.push(Point3::new(-1e200, 1e250, -1e300));
+    pts.push(Point3::new(5.0, 0.0, 3.0));
+    // The pipe must still be found; a few absurd points are strays.
+    let model = fit_pipe(&pts, &PipeFitConfig::default()).expect("fit");
+    assert!(
+        (model.diameter_mm - 50.0).abs() < 0.1,
+        "{}",
+        model.diameter_mm
+    );
+    let zero_min = PipeFitConfig {
+        min_pipe_points: 0,
+        ..PipeFitConfig::default()
+    };
+    let _ = fit_pipe(&pts[..50], &zero_min);
+    let _ = fit_pipe(&[Point3::new(1e300, 1e300, 1e300); 300], &zero_min);
+}
+
 /// `cargo test --release --test assess_pipe -- --ignored --nocapture speed`
 #[test]
 #[ignore]

@@ -48,7 +48,7 @@ fn subsample(pts: &[Point3<f64>], max: usize) -> Vec<Point3<f64>> {
     pts.iter().step_by(step).copied().collect()
 }
 
-/// Centroid and principal direction of the points within `keep` of the current line.
+/// Centroid and principal direction.
 fn pca(pts: &[Point3<f64>]) -> Option<(Point3<f64>, Vector3<f64>)> {
     if pts.len() < 3 {
         return None;
@@ -66,7 +66,8 @@ fn pca(pts: &[Point3<f64>]) -> Option<(Point3<f64>, Vector3<f64>)> {
     Some((Point3::from(c), d))
 }
 
-fn initial_axis(pts: &[Point3<f64>]) -> Option<(Point3<f64>, Vector3<f64>)> {
+/// Axis point, direction and the points near that line (the trimmed set).
+fn initial_axis(pts: &[Point3<f64>]) -> Option<(Point3<f64>, Vector3<f64>, Vec<Point3<f64>>)> {
     // Start from the coordinate-wise median so far outliers cannot steer the first PCA.
     let med = |f: fn(&Point3<f64>) -> f64| {
         let mut v: Vec<f64> = pts.iter().map(f).collect();
@@ -81,17 +82,18 @@ fn initial_axis(pts: &[Point3<f64>]) -> Option<(Point3<f64>, Vector3<f64>)> {
         .copied()
         .collect();
     let (mut c, mut d) = pca(&near)?;
+    let mut sel = near.clone();
     for _ in 0..3 {
         let mut off: Vec<f64> = near.iter().map(|p| line_dist(p, &c, &d)).collect();
         let lim = 3.0 * median_mut(&mut off);
-        let sel: Vec<Point3<f64>> = near
+        sel = near
             .iter()
             .filter(|p| line_dist(p, &c, &d) <= lim)
             .copied()
             .collect();
         (c, d) = pca(&sel)?;
     }
-    Some((c, orient(d)))
+    Some((c, orient(d), sel))
 }
 
 fn line_dist(p: &Point3<f64>, c: &Point3<f64>, d: &Vector3<f64>) -> f64 {
@@ -181,8 +183,7 @@ fn gn_step(pts: &[Point3<f64>], s: &mut State, c: f64) -> Option<f64> {
     if wsum < 5.0 {
         return None;
     }
-    // Re-centre the axis point on the weighted points first: it decouples the point and
-    // direction parameters for the next step (the line itself does not move).
+    // Tiny ridge: a pipe seen end-on or a perfect arc leaves near-null directions.
     let mut hh = h;
     for i in 0..5 {
         hh[(i, i)] *= 1.0 + 1e-9;
@@ -194,6 +195,8 @@ fn gn_step(pts: &[Point3<f64>], s: &mut State, c: f64) -> Option<f64> {
     s.p += e1 * delta[0] + e2 * delta[1];
     s.d = (s.d + e1 * delta[2] + e2 * delta[3]).normalize();
     s.r += delta[4];
+    // Re-centre the axis point on the weighted points (the line does not move): it keeps
+    // the point and direction parameters decoupled in the next step.
     s.p += s.d * (wt / wsum);
     let len_scale = 0.1; // metres: puts the direction update on a comparable footing
     Some(
@@ -204,8 +207,9 @@ fn gn_step(pts: &[Point3<f64>], s: &mut State, c: f64) -> Option<f64> {
 
 pub(crate) fn fit_cylinder(cand: &[Point3<f64>], cfg: &PipeFitConfig) -> Option<Cylinder> {
     let coarse = subsample(cand, cfg.coarse_points);
-    let (c, d) = initial_axis(&coarse)?;
-    let (p, r) = circle_init(&coarse, &c, &d)?;
+    let (c, d, near) = initial_axis(&coarse)?;
+    // On the trimmed set only: one far stray would dominate the algebraic circle fit.
+    let (p, r) = circle_init(&near, &c, &d)?;
     let mut s = State { p, d, r };
     let floor = cfg.min_scale_mm * 1e-3;
     let mut converged = false;

@@ -60,6 +60,10 @@ pub struct PipeFitConfig {
     pub shell_min_factor: f64,
     /// … and 2.5 (flanges up to 2.5× the pipe OD stay in; seabed points are already gone).
     pub shell_max_factor: f64,
+    /// Points further round the pipe from its top than this clock angle are not pipe surface
+    /// (a downward-looking scanner sees ±70–90° at most; beyond, it is sand beside the pipe).
+    /// Default 110°.
+    pub max_clock_deg: f64,
     /// A bin is flange when its median radius exceeds the pipe radius by this much. Default
     /// 5 mm: a flange is a full-circumference step of ≥ 10 mm on inspection pipes; local growths
     /// do not move a bin's median, and coatings or welds of 2–3 mm stay sections.
@@ -101,6 +105,7 @@ impl Default for PipeFitConfig {
             profile_bin_mm: 0.5,
             shell_min_factor: 0.5,
             shell_max_factor: 2.5,
+            max_clock_deg: 110.0,
             flange_min_excess_mm: 5.0,
             flange_min_length_mm: 2.0,
             surface_band_mm: 1.0,
@@ -206,13 +211,25 @@ pub fn fit_pipe(points: &[Point3<f64>], cfg: &PipeFitConfig) -> Result<PipeModel
         .pipe_clearance_mm
         .max(cfg.clearance_seabed_sigmas * seabed.sigma_mm);
     let clearance = clearance_mm * 1e-3;
-    let cand: Vec<Point3<f64>> = {
+    let mut cand: Vec<Point3<f64>> = {
         use rayon::prelude::*;
         pts.par_iter()
             .filter(|p| p.z - seabed.height_at(p.x, p.y) > clearance)
             .copied()
             .collect()
     };
+    // A cloud already cropped to the pipe has no seabed: its "seabed" fit lands on the pipe's
+    // flanks with a large scatter, and nothing stands clear of it. Then the whole cloud is the
+    // pipe (the cylinder fit's own robustness and inlier test still apply).
+    let no_seabed = seabed.sigma_mm > 0.5 * cfg.pipe_clearance_mm
+        && cand.len() < cfg.min_pipe_points.max(pts.len() / 20);
+    if no_seabed {
+        warnings.push(format!(
+            "no clear seabed (surface scatter {:.1} mm): the whole cloud is taken as pipe",
+            seabed.sigma_mm
+        ));
+        cand = pts.clone();
+    }
     if cand.is_empty() {
         return Err(no_pipe(n, 0, clearance_mm, ""));
     }
@@ -304,6 +321,7 @@ fn check_config(cfg: &PipeFitConfig) -> Result<()> {
         ("edge_window_mm", cfg.edge_window_mm),
         ("density_span_mm", cfg.density_span_mm),
         ("shell_max_factor", cfg.shell_max_factor),
+        ("max_clock_deg", cfg.max_clock_deg),
     ];
     for (name, v) in positive {
         if !(v.is_finite() && v > 0.0) {

@@ -41,8 +41,9 @@ pub(crate) fn fit_seabed(
     let (y_lo, y_hi) = (quantile_mut(&mut ys, 0.001), quantile_mut(&mut ys, 0.999));
     let extent = (x_hi - x_lo).max(y_hi - y_lo).max(1e-6);
     let cell = (cfg.seabed_cell_mm * 1e-3).max(extent / 1024.0);
-    let nx = (((x_hi - x_lo) / cell).floor() as usize + 1).min(1025);
-    let ny = (((y_hi - y_lo) / cell).floor() as usize + 1).min(1025);
+    // Clamped before the cast: absurd coordinates must not overflow the grid size.
+    let nx = ((x_hi - x_lo) / cell).floor().clamp(0.0, 1024.0) as usize + 1;
+    let ny = ((y_hi - y_lo) / cell).floor().clamp(0.0, 1024.0) as usize + 1;
 
     let mut keyed: Vec<(u32, f64)> = pts
         .par_iter()

@@ -72,13 +72,20 @@ pub(crate) fn segment_pipe(
     let radius = cyl.radius * 1e3;
     let sigma = cyl.sigma * 1e3;
     let (rmin, rmax) = (cfg.shell_min_factor * radius, cfg.shell_max_factor * radius);
+    // A downward-looking scanner cannot see the pipe's underside: points far round from the
+    // top are sand beside or under the pipe, however close to the axis they are.
+    let up = nalgebra::Vector3::z() - cyl.direction * cyl.direction.z;
+    let up = up.try_normalize(1e-6);
+    let min_cos = cfg.max_clock_deg.to_radians().cos();
     let mut tr: Vec<(f64, f64)> = cand
         .par_iter()
         .filter_map(|p| {
             let w = p - cyl.point;
             let t = w.dot(&cyl.direction);
-            let r = (w - cyl.direction * t).norm() * 1e3;
-            (r >= rmin && r <= rmax).then_some((t * 1e3, r))
+            let q = w - cyl.direction * t;
+            let r = q.norm() * 1e3;
+            let seen = up.is_none_or(|u| q.dot(&u) >= min_cos * q.norm());
+            (seen && r >= rmin && r <= rmax).then_some((t * 1e3, r))
         })
         .collect();
     tr.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
@@ -87,7 +94,7 @@ pub(crate) fn segment_pipe(
         r: tr.iter().map(|x| x.1).collect(),
     };
     drop(tr);
-    if shell.t.len() < cfg.min_pipe_points {
+    if shell.t.len() < cfg.min_pipe_points.max(10) {
         return Err(Error::input(
             "point cloud",
             format!(
@@ -106,7 +113,7 @@ pub(crate) fn segment_pipe(
     let pad = 0.05 * (q_hi - q_lo) + 2.0 * cfg.edge_window_mm + 10.0;
     let bw = cfg.profile_bin_mm;
     let lo = ((q_lo - pad) / bw).floor() * bw;
-    let nb = (((q_hi + pad - lo) / bw).ceil() as usize).clamp(1, 20_000_000);
+    let nb = (((q_hi + pad - lo) / bw).ceil() as usize).clamp(1, 4_000_000);
     let bins: Vec<(usize, f64)> = (0..nb)
         .into_par_iter()
         .map(|i| {
