@@ -67,7 +67,9 @@ fn pca(pts: &[Point3<f64>]) -> Option<(Point3<f64>, Vector3<f64>)> {
 }
 
 /// Axis point, direction and the points near that line (the trimmed set).
-fn initial_axis(pts: &[Point3<f64>]) -> Option<(Point3<f64>, Vector3<f64>, Vec<Point3<f64>>)> {
+type InitialAxis = (Point3<f64>, Vector3<f64>, Vec<Point3<f64>>);
+
+fn initial_axis(pts: &[Point3<f64>]) -> Option<InitialAxis> {
     // Start from the coordinate-wise median so far outliers cannot steer the first PCA.
     let med = |f: fn(&Point3<f64>) -> f64| {
         let mut v: Vec<f64> = pts.iter().map(f).collect();
