@@ -109,7 +109,7 @@ impl Default for PipeFitConfig {
             flange_min_excess_mm: 5.0,
             flange_min_length_mm: 2.0,
             surface_band_mm: 1.0,
-            edge_window_mm: 3.0,
+            edge_window_mm: 2.5,
             edge_margin_mm: 1.5,
             density_span_mm: 10.0,
             end_min_density_fraction: 0.2,

@@ -186,9 +186,23 @@ pub(crate) fn segment_pipe(
     let w = cfg.edge_window_mm;
     let m = cfg.edge_margin_mm;
 
+    // The window around a coarse edge must contain the true edge; a coarse edge off by more
+    // than the window (sparse, shadowed bins flagged as flange) shows as an estimate pinned
+    // to the window's end, so the window is re-centred on the estimate and the edge redone.
     let refine = |rc: f64, coarse: f64, dir: f64, limit: f64, depth: f64| -> f64 {
-        let period = stripe_period(&shell, coarse, dir, cfg);
-        refine_edge(&shell, rc, band, depth, coarse, dir, limit, period, cfg)
+        let mut c = coarse;
+        let mut e = c;
+        for _ in 0..4 {
+            let period = stripe_period(&shell, c, dir, cfg);
+            e = refine_edge(&shell, rc, band, depth, c, dir, limit, period, cfg);
+            let inside_ref = dir * (c + dir * m - e);
+            let inside_outer = dir * (e - (c - dir * w));
+            if (inside_ref > 0.5 && inside_outer > 0.5) || (e - c).abs() < 0.05 {
+                break;
+            }
+            c = e;
+        }
+        e
     };
 
     // Flange edges, each from the flange's own outer-surface points.
@@ -389,8 +403,16 @@ fn refine_edge(
     let n = n.max(0.0);
 
     if let Some(p) = period {
-        let shift = ((w + margin) / p).ceil() * p;
-        if shift <= avail {
+        // Every whole number of periods that fits in the plateau gives one estimate; their
+        // mean averages out what is not periodic (noise, slow changes of the stripe shape).
+        let k0 = ((w + margin) / p).ceil().max(1.0) as usize;
+        let need = n.round() as usize;
+        let mut sum = 0.0;
+        let mut used = 0usize;
+        let mut j = k0;
+        while j as f64 * p <= avail && used < 8 {
+            let shift = j as f64 * p;
+            j += 1;
             // Surface points in the shifted copy of [outer, m), sorted by t.
             let (a, b) = if dir > 0.0 {
                 (m, m + shift)
@@ -404,17 +426,20 @@ fn refine_edge(
                 .filter(|(_, r)| (**r - rc).abs() < band)
                 .map(|(t, _)| *t)
                 .collect();
-            let k = n.round() as usize;
-            if k >= 1 && k < ts.len() {
-                // dir > 0: the k points nearest m + shift end at the shifted edge.
+            if need >= 1 && need < ts.len() {
+                // dir > 0: the `need` points nearest m + shift end at the shifted edge.
                 let pos = if dir > 0.0 {
-                    let j = ts.len() - k;
-                    0.5 * (ts[j - 1] + ts[j])
+                    let i = ts.len() - need;
+                    0.5 * (ts[i - 1] + ts[i])
                 } else {
-                    0.5 * (ts[k - 1] + ts[k])
+                    0.5 * (ts[need - 1] + ts[need])
                 };
-                return pos - dir * shift;
+                sum += pos - dir * shift;
+                used += 1;
             }
+        }
+        if used > 0 {
+            return sum / used as f64;
         }
     }
 
