@@ -525,6 +525,37 @@ fn pipe_only_cloud() {
     assert_targets(&e, "pipe-only");
 }
 
+/// The scan stops before the pipe does: the model says so instead of passing the scan's end
+/// off as the pipe's.
+#[test]
+fn pipe_beyond_the_scan_is_flagged() {
+    let scene = Scene::new(3.0, 1.0);
+    let pts: Vec<Point3<f64>> = scan(
+        &scene,
+        &ScanSpec {
+            stripe_step: 0.001,
+            rays: 300,
+            noise: 0.0002,
+            outlier_fraction: 0.0,
+            with_pipe: true,
+            seed: 10,
+        },
+    )
+    .into_iter()
+    .filter(|p| p.x < 0.45)
+    .collect();
+    let model = fit_pipe(&pts, &PipeFitConfig::default()).expect("fit");
+    assert!(
+        model
+            .warnings
+            .iter()
+            .any(|w| w.contains("may continue beyond")),
+        "{:?}",
+        model.warnings
+    );
+    assert!(model.length_mm < 460.0);
+}
+
 #[test]
 fn absurd_coordinates_do_not_panic() {
     let scene = Scene::new(3.0, 1.0);

@@ -353,6 +353,12 @@ fn check_config(cfg: &PipeFitConfig) -> Result<()> {
             cfg.seabed_quantile
         )));
     }
+    if cfg.coarse_points < 100 {
+        return Err(Error::Usage(format!(
+            "pipe fit: coarse_points must be at least 100, got {}",
+            cfg.coarse_points
+        )));
+    }
     if cfg.shell_min_factor >= cfg.shell_max_factor {
         return Err(Error::Usage(
             "pipe fit: shell_min_factor must be below shell_max_factor".into(),

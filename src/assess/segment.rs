@@ -6,6 +6,9 @@
 //! surface's points N between a reference position `m` inside the plateau and beyond the edge
 //! gives the edge at `m − N/ρ`. Symmetric noise only blurs the step, so unlike the outermost
 //! point or a bin boundary this is unbiased, and a stray point moves it by just 1/ρ.
+//! With sparse stripes (≳ 1 mm) the density ripples with the stripe period; the period is
+//! measured and the count is matched against whole-period copies of the plateau instead
+//! (see [`refine_edge`]). Face points seen at grazing angle are discounted.
 //! The section side of a flange edge is not used: the flange shadows it.
 use nalgebra::Point3;
 use rayon::prelude::*;
