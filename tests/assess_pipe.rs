@@ -619,7 +619,7 @@ fn speed_1m_points() {
 }
 
 /// Accuracy over stripe spacings, poses and seeds (figures for the report):
-/// `cargo test --release --test assess_pipe -- --ignored --nocapture sweep`
+/// `[SWEEP_NOISE_MM=0.3] cargo test --release --test assess_pipe -- --ignored --nocapture sweep`
 #[test]
 #[ignore]
 fn sweep_accuracy() {
@@ -636,7 +636,11 @@ fn sweep_accuracy() {
                 &ScanSpec {
                     stripe_step: step,
                     rays: 500,
-                    noise: 0.0002,
+                    noise: std::env::var("SWEEP_NOISE_MM")
+                        .ok()
+                        .and_then(|v| v.parse::<f64>().ok())
+                        .unwrap_or(0.2)
+                        * 1e-3,
                     outlier_fraction: 0.01,
                     with_pipe: true,
                     seed: 100 + seed,
