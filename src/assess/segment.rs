@@ -1,0 +1,552 @@
+//! Axial extent, radius profile and section / flange segmentation.
+//!
+//! Bins only locate edges coarsely. Each edge is then placed from the points of the surface
+//! that ends there: near an edge the points of one surface (a flange's outer surface, or the
+//! section at a pipe end) have a density that steps from zero to a plateau ρ. Counting that
+//! surface's points N between a reference position `m` inside the plateau and beyond the edge
+//! gives the edge at `m − N/ρ`. Symmetric noise only blurs the step, so unlike the outermost
+//! point or a bin boundary this is unbiased, and a stray point moves it by just 1/ρ.
+//! With sparse stripes (≳ 1 mm) the density ripples with the stripe period; the period is
+//! measured and the count is matched against whole-period copies of the plateau instead
+//! (see [`refine_edge`]). Face points seen at grazing angle are discounted.
+//! The section side of a flange edge is not used: the flange shadows it.
+use nalgebra::Point3;
+use rayon::prelude::*;
+
+use super::cylinder::Cylinder;
+use super::{
+    median_mut, quantile_mut, PipeFitConfig, ProfileBin, RadiusProfile, Segment, SegmentKind,
+};
+use crate::error::{Error, Result};
+
+pub(crate) struct Segmentation {
+    /// Axial positions relative to the cylinder's axis point (mm).
+    pub start_mm: f64,
+    pub end_mm: f64,
+    /// Relative to the pipe start.
+    pub profile: RadiusProfile,
+    pub segments: Vec<Segment>,
+}
+
+/// Shell points sorted by axial coordinate (mm, mm).
+struct Shell {
+    t: Vec<f64>,
+    r: Vec<f64>,
+}
+
+impl Shell {
+    fn range(&self, t0: f64, t1: f64) -> std::ops::Range<usize> {
+        let a = self.t.partition_point(|t| *t < t0);
+        let b = self.t.partition_point(|t| *t < t1);
+        a..b.max(a)
+    }
+    /// Points of an end face (a flange's or the pipe's annular end) expected among the
+    /// surface points within `band` of `rc` in `[t0, t1)`. A face seen at grazing angle puts
+    /// points at the edge's axial position at every radius up to the rim, and the outermost
+    /// `band` of them would pass for surface points and push the edge outward. Their radial
+    /// density is measured just inside the band, where the surface itself has no points.
+    fn face_points(&self, t0: f64, t1: f64, rc: f64, band: f64, depth: f64) -> f64 {
+        if depth <= 0.0 {
+            return 0.0;
+        }
+        let rg = self.range(t0, t1);
+        let lo = rc - band - depth;
+        let hi = rc - band;
+        let n = self.r[rg].iter().filter(|r| **r >= lo && **r < hi).count();
+        n as f64 * band / depth
+    }
+    /// Points in `[t0, t1)` whose radius is within `band` of `rc`.
+    fn count_band(&self, t0: f64, t1: f64, rc: f64, band: f64) -> usize {
+        let rg = self.range(t0, t1);
+        self.r[rg]
+            .iter()
+            .filter(|r| (**r - rc).abs() < band)
+            .count()
+    }
+}
+
+pub(crate) fn segment_pipe(
+    cand: &[Point3<f64>],
+    all: &[Point3<f64>],
+    cyl: &Cylinder,
+    cfg: &PipeFitConfig,
+    warnings: &mut Vec<String>,
+) -> Result<Segmentation> {
+    let radius = cyl.radius * 1e3;
+    let sigma = cyl.sigma * 1e3;
+    let (rmin, rmax) = (cfg.shell_min_factor * radius, cfg.shell_max_factor * radius);
+    // A downward-looking scanner cannot see the pipe's underside: points far round from the
+    // top are sand beside or under the pipe, however close to the axis they are.
+    let up = nalgebra::Vector3::z() - cyl.direction * cyl.direction.z;
+    let up = up.try_normalize(1e-6);
+    let min_cos = cfg.max_clock_deg.to_radians().cos();
+    let mut tr: Vec<(f64, f64)> = cand
+        .par_iter()
+        .filter_map(|p| {
+            let w = p - cyl.point;
+            let t = w.dot(&cyl.direction);
+            let q = w - cyl.direction * t;
+            let r = q.norm() * 1e3;
+            let seen = up.is_none_or(|u| q.dot(&u) >= min_cos * q.norm());
+            (seen && r >= rmin && r <= rmax).then_some((t * 1e3, r))
+        })
+        .collect();
+    tr.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let shell = Shell {
+        t: tr.iter().map(|x| x.0).collect(),
+        r: tr.iter().map(|x| x.1).collect(),
+    };
+    drop(tr);
+    if shell.t.len() < cfg.min_pipe_points.max(10) {
+        return Err(Error::input(
+            "point cloud",
+            format!(
+                "no pipe found in the cloud: only {} points near the fitted cylinder \
+                 (radius {radius:.1} mm)",
+                shell.t.len()
+            ),
+        ));
+    }
+
+    // Bin range: robust quantiles widened generously, so the true ends are inside while a few
+    // far strays along the axis cannot stretch the profile.
+    let n = shell.t.len();
+    let q = |f: f64| shell.t[((n - 1) as f64 * f).round() as usize];
+    let (q_lo, q_hi) = (q(0.001), q(0.999));
+    let pad = 0.05 * (q_hi - q_lo) + 2.0 * cfg.edge_window_mm + 10.0;
+    let bw = cfg.profile_bin_mm;
+    let lo = ((q_lo - pad) / bw).floor() * bw;
+    let nb = (((q_hi + pad - lo) / bw).ceil() as usize).clamp(1, 4_000_000);
+    let bins: Vec<(usize, f64)> = (0..nb)
+        .into_par_iter()
+        .map(|i| {
+            let rg = shell.range(lo + i as f64 * bw, lo + (i + 1) as f64 * bw);
+            let count = rg.len();
+            let mut rs = shell.r[rg].to_vec();
+            (count, median_mut(&mut rs))
+        })
+        .collect();
+    let bin_lo = |i: usize| lo + i as f64 * bw;
+
+    // Coarse ends: the outermost runs of well-populated bins.
+    let mut counts: Vec<f64> = bins
+        .iter()
+        .filter(|b| b.0 > 0)
+        .map(|b| b.0 as f64)
+        .collect();
+    let med_count = median_mut(&mut counts);
+    let thr = (cfg.end_min_density_fraction * med_count).max(1.0);
+    let k = cfg.end_min_run_bins.max(1);
+    let dense = |i: usize| bins[i].0 as f64 >= thr;
+    let run_at = |i: usize| i + k <= nb && (i..i + k).all(dense);
+    let Some(first) = (0..nb).find(|&i| run_at(i)) else {
+        return Err(Error::input(
+            "point cloud",
+            "no pipe found in the cloud: the points near the fitted cylinder form no \
+             continuous pipe along its axis",
+        ));
+    };
+    let last = (0..nb)
+        .rev()
+        .find(|&i| i + 1 >= k && run_at(i + 1 - k))
+        .unwrap_or(first);
+    let (coarse_start, coarse_end) = (bin_lo(first), bin_lo(last + 1));
+
+    // Flange runs: bins whose median radius clearly exceeds the section radius. Up to two
+    // sparse bins may interrupt a run (a flange's shadow thins the bins beside it).
+    let min_count = (0.1 * med_count).max(3.0);
+    let is_flange =
+        |i: usize| bins[i].0 as f64 >= min_count && bins[i].1 > radius + cfg.flange_min_excess_mm;
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    let mut i = first;
+    while i <= last {
+        if !is_flange(i) {
+            i += 1;
+            continue;
+        }
+        let s = i;
+        let mut e = i;
+        let mut j = i + 1;
+        while j <= last {
+            if is_flange(j) {
+                e = j;
+                j += 1;
+            } else if (j..=(j + 2).min(last)).any(is_flange)
+                && (j..=(j + 2).min(last)).all(|x| is_flange(x) || (bins[x].0 as f64) < min_count)
+            {
+                j += 1;
+            } else {
+                break;
+            }
+        }
+        if ((e + 1 - s) as f64) * bw >= cfg.flange_min_length_mm {
+            runs.push((s, e));
+        }
+        i = e + 1;
+    }
+
+    let band = cfg.surface_band_mm.max(5.0 * sigma);
+    let w = cfg.edge_window_mm;
+    let m = cfg.edge_margin_mm;
+
+    // The window around a coarse edge must contain the true edge; a coarse edge off by more
+    // than the window (sparse, shadowed bins flagged as flange) shows as an estimate pinned
+    // to the window's end, so the window is re-centred on the estimate and the edge redone.
+    let refine = |rc: f64, coarse: f64, dir: f64, limit: f64, depth: f64| -> f64 {
+        let mut c = coarse;
+        let mut e = c;
+        for _ in 0..4 {
+            let period = stripe_period(&shell, c, dir, cfg);
+            e = refine_edge(&shell, rc, band, depth, c, dir, limit, period, cfg);
+            let inside_ref = dir * (c + dir * m - e);
+            let inside_outer = dir * (e - (c - dir * w));
+            if (inside_ref > 0.5 && inside_outer > 0.5) || (e - c).abs() < 0.05 {
+                break;
+            }
+            c = e;
+        }
+        e
+    };
+
+    // Flange edges, each from the flange's own outer-surface points.
+    struct Fl {
+        a: f64,
+        b: f64,
+        radius: f64,
+    }
+    let mut flanges: Vec<Fl> = Vec::new();
+    for &(s, e) in &runs {
+        let (a, b) = (bin_lo(s), bin_lo(e + 1));
+        let (ia, ib) = if b - a - 2.0 * m >= 1.0 {
+            (a + m, b - m)
+        } else {
+            (a, b)
+        };
+        let rg = shell.range(ia, ib);
+        let mut rs: Vec<f64> = shell.r[rg]
+            .iter()
+            .copied()
+            .filter(|r| *r > radius + cfg.flange_min_excess_mm)
+            .collect();
+        let rf = median_mut(&mut rs);
+        let depth = (0.5 * (rf - radius) - band).min(5.0);
+        flanges.push(Fl {
+            a: refine(rf, a, 1.0, b, depth),
+            b: refine(rf, b, -1.0, a, depth),
+            radius: rf,
+        });
+    }
+    let starts_with_flange = runs.first().is_some_and(|r| r.0 < first + k);
+    let ends_with_flange = runs.last().is_some_and(|r| r.1 + k > last);
+
+    // Pipe ends, from the end sections' points. A flange at an end has both edges already.
+    let depth = (0.4 * radius - band).min(5.0);
+    let start = if starts_with_flange {
+        flanges[0].a
+    } else {
+        let limit = runs.first().map_or(coarse_end, |r| bin_lo(r.0));
+        refine(radius, coarse_start, 1.0, limit, depth)
+    };
+    let end = if ends_with_flange {
+        flanges[flanges.len() - 1].b
+    } else {
+        let limit = runs.last().map_or(coarse_start, |r| bin_lo(r.1 + 1));
+        refine(radius, coarse_end, -1.0, limit, depth)
+    };
+
+    // Edges in order; a refinement that breaks the order falls back to the coarse edges.
+    let mut chain = vec![start];
+    for f in &flanges {
+        chain.extend([f.a, f.b]);
+    }
+    chain.push(end);
+    if starts_with_flange {
+        chain.remove(0);
+    }
+    if ends_with_flange {
+        chain.pop();
+    }
+    let (start, end) = if chain.windows(2).all(|p| p[1] > p[0]) {
+        (start, end)
+    } else {
+        warnings.push(
+            "flange edge refinement was inconsistent: segment edges taken from the profile bins"
+                .into(),
+        );
+        for (f, &(s, e)) in flanges.iter_mut().zip(&runs) {
+            f.a = bin_lo(s);
+            f.b = bin_lo(e + 1);
+        }
+        let s = if starts_with_flange {
+            flanges[0].a
+        } else {
+            coarse_start
+        };
+        let e = if ends_with_flange {
+            flanges[flanges.len() - 1].b
+        } else {
+            coarse_end
+        };
+        (s, e)
+    };
+
+    // (edge, kind of the segment that starts there, its radius)
+    let mut edges: Vec<(f64, SegmentKind, f64)> = Vec::new();
+    let mut cur = start;
+    for (idx, f) in flanges.iter().enumerate() {
+        if !(idx == 0 && starts_with_flange) {
+            edges.push((cur, SegmentKind::Section, radius));
+        }
+        edges.push((f.a.max(cur), SegmentKind::Flange, f.radius));
+        cur = f.b.max(cur);
+    }
+    if !ends_with_flange {
+        edges.push((cur, SegmentKind::Section, radius));
+    }
+    let mut segments = Vec::new();
+    for (idx, &(a, kind, rf)) in edges.iter().enumerate() {
+        let b = edges.get(idx + 1).map_or(end, |e| e.0).max(a);
+        let diameter_mm = match kind {
+            SegmentKind::Flange => 2.0 * rf,
+            SegmentKind::Section => {
+                // Median of the bin medians inside the section: defects and the flanges'
+                // transitions stay out of it.
+                let (ia, ib) = (a + m + w, b - m - w);
+                let mut meds: Vec<f64> = (0..nb)
+                    .filter(|&i| bin_lo(i) >= ia && bin_lo(i + 1) <= ib)
+                    .filter(|&i| bins[i].0 as f64 >= min_count)
+                    .map(|i| bins[i].1)
+                    .collect();
+                let d = median_mut(&mut meds);
+                if d.is_finite() {
+                    2.0 * d
+                } else {
+                    2.0 * radius
+                }
+            }
+        };
+        segments.push(Segment {
+            kind,
+            start_mm: a - start,
+            end_mm: b - start,
+            length_mm: b - a,
+            diameter_mm,
+        });
+    }
+
+    // Does the pipe reach the edge of the scanned strip? Then it may continue beyond it.
+    let step = (all.len() / 200_000).max(1);
+    let mut ts: Vec<f64> = all
+        .iter()
+        .step_by(step)
+        .map(|p| (p - cyl.point).dot(&cyl.direction) * 1e3)
+        .collect();
+    let (scan_lo, scan_hi) = (quantile_mut(&mut ts, 0.0005), quantile_mut(&mut ts, 0.9995));
+    if start - scan_lo < 2.0 * w {
+        warnings.push(
+            "the pipe start lies at the edge of the scan: the pipe may continue before it".into(),
+        );
+    }
+    if scan_hi - end < 2.0 * w {
+        warnings.push(
+            "the pipe end lies at the edge of the scan: the pipe may continue beyond it".into(),
+        );
+    }
+
+    let profile = RadiusProfile {
+        bin_mm: bw,
+        bins: (first.saturating_sub(2 * k)..(last + 2 * k + 1).min(nb))
+            .map(|i| ProfileBin {
+                axial_mm: bin_lo(i) + 0.5 * bw - start,
+                median_radius_mm: bins[i].1,
+                count: bins[i].0,
+            })
+            .collect(),
+    };
+    Ok(Segmentation {
+        start_mm: start,
+        end_mm: end,
+        profile,
+        segments,
+    })
+}
+
+/// Places one edge of a surface (radius `rc`) from its points. `dir` is +1 when the surface
+/// lies beyond the edge toward +t, −1 toward −t; `limit` is the coarse position of the
+/// surface's other end, so the plateau never leaves the surface.
+///
+/// N surface points lie between the far side of the edge and a reference `m` just inside.
+/// Plain estimate: edge = m − dir·N/ρ with ρ the plateau density. With a stripe period Δ the
+/// density ripples (each stripe crosses the surface as one curve), and the plain estimate
+/// errs by up to Δ/2π depending on where in the ripple the edge falls. The periodic estimate
+/// removes that: the density between edge and m repeats one whole number of periods inside
+/// the plateau, so the edge is where the same count N is reached there, shifted back.
+#[allow(clippy::too_many_arguments)]
+fn refine_edge(
+    shell: &Shell,
+    rc: f64,
+    band: f64,
+    depth: f64,
+    coarse: f64,
+    dir: f64,
+    limit: f64,
+    period: Option<f64>,
+    cfg: &PipeFitConfig,
+) -> f64 {
+    let (w, margin) = (cfg.edge_window_mm, cfg.edge_margin_mm);
+    let m = coarse + dir * margin;
+    let outer = coarse - dir * w;
+    let avail = (limit - m) * dir - margin;
+    if avail < 1.0 {
+        return coarse;
+    }
+    let (lo, hi) = if dir > 0.0 { (outer, m) } else { (m, outer) };
+    let n = shell.count_band(lo, hi, rc, band) as f64
+        - shell.face_points(coarse - w, coarse + w, rc, band, depth);
+    let n = n.max(0.0);
+
+    if let Some(p) = period {
+        // Every whole number of periods that fits in the plateau gives one estimate; their
+        // mean averages out what is not periodic (noise, slow changes of the stripe shape).
+        let k0 = ((w + margin) / p).ceil().max(1.0) as usize;
+        let need = n.round() as usize;
+        let mut sum = 0.0;
+        let mut used = 0usize;
+        let mut j = k0;
+        while j as f64 * p <= avail && used < 8 {
+            let shift = j as f64 * p;
+            j += 1;
+            // Surface points in the shifted copy of [outer, m), sorted by t.
+            let (a, b) = if dir > 0.0 {
+                (m, m + shift)
+            } else {
+                (m - shift, m)
+            };
+            let rg = shell.range(a, b);
+            let ts: Vec<f64> = shell.t[rg.clone()]
+                .iter()
+                .zip(&shell.r[rg])
+                .filter(|(_, r)| (**r - rc).abs() < band)
+                .map(|(t, _)| *t)
+                .collect();
+            if need >= 1 && need < ts.len() {
+                // dir > 0: the `need` points nearest m + shift end at the shifted edge.
+                let pos = if dir > 0.0 {
+                    let i = ts.len() - need;
+                    0.5 * (ts[i - 1] + ts[i])
+                } else {
+                    0.5 * (ts[need - 1] + ts[need])
+                };
+                sum += pos - dir * shift;
+                used += 1;
+            }
+        }
+        if used > 0 {
+            return sum / used as f64;
+        }
+    }
+
+    let span = cfg.density_span_mm.min(avail);
+    let (p0, p1) = if dir > 0.0 {
+        (m, m + span)
+    } else {
+        (m - span, m)
+    };
+    let rho = shell.count_band(p0, p1, rc, band) as f64 / span;
+    if rho <= 0.0 {
+        return coarse;
+    }
+    m - dir * n / rho
+}
+
+/// Stripe period along the axis near an edge, from the autocorrelation of the surface-point
+/// density on the plateau side (fine bins). None when no clear period stands out, which is
+/// also when the ripple is too weak to matter (noise or dense stripes wash it out).
+fn stripe_period(shell: &Shell, coarse: f64, dir: f64, cfg: &PipeFitConfig) -> Option<f64> {
+    const FINE: f64 = 0.02;
+    const MAX_LAG_MM: f64 = 20.0;
+    // Both surfaces (this one and the section beyond a flange) share the stripe period, so
+    // use every shell point within a wide window on the plateau side.
+    let span = 100.0;
+    let (a, b) = if dir > 0.0 {
+        (coarse + cfg.edge_margin_mm, coarse + span)
+    } else {
+        (coarse - span, coarse - cfg.edge_margin_mm)
+    };
+    let rg = shell.range(a, b);
+    if rg.len() < 200 {
+        return None;
+    }
+    let nb = ((b - a) / FINE).ceil() as usize;
+    let mut h = vec![0.0f64; nb];
+    for t in &shell.t[rg] {
+        let i = (((t - a) / FINE) as usize).min(nb - 1);
+        h[i] += 1.0;
+    }
+    let mean = h.iter().sum::<f64>() / nb as f64;
+    h.iter_mut().for_each(|x| *x -= mean);
+    let var: f64 = h.iter().map(|x| x * x).sum();
+    if var <= 0.0 {
+        return None;
+    }
+    let max_lag = ((MAX_LAG_MM / FINE) as usize).min(nb / 4);
+    let min_lag = (0.25 / FINE) as usize;
+    if max_lag <= min_lag + 2 {
+        return None;
+    }
+    let ac: Vec<f64> = (0..=max_lag + 1)
+        .map(|l| {
+            h[..nb - l]
+                .iter()
+                .zip(&h[l..])
+                .map(|(x, y)| x * y)
+                .sum::<f64>()
+                / var
+        })
+        .collect();
+    // Skip the short-lag correlation of the noise blur: search only after it has decayed.
+    let l0 = (min_lag..=max_lag).find(|&l| ac[l] < 0.05)?;
+    // Harmonic comb: the period maximises the mean correlation at its multiples; many
+    // multiples pin it far better than the first peak alone. The smallest period scoring
+    // close to the best is the fundamental (its multiples score as well).
+    let at = |x: f64| {
+        let i = x.floor() as usize;
+        let f = x - i as f64;
+        if i + 1 > max_lag {
+            return f64::NAN;
+        }
+        ac[i] * (1.0 - f) + ac[i + 1] * f
+    };
+    let score = |p: f64| {
+        let k = ((max_lag as f64 - 1.0) / p).floor() as usize;
+        if k == 0 {
+            return f64::MIN;
+        }
+        (1..=k).map(|j| at(j as f64 * p)).sum::<f64>() / k as f64
+    };
+    let grid: Vec<(f64, f64)> = (0..)
+        .map(|i| l0 as f64 + i as f64 * 0.25)
+        .take_while(|p| *p <= (max_lag as f64) / 2.0)
+        .map(|p| (p, score(p)))
+        .collect();
+    let top = grid.iter().map(|g| g.1).fold(f64::MIN, f64::max);
+    // Significance: white noise leaves |ac| ≈ 1/√bins (≈ 0.015 here) and the comb averages
+    // it further; a real stripe ripple scores ≥ 0.07 even at σ 0.3 mm.
+    if top.is_nan() || top < 0.04 {
+        return None;
+    }
+    let &(p0, _) = grid.iter().find(|g| g.1 >= 0.9 * top)?;
+    // Local refinement around the chosen coarse period.
+    let mut bestp = p0;
+    let mut bests = score(p0);
+    let mut q = p0 - 0.5;
+    while q <= p0 + 0.5 {
+        let sq = score(q);
+        if sq > bests {
+            bests = sq;
+            bestp = q;
+        }
+        q += 0.01;
+    }
+    Some(bestp * FINE)
+}
