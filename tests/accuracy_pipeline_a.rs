@@ -38,7 +38,12 @@ fn describe(e: &Evaluation) -> String {
         "surface RMSE {:.3} mm (pipe {:.3}), p95 {:.3}, max {:.3}",
         e.surface_all.rmse_mm, e.surface_pipe.rmse_mm, e.surface_all.p95_mm, e.surface_all.max_mm
     );
-    for l in e.diameter.iter().chain(e.length.iter()).chain(e.segments.iter()) {
+    for l in e
+        .diameter
+        .iter()
+        .chain(e.length.iter())
+        .chain(e.segments.iter())
+    {
         s += &format!(
             "\n  {:<10} {:>8.2} vs {:>8.2} mm: {:+.3} mm ({:+.3} %)",
             l.name, l.measured_mm, l.truth_mm, l.error_mm, l.relative_error_pct

@@ -1,6 +1,6 @@
 //! `report.json` (`"format": "uwsld-report/1"`): what an integrity team reads. Lengths are mm
 //! and say so in their names; `truth.json` uses the same names for the same quantities.
-use crate::assess::PipeModel;
+use crate::assess::{PipeModel, SegmentKind};
 use crate::calib::CalibrationFile;
 use crate::error::{Error, Result};
 use crate::scan::RejectCounts;
@@ -189,22 +189,26 @@ impl PipeReport {
         PipeReport {
             diameter_mm: m.diameter_mm,
             axis: AxisReport {
-                point: m.axis.point,
-                direction: m.axis.direction,
+                point: m.axis.point.into(),
+                direction: m.axis.direction.into(),
             },
             length_mm: m.length_mm,
             segments: m
                 .segments
                 .iter()
                 .map(|s| SegmentReport {
-                    kind: s.kind.as_str().to_string(),
+                    kind: match s.kind {
+                        SegmentKind::Section => "section",
+                        SegmentKind::Flange => "flange",
+                    }
+                    .to_string(),
                     start_mm: s.start_mm,
                     end_mm: s.end_mm,
                     length_mm: s.length_mm,
                     diameter_mm: s.diameter_mm,
                 })
                 .collect(),
-            fit_rmse_mm: m.fit_rmse_mm,
+            fit_rmse_mm: m.rmse_mm,
             points: m.pipe_points as u64,
         }
     }
