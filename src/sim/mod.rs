@@ -1,1 +1,668 @@
-//! (module under construction)
+//! The simulator: the project's ground truth. It renders what a downward-looking camera behind a
+//! flat port sees of a laser sheet sweeping a flanged pipe on a sandy seabed, and what the IMU,
+//! DVL and laser servo report, from its own physics (exact flat-port refraction, Brown–Conrady
+//! distortion, sensor noise models), never from the reconstruction's code.
+//!
+//! Frames: sim world (z up, seabed mean at z = 0, pipe axis along +x at y = 0); `base` (REP-103,
+//! = IMU) moves along +x; camera optical frame looks straight down (camera x = base −y,
+//! camera y = base −x, camera z = base −z). Sim time 0 is header stamp [`sensors::EPOCH_NS`].
+//!
+//! Scenarios and all their defaults: [`config::ScenarioConfig::pipeline_a`].
+pub mod config;
+pub mod motion;
+pub mod noise;
+pub mod optics;
+pub mod render;
+pub mod scene;
+pub mod sensors;
+pub mod truth;
+
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub use config::ScenarioConfig;
+pub use scene::{Scene, SceneSpec};
+pub use truth::Truth;
+
+use crate::calib::{
+    Axis, CalibrationFile, CameraCalib, Extrinsics, FlatPort as CalibPort, LaserCalib,
+    CALIBRATION_FORMAT,
+};
+use crate::error::{Error, Result};
+use crate::log::msg::{CameraInfoMsg, Header, ImageMsg, Message, MessageKind};
+use optics::{BrownConrady, CameraModel, FlatPort, Intrinsics};
+use scene::{DefectKind, PipeSpec, SeabedSpec, SegmentKind, SegmentSpec};
+
+/// What the user asks for; `None` keeps the scenario's value.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimOptions {
+    pub scenario: String,
+    pub seed: u64,
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+    pub fps: Option<f64>,
+    pub speed_m_s: Option<f64>,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        SimOptions {
+            scenario: "pipeline-a".into(),
+            seed: 1,
+            width: None,
+            height: None,
+            fps: None,
+            speed_m_s: None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimSummary {
+    pub frames: usize,
+    pub duration_s: f64,
+    pub log_path: PathBuf,
+    pub truth_path: PathBuf,
+    pub calib_path: PathBuf,
+}
+
+pub fn scenario_names() -> &'static [&'static str] {
+    config::SCENARIOS
+}
+
+/// The scenario configuration with the user's overrides applied and checked.
+pub fn scenario_config(opts: &SimOptions) -> Result<ScenarioConfig> {
+    let mut cfg = ScenarioConfig::by_name(&opts.scenario).ok_or_else(|| {
+        Error::Usage(format!(
+            "unknown scenario \"{}\" (known: {})",
+            opts.scenario,
+            scenario_names().join(", ")
+        ))
+    })?;
+    if let Some(w) = opts.width {
+        if !(16..=8192).contains(&w) {
+            return Err(Error::Usage(format!("width {w} out of range 16..=8192")));
+        }
+        cfg.camera.width = w;
+    }
+    if let Some(h) = opts.height {
+        if !(16..=8192).contains(&h) {
+            return Err(Error::Usage(format!("height {h} out of range 16..=8192")));
+        }
+        cfg.camera.height = h;
+    }
+    if let Some(f) = opts.fps {
+        if !(f.is_finite() && f > 0.0 && f <= 1000.0) {
+            return Err(Error::Usage(format!("fps {f} must be in (0, 1000]")));
+        }
+        cfg.camera.fps = f;
+    }
+    if let Some(s) = opts.speed_m_s {
+        if !(s.is_finite() && s > 0.0 && s <= 2.0) {
+            return Err(Error::Usage(format!("speed {s} m/s must be in (0, 2]")));
+        }
+        cfg.motion.speed_m_s = s;
+    }
+    Ok(cfg)
+}
+
+/// The true camera of a scenario (in-air intrinsics scale with the resolution).
+pub fn camera_model(cfg: &ScenarioConfig) -> CameraModel {
+    let c = &cfg.camera;
+    let (w, h) = (c.width as f64, c.height as f64);
+    let f = c.focal_per_width * w;
+    let tilt = Rotation3::from_euler_angles(
+        c.port_tilt_deg[0].to_radians(),
+        c.port_tilt_deg[1].to_radians(),
+        0.0,
+    );
+    CameraModel {
+        width: c.width,
+        height: c.height,
+        k: Intrinsics {
+            fx: f,
+            fy: f,
+            cx: 0.5 * (w - 1.0) + c.principal_offset[0] * w,
+            cy: 0.5 * (h - 1.0) + c.principal_offset[1] * h,
+            skew: 0.0,
+        },
+        dist: BrownConrady::from_array(c.dist),
+        port: FlatPort {
+            normal: tilt * Vector3::z(),
+            d0: c.port_d0_m,
+            thickness: c.glass_thickness_m,
+            n_glass: c.n_glass,
+            n_water: c.n_water,
+        },
+    }
+}
+
+/// Pipeline geometry: sections and flanges along +x from x = 0, resting on the flanges.
+pub fn scene_spec(cfg: &ScenarioConfig, seed: u64) -> SceneSpec {
+    let sc = &cfg.scene;
+    let seabed = SeabedSpec {
+        seed: noise::mix(seed, noise::stream::SCENE),
+        octaves: sc.seabed_octaves.clone(),
+        grid_m: sc.seabed_grid_m,
+        x_range: [-0.45, 0.95],
+        y_range: [-0.35, 0.35],
+    };
+    let (rp, rf) = (0.5 * sc.pipe_diameter_m, 0.5 * sc.flange_diameter_m);
+    let mut segments = Vec::new();
+    let mut x = 0.0;
+    for i in 0..sc.sections.max(1) {
+        if i > 0 {
+            segments.push(SegmentSpec {
+                kind: SegmentKind::Flange,
+                start_m: x,
+                length_m: sc.flange_length_m,
+                radius_m: rf,
+            });
+            x += sc.flange_length_m;
+        }
+        segments.push(SegmentSpec {
+            kind: SegmentKind::Section,
+            start_m: x,
+            length_m: sc.section_length_m,
+            radius_m: rp,
+        });
+        x += sc.section_length_m;
+    }
+    let mut spec = SceneSpec {
+        pipe: PipeSpec {
+            start: [0.0, 0.0, 0.0],
+            direction: [1.0, 0.0, 0.0],
+            segments,
+        },
+        defects: sc.defects.clone(),
+        seabed,
+        texture_seed: noise::mix(seed, noise::stream::SCENE + 100),
+    };
+    // The pipe rests on whichever supports stand highest on the local sand.
+    let probe = Scene::new(&spec);
+    let supports: Vec<(f64, f64)> = spec
+        .pipe
+        .segments
+        .iter()
+        .filter(|s| s.kind == SegmentKind::Flange)
+        .map(|s| (s.start_m + 0.5 * s.length_m, s.radius_m))
+        .collect();
+    let supports = if supports.is_empty() {
+        vec![(0.0, rp), (x, rp)]
+    } else {
+        supports
+    };
+    let axis_z = supports
+        .iter()
+        .map(|&(sx, r)| {
+            // Highest sand under the support's footprint.
+            (-4..=4)
+                .map(|k| {
+                    probe
+                        .seabed_height(sx + k as f64 * 0.25 * sc.flange_length_m, 0.0)
+                        .0
+                })
+                .fold(f64::MIN, f64::max)
+                + r
+        })
+        .fold(f64::MIN, f64::max);
+    spec.pipe.start = [0.0, 0.0, axis_z];
+    spec
+}
+
+/// Everything derived from the options before any pixel is rendered.
+pub struct Plan {
+    pub cfg: ScenarioConfig,
+    pub seed: u64,
+    pub spec: SceneSpec,
+    pub scene: Scene,
+    pub cam: CameraModel,
+    pub traj: motion::Trajectory,
+    pub t_base_dvl: Isometry3<f64>,
+    pub frames: usize,
+    /// Sim time of the first exposure and the end of all sensor streams, s.
+    pub t_first: f64,
+    pub t_end: f64,
+}
+
+pub fn t_base_dvl(cfg: &ScenarioConfig) -> Isometry3<f64> {
+    let d = &cfg.dvl;
+    let r = Rotation3::from_euler_angles(
+        d.rpy_base_dvl_deg[0].to_radians(),
+        d.rpy_base_dvl_deg[1].to_radians(),
+        d.rpy_base_dvl_deg[2].to_radians(),
+    );
+    Isometry3::from_parts(
+        Translation3::from(Vector3::from(d.t_base_dvl_m)),
+        UnitQuaternion::from_rotation_matrix(&r),
+    )
+}
+
+pub fn plan(opts: &SimOptions) -> Result<Plan> {
+    use rand::RngExt;
+    let cfg = scenario_config(opts)?;
+    let spec = scene_spec(&cfg, opts.seed);
+    let scene = Scene::new(&spec);
+    let cam = camera_model(&cfg);
+    let m = &cfg.motion;
+    let t_bc = render::t_base_camera(&cfg);
+    let sheet = render::LaserSheet::from_config(&cfg, cfg.laser.servo_angle_deg.to_radians());
+    let base_z = m.camera_height_m - cfg.camera.t_base_camera_m[2];
+    // Where the stripe meets the pipe axis line, relative to the base, for the lowest and
+    // highest surface heights: the run starts with the whole stripe before the pipe and ends
+    // with it past the far end.
+    let cam0 = Isometry3::translation(0.0, m.lateral_offset_m, base_z) * t_bc;
+    let e = cam0 * sheet.emitter;
+    let n = cam0.rotation * sheet.normal;
+    if n.x.abs() < 1e-6 {
+        return Err(Error::Usage(
+            "the laser sheet is parallel to the direction of travel".into(),
+        ));
+    }
+    let top = spec.pipe.start[2] + scene_top_above_axis(&spec) + 0.005;
+    let stripe_x = |z: f64| e.x - (n.y * (0.0 - e.y) + n.z * (z - e.z)) / n.x;
+    let (a1, a2) = (stripe_x(-0.01), stripe_x(top));
+    let (a_lo, a_hi) = (a1.min(a2), a1.max(a2));
+    let length = scene.pipe_length();
+    let x_start = -m.margin_m - a_hi;
+    let x_end = length + m.margin_m - a_lo;
+    let duration = (x_end - x_start) / m.speed_m_s;
+    let frames = (duration * cfg.camera.fps).ceil() as usize + 1;
+    let t_first = 0.2;
+    let t_end = t_first + (frames - 1) as f64 / cfg.camera.fps + 0.2;
+    let mut rng = noise::rng_for(opts.seed, noise::stream::MOTION, 0);
+    let mut phase = || rng.random::<f64>() * std::f64::consts::TAU;
+    let traj = motion::Trajectory {
+        start: [x_start - m.speed_m_s * t_first, m.lateral_offset_m, base_z],
+        velocity: [m.speed_m_s, 0.0, 0.0],
+        heading_rad: 0.0,
+        sway_amp_rad: m.sway_deg.map(f64::to_radians),
+        sway_period_s: m.sway_period_s,
+        sway_phase_rad: [phase(), phase(), phase()],
+        wobble_amp_m: m.wobble_m,
+        wobble_period_s: m.wobble_period_s,
+        wobble_phase_rad: [phase(), phase(), phase()],
+    };
+    Ok(Plan {
+        t_base_dvl: t_base_dvl(&cfg),
+        seed: opts.seed,
+        cfg,
+        spec,
+        scene,
+        cam,
+        traj,
+        frames,
+        t_first,
+        t_end,
+    })
+}
+
+fn scene_top_above_axis(spec: &SceneSpec) -> f64 {
+    spec.pipe
+        .segments
+        .iter()
+        .map(|s| s.radius_m)
+        .fold(0.0, f64::max)
+        + spec
+            .defects
+            .iter()
+            .filter(|d| d.kind == DefectKind::Attachment)
+            .map(|d| d.amplitude_m)
+            .fold(0.0, f64::max)
+}
+
+/// The true calibration in calib.json form.
+pub fn true_calibration(plan: &Plan) -> CalibrationFile {
+    let cam = &plan.cam;
+    let sheet = render::LaserSheet::from_config(&plan.cfg, 0.0);
+    let t_bc = render::t_base_camera(&plan.cfg);
+    let t_cd = t_bc.inverse() * plan.t_base_dvl;
+    let axis_p = sheet.emitter + Vector3::from(plan.cfg.laser.servo_axis_offset_m);
+    CalibrationFile {
+        format: CALIBRATION_FORMAT.into(),
+        camera: CameraCalib {
+            model: "flat-port".into(),
+            width: cam.width,
+            height: cam.height,
+            k: [cam.k.fx, cam.k.fy, cam.k.cx, cam.k.cy, cam.k.skew],
+            dist: cam.dist.to_array(),
+            port: Some(CalibPort {
+                normal: cam.port.normal.into(),
+                d0_m: cam.port.d0,
+                glass_thickness_m: cam.port.thickness,
+                n_glass: cam.port.n_glass,
+                n_water: cam.port.n_water,
+            }),
+            rms_px: None,
+            per_view_rms_px: Vec::new(),
+            std_dev: None,
+        },
+        laser: Some(LaserCalib {
+            plane: sheet.plane(),
+            axis: Some(Axis {
+                point: axis_p.coords.into(),
+                direction: [1.0, 0.0, 0.0],
+            }),
+            angle_offset_rad: 0.0,
+        }),
+        extrinsics: Some(Extrinsics {
+            t_imu_camera: truth::iso_to_rowmajor(&t_bc),
+            t_camera_dvl: truth::iso_to_rowmajor(&t_cd),
+            time_offset_camera_imu_s: plan.cfg.camera.time_offset_camera_imu_s,
+        }),
+    }
+}
+
+/// Where a message goes; the MCAP writer in production, anything in tests.
+pub trait LogSink {
+    fn add_topic(&mut self, topic: &str, kind: MessageKind) -> Result<usize>;
+    fn write(&mut self, topic: usize, log_time_ns: i64, msg: &Message) -> Result<()>;
+}
+
+pub const TOPICS: [(&str, MessageKind); 6] = [
+    ("/camera/image_raw", MessageKind::Image),
+    ("/camera/camera_info", MessageKind::CameraInfo),
+    ("/imu/data", MessageKind::Imu),
+    ("/dvl/data", MessageKind::Dvl),
+    ("/laser/joint_states", MessageKind::JointState),
+    ("/ground_truth/pose", MessageKind::PoseStamped),
+];
+
+fn camera_info(cam: &CameraModel, stamp: i64) -> CameraInfoMsg {
+    let k = &cam.k;
+    CameraInfoMsg {
+        header: Header {
+            stamp_ns: stamp,
+            frame_id: "camera_optical_frame".into(),
+        },
+        height: cam.height,
+        width: cam.width,
+        distortion_model: "plumb_bob".into(),
+        d: cam.dist.to_array().to_vec(),
+        k: [k.fx, k.skew, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
+        r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: [
+            k.fx, k.skew, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
+        ],
+        binning_x: 0,
+        binning_y: 0,
+        roi: (0, 0, 0, 0, false),
+    }
+}
+
+/// Run a plan into any sink; returns the truth record. Frames are rendered in parallel batches
+/// (each from its own generator) and written in stamp order, so output is deterministic.
+pub fn run_into(
+    plan: &Plan,
+    sink: &mut dyn LogSink,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Truth> {
+    use rayon::prelude::*;
+    let cfg = &plan.cfg;
+    let seed = plan.seed;
+    let mut ids = [0usize; 6];
+    for (k, (topic, kind)) in TOPICS.iter().enumerate() {
+        ids[k] = sink.add_topic(topic, *kind)?;
+    }
+    let cams = sensors::camera_times(&cfg.camera, plan.t_first, plan.frames, seed);
+    let (imu, imu_truth) = sensors::imu_samples(&cfg.imu, &plan.traj, 0.0, plan.t_end, seed);
+    let (dvl, dvl_truth) = sensors::dvl_samples(
+        &cfg.dvl,
+        &plan.traj,
+        &plan.scene,
+        &plan.t_base_dvl,
+        cfg.motion.speed_m_s,
+        0.0,
+        plan.t_end,
+        seed,
+    );
+    let servo_angle = cfg.laser.servo_angle_deg.to_radians();
+    let servo = sensors::servo_samples(&cfg.servo, |_| servo_angle, 0.0, plan.t_end, seed);
+    let gt = sensors::ground_truth_poses(&plan.traj, 100.0, 0.0, plan.t_end);
+    let mut others: Vec<(i64, usize, Message)> = Vec::new();
+    let first_stamp = cams.first().map(|c| c.1).unwrap_or(sensors::EPOCH_NS);
+    let info_period = 1.0 / cfg.camera.camera_info_hz.max(1e-3);
+    let mut t_info = 0.0;
+    while t_info <= plan.t_end {
+        let s = first_stamp + (t_info * 1e9).round() as i64;
+        others.push((s, 1, Message::CameraInfo(camera_info(&plan.cam, s))));
+        t_info += info_period;
+    }
+    others.extend(
+        imu.into_iter()
+            .map(|m| (m.header.stamp_ns, 2, Message::Imu(m))),
+    );
+    others.extend(
+        dvl.into_iter()
+            .map(|m| (m.header.stamp_ns, 3, Message::Dvl(m))),
+    );
+    others.extend(
+        servo
+            .into_iter()
+            .map(|m| (m.header.stamp_ns, 4, Message::JointState(m))),
+    );
+    others.extend(
+        gt.into_iter()
+            .map(|m| (m.header.stamp_ns, 5, Message::Pose(m))),
+    );
+    others.sort_by_key(|a| (a.0, a.1));
+
+    let renderer = render::Renderer::new(cfg, plan.cam.clone(), &plan.scene);
+    let batch = (rayon::current_num_threads() * 2).max(2);
+    let mut next_other = 0;
+    let total = cams.len();
+    for chunk_start in (0..total).step_by(batch) {
+        let idx: Vec<usize> = (chunk_start..(chunk_start + batch).min(total)).collect();
+        let images: Vec<Vec<u8>> = idx
+            .par_iter()
+            .map(|&i| renderer.render(&plan.traj.pose(cams[i].0), seed, i as u64))
+            .collect();
+        for (&i, data) in idx.iter().zip(images) {
+            let stamp = cams[i].1;
+            while next_other < others.len() && others[next_other].0 <= stamp {
+                let (s, k, m) = &others[next_other];
+                sink.write(ids[*k], *s, m)?;
+                next_other += 1;
+            }
+            let msg = Message::Image(ImageMsg {
+                header: Header {
+                    stamp_ns: stamp,
+                    frame_id: "camera_optical_frame".into(),
+                },
+                height: plan.cam.height,
+                width: plan.cam.width,
+                encoding: "mono8".into(),
+                is_bigendian: false,
+                step: plan.cam.width,
+                data,
+            });
+            sink.write(ids[0], stamp, &msg)?;
+            progress(i + 1, total);
+        }
+    }
+    for (s, k, m) in &others[next_other..] {
+        sink.write(ids[*k], *s, m)?;
+    }
+    Ok(build_truth(
+        plan,
+        &renderer,
+        first_stamp,
+        imu_truth,
+        dvl_truth,
+    ))
+}
+
+fn build_truth(
+    plan: &Plan,
+    renderer: &render::Renderer,
+    first_stamp: i64,
+    imu: sensors::ImuTruth,
+    dvl: sensors::DvlTruth,
+) -> Truth {
+    let cfg = &plan.cfg;
+    let spec = &plan.spec;
+    let t0 = sensors::sim_time(first_stamp);
+    let p0 = plan.traj.position(t0);
+    let (_, _, yaw) = plan.traj.rotation(t0).euler_angles();
+    let t_sim_world = Isometry3::from_parts(
+        Translation3::from(p0.coords),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+    );
+    let rp = 0.5 * cfg.scene.pipe_diameter_m;
+    let cam_pos = (plan.traj.pose(plan.t_first) * renderer.t_base_cam()) * Point3::origin();
+    let segments = spec
+        .pipe
+        .segments
+        .iter()
+        .map(|s| truth::SegmentTruth {
+            kind: match s.kind {
+                SegmentKind::Section => "section".into(),
+                SegmentKind::Flange => "flange".into(),
+            },
+            start_mm: s.start_m * 1e3,
+            length_mm: s.length_m * 1e3,
+            diameter_mm: 2e3 * s.radius_m,
+        })
+        .collect();
+    let section_states = spec
+        .pipe
+        .segments
+        .iter()
+        .filter(|s| s.kind == SegmentKind::Section)
+        .map(|s| {
+            // Lowest pipe point over the section against the sand under it.
+            let gap = (0..=20)
+                .map(|k| {
+                    let x = s.start_m + s.length_m * k as f64 / 20.0;
+                    spec.pipe.start[2] - s.radius_m - plan.scene.seabed_height(x, 0.0).0
+                })
+                .fold(f64::MAX, f64::min);
+            if gap > 1e-3 { "suspended" } else { "normal" }.to_string()
+        })
+        .collect();
+    let defects = spec
+        .defects
+        .iter()
+        .map(|d| {
+            let depth = d.kind == DefectKind::Depression;
+            truth::DefectTruth {
+                id: d.id.clone(),
+                kind: if depth { "depression" } else { "attachment" }.into(),
+                axial_position_mm: d.axial_m * 1e3,
+                clock_position_deg: d.clock_deg,
+                length_mm: d.length_m * 1e3,
+                width_mm: d.width_m * 1e3,
+                depth_mm: depth.then_some(d.amplitude_m * 1e3),
+                height_mm: (!depth).then_some(d.amplitude_m * 1e3),
+                depth_percent_od: depth.then_some(100.0 * d.amplitude_m / (2.0 * rp)),
+            }
+        })
+        .collect();
+    let length = plan.scene.pipe_length();
+    Truth {
+        format: truth::TRUTH_FORMAT.into(),
+        scenario: cfg.name.clone(),
+        seed: plan.seed,
+        options: SimOptions {
+            scenario: cfg.name.clone(),
+            seed: plan.seed,
+            width: Some(cfg.camera.width),
+            height: Some(cfg.camera.height),
+            fps: Some(cfg.camera.fps),
+            speed_m_s: Some(cfg.motion.speed_m_s),
+        },
+        pipe: truth::PipeTruth {
+            diameter_mm: 2e3 * rp,
+            flange_diameter_mm: cfg.scene.flange_diameter_m * 1e3,
+            length_mm: length * 1e3,
+            axis: truth::AxisTruth {
+                point: spec.pipe.start,
+                direction: spec.pipe.direction,
+            },
+            segments,
+            section_states,
+        },
+        defects,
+        motion: truth::MotionTruth {
+            speed_m_s: cfg.motion.speed_m_s,
+            trajectory: plan.traj.clone(),
+        },
+        world: truth::WorldTruth {
+            t_sim_world: truth::iso_to_rowmajor(&t_sim_world),
+        },
+        camera_height_m: cam_pos.z,
+        scene: spec.clone(),
+        calibration: true_calibration(plan),
+        sensors: truth::SensorTruth { imu, dvl },
+        frames: plan.frames,
+        duration_s: plan.t_end,
+        first_camera_stamp_ns: first_stamp,
+        epoch_ns: sensors::EPOCH_NS,
+        laser_level: renderer.laser_level(),
+    }
+}
+
+/// Simulate a scenario into `out_dir`: log.mcap, truth.json, truth_calib.json (each written
+/// under a temporary name and renamed). `progress(done, total)` counts frames.
+pub fn simulate(
+    opts: &SimOptions,
+    out_dir: &Path,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<SimSummary> {
+    let plan = plan(opts)?;
+    std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
+    let log_path = out_dir.join("log.mcap");
+    let truth_path = out_dir.join("truth.json");
+    let calib_path = out_dir.join("truth_calib.json");
+    let tmp = crate::fsutil::temp_path(&log_path);
+    let result = (|| -> Result<Truth> {
+        let mut w = McapSink::create(&tmp)?;
+        let truth = run_into(&plan, &mut w, progress)?;
+        w.finish()?;
+        Ok(truth)
+    })();
+    let truth = match result {
+        Ok(t) => t,
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+    };
+    std::fs::rename(&tmp, &log_path).map_err(|e| Error::io(&log_path, e))?;
+    truth.save(&truth_path)?;
+    truth.calibration.save(&calib_path)?;
+    Ok(SimSummary {
+        frames: truth.frames,
+        duration_s: truth.duration_s,
+        log_path,
+        truth_path,
+        calib_path,
+    })
+}
+
+/// Adapter from the log module's writer to [`LogSink`].
+struct McapSink {
+    inner: Option<()>,
+}
+
+impl McapSink {
+    fn create(_path: &Path) -> Result<McapSink> {
+        Err(Error::Internal(
+            "the MCAP writer is not available in this build yet".into(),
+        ))
+    }
+    fn finish(self) -> Result<()> {
+        let _ = self.inner;
+        Ok(())
+    }
+}
+
+impl LogSink for McapSink {
+    fn add_topic(&mut self, _topic: &str, _kind: MessageKind) -> Result<usize> {
+        Ok(0)
+    }
+    fn write(&mut self, _topic: usize, _log_time_ns: i64, _msg: &Message) -> Result<()> {
+        Ok(())
+    }
+}

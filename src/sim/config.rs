@@ -1,0 +1,322 @@
+//! Scenario configuration. Every default lives in [`ScenarioConfig::pipeline_a`]; the other
+//! scenarios start from it and change only what makes them what they are, so a reader finds
+//! each number in one place.
+use serde::{Deserialize, Serialize};
+
+use super::scene::{DefectKind, DefectSpec};
+
+/// Everything that defines one simulated run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ScenarioConfig {
+    pub name: String,
+    pub camera: CameraConfig,
+    pub laser: LaserConfig,
+    pub water: WaterConfig,
+    pub motion: MotionConfig,
+    pub scene: SceneConfig,
+    pub imu: ImuConfig,
+    pub dvl: DvlConfig,
+    pub servo: ServoConfig,
+    pub render: RenderConfig,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct CameraConfig {
+    pub width: u32,
+    pub height: u32,
+    pub fps: f64,
+    /// fx = fy = focal_per_width · width (in-air intrinsics scale with resolution).
+    pub focal_per_width: f64,
+    /// Principal point offset from the image centre as a fraction of (width, height).
+    pub principal_offset: [f64; 2],
+    /// Brown–Conrady [k1, k2, p1, p2, k3] on normalised in-air coordinates (OpenCV order).
+    pub dist: [f64; 5],
+    /// Lens centre to inner glass face along the port normal, m.
+    pub port_d0_m: f64,
+    pub glass_thickness_m: f64,
+    pub n_glass: f64,
+    pub n_water: f64,
+    /// Port normal tilt about camera x then camera y, degrees (0 = normal along the optical axis).
+    pub port_tilt_deg: [f64; 2],
+    /// Camera position in `base`, m. Orientation is fixed: looking straight down.
+    pub t_base_camera_m: [f64; 3],
+    pub stamp_jitter_s: f64,
+    /// Kalibr convention: t_imu = t_camera_stamp + offset.
+    pub time_offset_camera_imu_s: f64,
+    /// Recorded only: at these speeds the motion during exposure is far below a pixel.
+    pub exposure_s: f64,
+    pub camera_info_hz: f64,
+    pub read_noise_dn: f64,
+    /// Conversion gain; shot noise variance in DN² is `gain · signal_DN`.
+    pub gain_dn_per_electron: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct LaserConfig {
+    /// Emitter position in the camera frame, m.
+    pub emitter_camera_m: [f64; 3],
+    /// The sheet contains camera x and crosses the optical axis at this depth, m.
+    pub cross_axis_z_m: f64,
+    /// Gaussian thickness σ at `sigma_ref_range_m` from the emitter; it grows linearly with range.
+    pub sigma_m: f64,
+    pub sigma_ref_range_m: f64,
+    /// Servo axis (parallel to camera x) passes through emitter + this offset, camera frame, m.
+    pub servo_axis_offset_m: [f64; 3],
+    /// Fixed servo angle of this scenario, degrees.
+    pub servo_angle_deg: f64,
+    /// Auto-exposure target: expected stripe peak on the pipe top, DN.
+    pub stripe_peak_dn: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct WaterConfig {
+    /// Beer–Lambert attenuation coefficient, 1/m (applied on the laser and the camera paths).
+    pub attenuation_per_m: f64,
+    /// Forward-scatter point spread, Gaussian σ in pixels.
+    pub forward_scatter_px: f64,
+    /// Backscatter veil of the ambient light at infinite range, DN.
+    pub backscatter_dn: f64,
+    /// Laser light scattered toward the camera from inside the sheet, per metre of path.
+    pub laser_inscatter_per_m: f64,
+    /// Suspended sand grains drawn per frame in the camera's view volume.
+    pub particles_per_frame: u32,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct MotionConfig {
+    pub speed_m_s: f64,
+    /// Camera height above the seabed mean (z = 0), m.
+    pub camera_height_m: f64,
+    /// Lateral (sim y) offset of the vehicle track from the pipe axis, m.
+    pub lateral_offset_m: f64,
+    /// How far beyond each pipe end the whole stripe travels, m.
+    pub margin_m: f64,
+    /// Attitude sway amplitudes [roll, pitch, yaw], degrees.
+    pub sway_deg: [f64; 3],
+    pub sway_period_s: [f64; 3],
+    /// Position wobble amplitudes [x, y, z], m.
+    pub wobble_m: [f64; 3],
+    pub wobble_period_s: [f64; 3],
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SceneConfig {
+    pub pipe_diameter_m: f64,
+    pub flange_diameter_m: f64,
+    pub section_length_m: f64,
+    pub flange_length_m: f64,
+    pub sections: usize,
+    pub defects: Vec<DefectSpec>,
+    /// Seabed relief as value-noise octaves [wavelength m, amplitude m].
+    pub seabed_octaves: Vec<[f64; 2]>,
+    pub seabed_grid_m: f64,
+}
+
+/// Kalibr IMU noise model (continuous-time densities).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ImuConfig {
+    pub rate_hz: f64,
+    /// rad/s/√Hz
+    pub gyro_noise_density: f64,
+    /// rad/s²/√Hz
+    pub gyro_random_walk: f64,
+    /// m/s²/√Hz
+    pub accel_noise_density: f64,
+    /// m/s³/√Hz
+    pub accel_random_walk: f64,
+    /// σ of the per-axis bias at switch-on.
+    pub gyro_turn_on_bias_deg_s: f64,
+    pub accel_turn_on_bias_m_s2: f64,
+    pub gravity_m_s2: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct DvlConfig {
+    pub rate_hz: f64,
+    /// Per-ping σ per axis = noise_const + noise_prop · speed.
+    pub noise_const_m_s: f64,
+    pub noise_prop: f64,
+    /// Constant per-axis bias drawn uniformly in ± bias_prop_max · nominal speed.
+    pub bias_prop_max: f64,
+    pub dropout_prob: f64,
+    pub altitude_noise_m: f64,
+    /// DVL position in `base`, m.
+    pub t_base_dvl_m: [f64; 3],
+    /// DVL orientation in `base` as roll, pitch, yaw (Rz·Ry·Rx), degrees.
+    pub rpy_base_dvl_deg: [f64; 3],
+    /// Janus beam angle from the DVL z axis, degrees.
+    pub beam_angle_deg: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ServoConfig {
+    pub rate_hz: f64,
+    pub noise_deg: f64,
+    /// Encoder resolution: 2π / 2^bits per step.
+    pub bits: u32,
+    pub latency_s: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RenderConfig {
+    /// S×S subsamples for pixels near the laser sheet.
+    pub supersample: u32,
+    /// S×S subsamples at silhouettes away from the sheet (ambient only, so fewer suffice).
+    pub edge_supersample: u32,
+    /// DN of a white, upward-facing surface at zero range under the ambient light.
+    pub ambient_dn: f64,
+}
+
+pub const SCENARIOS: &[&str] = &["pipeline-a", "demo", "tiny"];
+
+impl ScenarioConfig {
+    /// Paper-faithful pipeline A (paper section 7): shallow tank, 3 mm/s, 30 fps.
+    /// This is the one place the defaults are written down.
+    pub fn pipeline_a() -> Self {
+        ScenarioConfig {
+            name: "pipeline-a".into(),
+            camera: CameraConfig {
+                width: 1280,
+                height: 960,
+                fps: 30.0,
+                focal_per_width: 1.2,
+                principal_offset: [0.006, -0.005],
+                dist: [-0.12, 0.08, 5e-4, -3e-4, 0.0],
+                port_d0_m: 0.545e-3,
+                glass_thickness_m: 5e-3, // JGS-2 quartz
+                n_glass: 1.458,
+                n_water: 1.333,
+                port_tilt_deg: [0.0, 0.0],
+                t_base_camera_m: [0.02, 0.0, -0.03],
+                stamp_jitter_s: 0.3e-3,
+                time_offset_camera_imu_s: 8e-3,
+                exposure_s: 5e-3,
+                camera_info_hz: 1.0,
+                read_noise_dn: 1.5,
+                gain_dn_per_electron: 0.04,
+            },
+            laser: LaserConfig {
+                emitter_camera_m: [0.0, -0.10, 0.0],
+                cross_axis_z_m: 0.32,
+                sigma_m: 0.4e-3,
+                sigma_ref_range_m: 0.4,
+                servo_axis_offset_m: [0.0, 0.0, -0.006],
+                servo_angle_deg: 0.0,
+                stripe_peak_dn: 185.0,
+            },
+            water: WaterConfig {
+                attenuation_per_m: 0.6,
+                forward_scatter_px: 0.7,
+                backscatter_dn: 60.0,
+                laser_inscatter_per_m: 2.0,
+                particles_per_frame: 12,
+            },
+            motion: MotionConfig {
+                speed_m_s: 0.003,
+                camera_height_m: 0.375,
+                lateral_offset_m: 0.004,
+                margin_m: 0.02,
+                sway_deg: [0.02, 0.015, 0.01],
+                sway_period_s: [6.3, 8.9, 13.1],
+                wobble_m: [3e-5, 6e-5, 5e-5],
+                wobble_period_s: [4.7, 7.1, 5.3],
+            },
+            scene: SceneConfig {
+                pipe_diameter_m: 0.05,
+                flange_diameter_m: 0.08,
+                section_length_m: 0.16,
+                flange_length_m: 0.01,
+                sections: 3,
+                defects: vec![
+                    DefectSpec {
+                        id: "D1".into(),
+                        kind: DefectKind::Depression,
+                        axial_m: 0.08,
+                        clock_deg: 0.0,
+                        length_m: 0.020,
+                        width_m: 0.015,
+                        amplitude_m: 0.003,
+                        profile_exponent: 4.0,
+                    },
+                    DefectSpec {
+                        id: "A1".into(),
+                        kind: DefectKind::Attachment,
+                        axial_m: 0.42,
+                        clock_deg: 20.0,
+                        length_m: 0.025,
+                        width_m: 0.020,
+                        amplitude_m: 0.004,
+                        profile_exponent: 6.0,
+                    },
+                ],
+                seabed_octaves: vec![[0.12, 1.6e-3], [0.05, 0.8e-3], [0.02, 0.35e-3]],
+                seabed_grid_m: 0.004,
+            },
+            imu: ImuConfig {
+                rate_hz: 200.0,
+                gyro_noise_density: 1.87e-4,
+                gyro_random_walk: 2.66e-5,
+                accel_noise_density: 1.86e-3,
+                accel_random_walk: 4.33e-4,
+                gyro_turn_on_bias_deg_s: 0.05,
+                accel_turn_on_bias_m_s2: 0.02,
+                gravity_m_s2: 9.81,
+            },
+            dvl: DvlConfig {
+                rate_hz: 5.0,
+                noise_const_m_s: 1e-3,
+                noise_prop: 3e-3,
+                bias_prop_max: 1e-3,
+                dropout_prob: 0.02,
+                altitude_noise_m: 3e-3,
+                t_base_dvl_m: [-0.06, 0.05, -0.04],
+                rpy_base_dvl_deg: [180.0, 0.0, 0.4],
+                beam_angle_deg: 25.0,
+            },
+            servo: ServoConfig {
+                rate_hz: 50.0,
+                noise_deg: 0.05,
+                bits: 12,
+                latency_s: 8e-3,
+            },
+            render: RenderConfig {
+                supersample: 4,
+                edge_supersample: 2,
+                ambient_dn: 190.0,
+            },
+        }
+    }
+
+    /// Quick look: small images, faster motion, a few seconds to simulate.
+    pub fn demo() -> Self {
+        let mut c = Self::pipeline_a();
+        c.name = "demo".into();
+        c.camera.width = 480;
+        c.camera.height = 360;
+        c.camera.fps = 10.0;
+        c.motion.speed_m_s = 0.010;
+        c.water.particles_per_frame = 6;
+        c
+    }
+
+    /// The committed test log: whole pipe, a few MB.
+    pub fn tiny() -> Self {
+        let mut c = Self::pipeline_a();
+        c.name = "tiny".into();
+        c.camera.width = 160;
+        c.camera.height = 120;
+        c.camera.fps = 5.0;
+        c.motion.speed_m_s = 0.020;
+        c.water.particles_per_frame = 2;
+        c
+    }
+
+    pub fn by_name(name: &str) -> Option<Self> {
+        match name {
+            "pipeline-a" => Some(Self::pipeline_a()),
+            "demo" => Some(Self::demo()),
+            "tiny" => Some(Self::tiny()),
+            _ => None,
+        }
+    }
+}

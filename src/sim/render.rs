@@ -1,0 +1,628 @@
+//! Image formation. Per (sub)pixel: the exact camera ray (precomputed once in the camera frame,
+//! since the camera is rigid on the vehicle) is moved by the frame's pose and intersected with the
+//! analytic scene; radiance = ambient (textured, fixed to the scene) + laser sheet (Gaussian
+//! thickness, Lambertian + a little specular, 1/r², shadowed) with Beer–Lambert attenuation on
+//! both paths, plus a backscatter veil and light scattered out of the sheet. Then forward-scatter
+//! blur, suspended particles, shot + read noise, mono8.
+use nalgebra::{Isometry3, Point3, Rotation3, Unit, Vector3};
+use rand::RngExt;
+use rand_distr::StandardNormal;
+
+use super::config::ScenarioConfig;
+use super::noise;
+use super::optics::CameraModel;
+use super::scene::{material, Scene};
+
+/// Camera-frame ray in compact form: origin xyz, direction xyz.
+type RayF = [f32; 6];
+
+fn pack(o: &Point3<f64>, d: &Vector3<f64>) -> RayF {
+    [
+        o.x as f32, o.y as f32, o.z as f32, d.x as f32, d.y as f32, d.z as f32,
+    ]
+}
+
+const NO_RAY: RayF = [f32::NAN; 6];
+const NOT_CACHED: u32 = u32::MAX;
+
+/// The laser sheet in the camera frame (after the servo rotation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaserSheet {
+    pub emitter: Point3<f64>,
+    /// Unit plane normal; the plane is n·(p − emitter) = 0.
+    pub normal: Vector3<f64>,
+    pub sigma_m: f64,
+    pub sigma_ref_range_m: f64,
+}
+
+impl LaserSheet {
+    pub fn from_config(cfg: &ScenarioConfig, servo_angle_rad: f64) -> LaserSheet {
+        let l = &cfg.laser;
+        let e = Point3::from(l.emitter_camera_m);
+        let aim = Point3::new(0.0, 0.0, l.cross_axis_z_m) - e;
+        // Contains camera x and the aim direction.
+        let n0 = Vector3::x().cross(&aim).normalize();
+        let axis_p = e + Vector3::from(l.servo_axis_offset_m);
+        let rot = Rotation3::from_axis_angle(&Unit::new_normalize(Vector3::x()), servo_angle_rad);
+        LaserSheet {
+            emitter: axis_p + rot * (e - axis_p),
+            normal: rot * n0,
+            sigma_m: l.sigma_m,
+            sigma_ref_range_m: l.sigma_ref_range_m,
+        }
+    }
+
+    /// [a, b, c, d] with a x + b y + c z + d = 0 (camera frame), (a, b, c) unit.
+    pub fn plane(&self) -> [f64; 4] {
+        let n = self.normal;
+        [n.x, n.y, n.z, -n.dot(&self.emitter.coords)]
+    }
+
+    pub fn sigma_at(&self, range: f64) -> f64 {
+        self.sigma_m * range / self.sigma_ref_range_m
+    }
+}
+
+/// Numbers the shading needs, copied out of the scenario.
+#[derive(Debug, Clone)]
+struct Params {
+    atten: f64,
+    blur_px: f64,
+    backscatter_dn: f64,
+    inscatter: f64,
+    ambient_dn: f64,
+    read_noise: f64,
+    gain: f64,
+    ss: usize,
+    edge_ss: usize,
+    particles: u32,
+}
+
+pub struct Renderer<'a> {
+    pub cam: CameraModel,
+    scene: &'a Scene,
+    p: Params,
+    t_base_cam: Isometry3<f64>,
+    sheet: LaserSheet,
+    laser_level: f64,
+    center: Vec<RayF>,
+    /// Water-side angular size of each pixel, rad.
+    ang: Vec<f32>,
+    vignette: Vec<f32>,
+    ss_index: Vec<u32>,
+    ss_rays: Vec<RayF>,
+}
+
+/// Per-frame state: the camera and laser in the sim world.
+struct Frame {
+    rot: Rotation3<f64>,
+    tr: Vector3<f64>,
+    emitter: Point3<f64>,
+    normal: Vector3<f64>,
+}
+
+#[derive(Clone, Copy)]
+struct Sample {
+    radiance: f64,
+    material: u8,
+    delta: f64,
+    t: f64,
+    cos: f64,
+    sigma: f64,
+}
+
+pub fn t_base_camera(cfg: &ScenarioConfig) -> Isometry3<f64> {
+    // Looking straight down: camera x = base −y, camera y = base −x, camera z = base −z.
+    let r = nalgebra::Matrix3::new(0.0, -1.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0, -1.0);
+    let rot = nalgebra::UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+    Isometry3::from_parts(Vector3::from(cfg.camera.t_base_camera_m).into(), rot)
+}
+
+impl<'a> Renderer<'a> {
+    pub fn new(cfg: &ScenarioConfig, cam: CameraModel, scene: &'a Scene) -> Renderer<'a> {
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        let p = Params {
+            atten: cfg.water.attenuation_per_m,
+            blur_px: cfg.water.forward_scatter_px,
+            backscatter_dn: cfg.water.backscatter_dn,
+            inscatter: cfg.water.laser_inscatter_per_m,
+            ambient_dn: cfg.render.ambient_dn,
+            read_noise: cfg.camera.read_noise_dn,
+            gain: cfg.camera.gain_dn_per_electron,
+            ss: cfg.render.supersample.max(1) as usize,
+            edge_ss: cfg.render.edge_supersample.max(1) as usize,
+            particles: cfg.water.particles_per_frame,
+        };
+        let sheet = LaserSheet::from_config(cfg, cfg.laser.servo_angle_deg.to_radians());
+        let ray_of = |u: f64, v: f64| cam.pixel_ray(u, v);
+        let mut center = vec![NO_RAY; w * h];
+        let mut vignette = vec![0.0f32; w * h];
+        use rayon::prelude::*;
+        center
+            .par_chunks_mut(w)
+            .zip(vignette.par_chunks_mut(w))
+            .enumerate()
+            .for_each(|(y, (row, vrow))| {
+                for x in 0..w {
+                    if let Some(r) = ray_of(x as f64, y as f64) {
+                        row[x] = pack(&r.origin, &r.dir);
+                    }
+                    let c = cam.air_cos(x as f64, y as f64).unwrap_or(0.0);
+                    vrow[x] = (c * c * c * c) as f32;
+                }
+            });
+        let ang: Vec<f32> = (0..w * h)
+            .map(|i| {
+                let (x, y) = (i % w, i / w);
+                let j = if x + 1 < w { i + 1 } else { i - 1 };
+                let k = if y + 1 < h { i + w } else { i - w };
+                let d = |a: usize, b: usize| {
+                    let (ra, rb) = (&center[a], &center[b]);
+                    ((ra[3] - rb[3]).powi(2) + (ra[4] - rb[4]).powi(2) + (ra[5] - rb[5]).powi(2))
+                        .sqrt()
+                };
+                let v = d(i, j).max(d(i, k));
+                if v.is_finite() {
+                    v
+                } else {
+                    1.0 / cam.k.fx as f32
+                }
+            })
+            .collect();
+        let mut r = Renderer {
+            cam,
+            scene,
+            p,
+            t_base_cam: t_base_camera(cfg),
+            sheet,
+            laser_level: 0.0,
+            center,
+            ang,
+            vignette,
+            ss_index: vec![NOT_CACHED; w * h],
+            ss_rays: Vec::new(),
+        };
+        r.cache_band(cfg);
+        r.laser_level = r.auto_exposure(cfg);
+        r
+    }
+
+    pub fn sheet(&self) -> &LaserSheet {
+        &self.sheet
+    }
+
+    pub fn laser_level(&self) -> f64 {
+        self.laser_level
+    }
+
+    pub fn t_base_cam(&self) -> &Isometry3<f64> {
+        &self.t_base_cam
+    }
+
+    fn subsample_rays(&self, x: usize, y: usize, s: usize, out: &mut Vec<RayF>) {
+        out.clear();
+        for j in 0..s {
+            for i in 0..s {
+                let u = x as f64 + (i as f64 + 0.5) / s as f64 - 0.5;
+                let v = y as f64 + (j as f64 + 0.5) / s as f64 - 0.5;
+                out.push(match self.cam.pixel_ray(u, v) {
+                    Some(r) => pack(&r.origin, &r.dir),
+                    None => NO_RAY,
+                });
+            }
+        }
+    }
+
+    /// Cache exact subsample rays for every pixel whose ray can meet the sheet inside the
+    /// scene's depth range; the camera and sheet are rigid, so this band never changes.
+    fn cache_band(&mut self, cfg: &ScenarioConfig) {
+        let (w, h) = (self.cam.width as usize, self.cam.height as usize);
+        let s = self.p.ss;
+        let spec = self.scene.spec();
+        let axis_z = spec.pipe.start[2];
+        let r_max = spec
+            .pipe
+            .segments
+            .iter()
+            .map(|g| g.radius_m)
+            .fold(0.0, f64::max)
+            + spec
+                .defects
+                .iter()
+                .map(|d| d.amplitude_m)
+                .fold(0.0, f64::max);
+        let relief: f64 = spec.seabed.octaves.iter().map(|o| o[1].abs()).sum::<f64>() * 1.5 + 0.01;
+        let height = cfg.motion.camera_height_m;
+        let z_near = (height - (axis_z + r_max) - relief).max(0.01);
+        let z_far = height + relief;
+        let sigma = self.sheet.sigma_at(z_far * 1.2);
+        let n = self.sheet.normal;
+        let e = self.sheet.emitter;
+        let mut flagged = Vec::new();
+        for (i, r) in self.center.iter().enumerate() {
+            if !r[0].is_finite() {
+                continue;
+            }
+            let o = Point3::new(r[0] as f64, r[1] as f64, r[2] as f64);
+            let d = Vector3::new(r[3] as f64, r[4] as f64, r[5] as f64);
+            if d.z <= 1e-6 {
+                continue;
+            }
+            let sa = (z_near - o.z) / d.z;
+            let sb = (z_far - o.z) / d.z;
+            let da = n.dot(&(o + d * sa - e));
+            let db = n.dot(&(o + d * sb - e));
+            let min_abs = if da.signum() != db.signum() {
+                0.0
+            } else {
+                da.abs().min(db.abs())
+            };
+            let foot = sb * self.ang[i] as f64 * 4.0;
+            if min_abs < 6.0 * sigma + foot {
+                flagged.push(i);
+            }
+        }
+        use rayon::prelude::*;
+        let rays: Vec<Vec<RayF>> = flagged
+            .par_iter()
+            .map(|&i| {
+                let mut v = Vec::with_capacity(s * s);
+                self.subsample_rays(i % w, i / w, s, &mut v);
+                v
+            })
+            .collect();
+        self.ss_rays = Vec::with_capacity(flagged.len() * s * s);
+        for (k, (&i, r)) in flagged.iter().zip(rays.iter()).enumerate() {
+            self.ss_index[i] = (k * s * s) as u32;
+            self.ss_rays.extend_from_slice(r);
+        }
+        let _ = h;
+    }
+
+    /// Pick the laser power so the stripe on the pipe top peaks near the target DN after blur,
+    /// as a camera's exposure control would.
+    fn auto_exposure(&self, cfg: &ScenarioConfig) -> f64 {
+        let spec = self.scene.spec();
+        let Some(sec) = spec
+            .pipe
+            .segments
+            .iter()
+            .find(|s| s.kind == super::scene::SegmentKind::Section)
+        else {
+            return 1.0;
+        };
+        let top_local = Vector3::new(sec.start_m + 0.3 * sec.length_m, 0.0, sec.radius_m);
+        let top = self.scene.from_local(&top_local);
+        let base0 = Isometry3::translation(
+            0.0,
+            cfg.motion.lateral_offset_m,
+            cfg.motion.camera_height_m - cfg.camera.t_base_camera_m[2],
+        );
+        let cam0 = base0 * self.t_base_cam;
+        let e0 = cam0 * self.sheet.emitter;
+        let n_w = cam0.rotation * self.sheet.normal;
+        if n_w.x.abs() < 1e-6 {
+            return 1.0;
+        }
+        let shift = n_w.dot(&(top - e0)) / n_w.x;
+        let cam = Isometry3::translation(shift, 0.0, 0.0) * cam0;
+        let e = cam * self.sheet.emitter;
+        let pc = cam.inverse() * top;
+        let Some((u, v)) = self.cam.project(&pc) else {
+            return 1.0;
+        };
+        let r_c = (pc - self.cam.port.normal * 0.0).coords.norm();
+        let l = e - top;
+        let r_l = l.norm();
+        let cos_l = (l / r_l).z.max(0.0);
+        let c = self.p.atten;
+        let albedo = 0.42;
+        let ks = 0.15;
+        let view = (cam.translation.vector - top.coords).normalize();
+        let half = (l / r_l + view).normalize();
+        let spec_term = ks * half.z.max(0.0).powi(40);
+        let ui = (u.round().max(0.0) as usize).min(self.cam.width as usize - 1);
+        let vi = (v.round().max(0.0) as usize).min(self.cam.height as usize - 1);
+        let vig = self.vignette[vi * self.cam.width as usize + ui] as f64;
+        let att_c = (-c * r_c).exp();
+        let per_level = (albedo * cos_l + spec_term)
+            * (self.sheet.sigma_ref_range_m / r_l).powi(2)
+            * (-c * r_l).exp()
+            * att_c
+            * vig;
+        let ambient =
+            (self.p.ambient_dn * albedo * att_c + self.p.backscatter_dn * (1.0 - att_c)) * vig;
+        let sigma_x = self.sheet.sigma_at(r_l) / n_w.x.abs();
+        let p2 = cam.inverse() * (top + Vector3::x() * sigma_x);
+        let sigma_px = match self.cam.project(&p2) {
+            Some((u2, v2)) => (u2 - u).hypot(v2 - v).max(1e-3),
+            None => 1.0,
+        };
+        let b = self.p.blur_px;
+        let blur = sigma_px / (sigma_px * sigma_px + b * b + 1.0 / 12.0).sqrt();
+        ((cfg.laser.stripe_peak_dn - ambient).max(10.0)) / (per_level * blur).max(1e-12)
+    }
+
+    fn frame(&self, pose_sim_base: &Isometry3<f64>) -> Frame {
+        let t = pose_sim_base * self.t_base_cam;
+        Frame {
+            rot: t.rotation.to_rotation_matrix(),
+            tr: t.translation.vector,
+            emitter: t * self.sheet.emitter,
+            normal: t.rotation * self.sheet.normal,
+        }
+    }
+
+    #[inline]
+    fn shade(&self, f: &Frame, r: &RayF, ang: f64) -> Sample {
+        let miss = Sample {
+            radiance: self.p.backscatter_dn,
+            material: material::MISS,
+            delta: f64::INFINITY,
+            t: f64::INFINITY,
+            cos: 1.0,
+            sigma: 1.0,
+        };
+        if !r[0].is_finite() {
+            return Sample {
+                radiance: 0.0,
+                ..miss
+            };
+        }
+        let o = Point3::from(f.rot * Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64) + f.tr);
+        let d = (f.rot * Vector3::new(r[3] as f64, r[4] as f64, r[5] as f64)).normalize();
+        let c = self.p.atten;
+        let Some(hit) = self.scene.intersect(&o, &d, 20.0) else {
+            return miss;
+        };
+        let att_c = (-c * hit.t).exp();
+        let n = hit.normal;
+        let cos_c = (-n.dot(&d)).max(0.0);
+        let footprint = hit.t * ang / cos_c.max(0.2);
+        let (albedo, ks) = self.scene.albedo(&hit, footprint);
+        let vis = self.scene.ambient_visibility(&hit.point, hit.material);
+        let ambient = self.p.ambient_dn * albedo * (0.15 + 0.85 * (0.5 + 0.5 * n.z)) * vis;
+        let lv = f.emitter - hit.point;
+        let r_l = lv.norm();
+        let l = lv / r_l;
+        let delta = f.normal.dot(&(hit.point - f.emitter));
+        let sigma = self.sheet.sigma_at(r_l);
+        let mut laser = 0.0;
+        if delta.abs() < 7.0 * sigma {
+            let cos_l = n.dot(&l);
+            if cos_l > 0.0 && !self.scene.pipe_blocks(&(hit.point + n * 1e-5), &f.emitter) {
+                let g = (-0.5 * (delta / sigma).powi(2)).exp();
+                let half = (l - d).normalize();
+                let spec = ks * n.dot(&half).max(0.0).powi(40);
+                laser = self.laser_level
+                    * (albedo * cos_l + spec)
+                    * g
+                    * (self.sheet.sigma_ref_range_m / r_l).powi(2)
+                    * (-c * r_l).exp();
+            }
+        }
+        let mut radiance = (ambient + laser) * att_c + self.p.backscatter_dn * (1.0 - att_c);
+        radiance += self.inscatter(f, &o, &d, hit.t);
+        Sample {
+            radiance,
+            material: hit.material,
+            delta,
+            t: hit.t,
+            cos: cos_c,
+            sigma,
+        }
+    }
+
+    /// Laser light scattered toward the camera while the ray crosses the sheet in the water:
+    /// the Gaussian profile integrated along the ray up to the surface.
+    #[inline]
+    fn inscatter(&self, f: &Frame, o: &Point3<f64>, d: &Vector3<f64>, t_hit: f64) -> f64 {
+        if self.p.inscatter <= 0.0 {
+            return 0.0;
+        }
+        let d0 = f.normal.dot(&(o - f.emitter));
+        let dn = f.normal.dot(d);
+        let d1 = d0 + dn * t_hit;
+        let sig_guess = self.sheet.sigma_at(0.5);
+        if d0.signum() == d1.signum() && d0.abs().min(d1.abs()) > 6.0 * sig_guess {
+            return 0.0;
+        }
+        let s_q = if dn.abs() > 1e-12 {
+            (-d0 / dn).clamp(0.0, t_hit)
+        } else {
+            0.0
+        };
+        let q = o + d * s_q;
+        let r_q = (q - f.emitter).norm().max(0.02);
+        let sigma = self.sheet.sigma_at(r_q);
+        let integral = if dn.abs() > 1e-9 {
+            let k = std::f64::consts::SQRT_2 * sigma;
+            (sigma * (std::f64::consts::PI / 2.0).sqrt() / dn.abs())
+                * (noise::erf(d1 / k) - noise::erf(d0 / k)).abs()
+        } else {
+            t_hit * (-0.5 * (d0 / sigma).powi(2)).exp()
+        }
+        .min(0.05);
+        self.laser_level
+            * self.p.inscatter
+            * integral
+            * (self.sheet.sigma_ref_range_m / r_q).powi(2)
+            * (-self.p.atten * (s_q + r_q)).exp()
+    }
+
+    /// Expected image (DN, before sensor noise), forward-scatter blur included.
+    pub fn render_radiance(
+        &self,
+        pose_sim_base: &Isometry3<f64>,
+        particle_seed: Option<u64>,
+    ) -> Vec<f32> {
+        let (w, h) = (self.cam.width as usize, self.cam.height as usize);
+        let f = self.frame(pose_sim_base);
+        let mut img = vec![0.0f32; w * h];
+        let mut mat = vec![0u8; w * h];
+        let mut near = vec![false; w * h];
+        let mut depth = vec![0.0f32; w * h];
+        for i in 0..w * h {
+            let s = self.shade(&f, &self.center[i], self.ang[i] as f64);
+            img[i] = s.radiance as f32;
+            mat[i] = s.material;
+            depth[i] = s.t as f32;
+            let foot = s.t * self.ang[i] as f64 / s.cos.max(0.05);
+            near[i] = s.delta.abs() < 5.0 * s.sigma + 1.5 * foot;
+        }
+        let mut rays = Vec::with_capacity(self.p.ss * self.p.ss);
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                let m = mat[i];
+                let edge = (x > 0 && mat[i - 1] != m)
+                    || (x + 1 < w && mat[i + 1] != m)
+                    || (y > 0 && mat[i - w] != m)
+                    || (y + 1 < h && mat[i + w] != m);
+                // A pixel next to one lit by the sheet may hold part of the stripe too.
+                let near_any = near[i]
+                    || (x > 0 && near[i - 1])
+                    || (x + 1 < w && near[i + 1])
+                    || (y > 0 && near[i - w])
+                    || (y + 1 < h && near[i + w]);
+                if !(near_any || edge) {
+                    continue;
+                }
+                let s = if near_any { self.p.ss } else { self.p.edge_ss };
+                if s <= 1 {
+                    continue;
+                }
+                let sub_ang = self.ang[i] as f64 / s as f64;
+                let cached = self.ss_index[i];
+                let slice: &[RayF] = if s == self.p.ss && cached != NOT_CACHED {
+                    let k = cached as usize;
+                    &self.ss_rays[k..k + s * s]
+                } else {
+                    self.subsample_rays(x, y, s, &mut rays);
+                    &rays
+                };
+                let sum: f64 = slice
+                    .iter()
+                    .map(|r| self.shade(&f, r, sub_ang).radiance)
+                    .sum();
+                img[i] = (sum / (s * s) as f64) as f32;
+            }
+        }
+        for (v, g) in img.iter_mut().zip(self.vignette.iter()) {
+            *v *= *g;
+        }
+        if let Some(seed) = particle_seed {
+            self.particles(&f, &mut img, &depth, seed);
+        }
+        blur(&mut img, w, h, self.p.blur_px);
+        img
+    }
+
+    /// Suspended sand grains: small blobs lit by the ambient light, bright when inside the sheet.
+    fn particles(&self, f: &Frame, img: &mut [f32], depth: &[f32], seed: u64) {
+        let (w, h) = (self.cam.width as usize, self.cam.height as usize);
+        let mut rng = noise::rng_for(seed, noise::stream::FRAME, 0x5A4D);
+        for _ in 0..self.p.particles {
+            let x: f64 = rng.random::<f64>() * w as f64 - 0.5;
+            let y: f64 = rng.random::<f64>() * h as f64 - 0.5;
+            let frac: f64 = rng.random::<f64>();
+            let radius = 0.25e-3 + rng.random::<f64>() * 0.75e-3;
+            let (xi, yi) = (
+                (x.round().max(0.0) as usize).min(w - 1),
+                (y.round().max(0.0) as usize).min(h - 1),
+            );
+            let i = yi * w + xi;
+            let t_hit = depth[i] as f64;
+            if !t_hit.is_finite() {
+                continue;
+            }
+            let s = 0.03 + frac * (t_hit - 0.04).max(0.0);
+            let r = &self.center[i];
+            if !r[0].is_finite() {
+                continue;
+            }
+            let o =
+                Point3::from(f.rot * Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64) + f.tr);
+            let d = f.rot * Vector3::new(r[3] as f64, r[4] as f64, r[5] as f64);
+            let p = o + d * s;
+            let delta = f.normal.dot(&(p - f.emitter));
+            let r_l = (p - f.emitter).norm();
+            let sigma = self.sheet.sigma_at(r_l);
+            let lit = (-0.5 * (delta / (sigma + radius)).powi(2)).exp();
+            let att = (-self.p.atten * s).exp();
+            let value = (0.35 * self.p.ambient_dn
+                + 0.8
+                    * self.laser_level
+                    * lit
+                    * (self.sheet.sigma_ref_range_m / r_l).powi(2)
+                    * (-self.p.atten * r_l).exp())
+                * att;
+            let spot = (radius / (s * self.ang[i] as f64)).max(0.3);
+            let alpha0 = (spot * spot).min(1.0);
+            let reach = (3.0 * spot).ceil() as i64;
+            for dy in -reach..=reach {
+                for dx in -reach..=reach {
+                    let (px, py) = (xi as i64 + dx, yi as i64 + dy);
+                    if px < 0 || py < 0 || px >= w as i64 || py >= h as i64 {
+                        continue;
+                    }
+                    let dd = (px as f64 - x).powi(2) + (py as f64 - y).powi(2);
+                    let a = (alpha0 * (-0.5 * dd / (spot * spot)).exp()) as f32;
+                    let k = py as usize * w + px as usize;
+                    img[k] = img[k] * (1.0 - a) + value as f32 * a;
+                }
+            }
+        }
+    }
+
+    /// One mono8 frame: expected image plus shot and read noise from the frame's own generator.
+    pub fn render(&self, pose_sim_base: &Isometry3<f64>, seed: u64, frame_index: u64) -> Vec<u8> {
+        let img = self.render_radiance(pose_sim_base, Some(noise::mix(seed, frame_index)));
+        let mut rng = noise::rng_for(seed, noise::stream::FRAME, frame_index);
+        let gain = self.p.gain;
+        let read2 = self.p.read_noise * self.p.read_noise;
+        img.iter()
+            .map(|&v| {
+                let v = v as f64;
+                let sd = (gain * v.max(0.0) + read2).sqrt();
+                let z: f64 = rng.sample(StandardNormal);
+                (v + sd * z).round().clamp(0.0, 255.0) as u8
+            })
+            .collect()
+    }
+}
+
+/// Separable Gaussian blur with clamped borders.
+pub fn blur(img: &mut [f32], w: usize, h: usize, sigma: f64) {
+    if sigma <= 0.0 || w == 0 || h == 0 {
+        return;
+    }
+    let r = (3.0 * sigma).ceil() as i64;
+    let mut k: Vec<f32> = (-r..=r)
+        .map(|i| (-0.5 * (i as f64 / sigma).powi(2)).exp() as f32)
+        .collect();
+    let s: f32 = k.iter().sum();
+    k.iter_mut().for_each(|v| *v /= s);
+    let mut tmp = vec![0.0f32; w * h];
+    for y in 0..h {
+        let row = &img[y * w..(y + 1) * w];
+        for x in 0..w {
+            let mut acc = 0.0;
+            for (j, kv) in k.iter().enumerate() {
+                let xx = (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize;
+                acc += kv * row[xx];
+            }
+            tmp[y * w + x] = acc;
+        }
+    }
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = 0.0;
+            for (j, kv) in k.iter().enumerate() {
+                let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
+                acc += kv * tmp[yy * w + x];
+            }
+            img[y * w + x] = acc;
+        }
+    }
+}

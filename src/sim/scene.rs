@@ -1,0 +1,853 @@
+//! The analytic scene: a flanged pipe (surface of revolution about its axis, with smooth
+//! defects as radial displacements of its sections) resting on a smooth seabed height field.
+//! One description (`SceneSpec`, stored in truth.json) rebuilds exactly the surface that was
+//! rendered, so evaluation measures against the same geometry the camera saw.
+use nalgebra::{Matrix3, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::noise;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DefectKind {
+    /// A dent: the surface moves inward by up to `amplitude_m`.
+    Depression,
+    /// Growth: material on the surface, up to `amplitude_m` high.
+    Attachment,
+}
+
+/// A smooth defect on a pipe section. Footprint: an ellipse `length_m` (axial) by `width_m`
+/// (arc length on the nominal surface); radial displacement `amplitude_m · (1 − q^m)²` with q the
+/// normalised elliptic radius and m = `profile_exponent` (C¹ at the rim; larger m = flatter top).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DefectSpec {
+    pub id: String,
+    pub kind: DefectKind,
+    /// Centre, from the pipe start along the axis, m.
+    pub axial_m: f64,
+    /// 0 = top; positive clockwise looking along the axis direction (90° = right-hand side).
+    pub clock_deg: f64,
+    pub length_m: f64,
+    pub width_m: f64,
+    pub amplitude_m: f64,
+    pub profile_exponent: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SegmentKind {
+    Section,
+    Flange,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SegmentSpec {
+    pub kind: SegmentKind,
+    /// From the pipe start along the axis, m.
+    pub start_m: f64,
+    pub length_m: f64,
+    pub radius_m: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PipeSpec {
+    /// The axis point at the pipe start (sim world), m.
+    pub start: [f64; 3],
+    /// Unit axis direction (sim world).
+    pub direction: [f64; 3],
+    /// Contiguous, in order along the axis. The ends are closed by flat caps.
+    pub segments: Vec<SegmentSpec>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeabedSpec {
+    pub seed: u64,
+    /// Value-noise octaves [wavelength m, amplitude m] sampled on the grid.
+    pub octaves: Vec<[f64; 2]>,
+    /// Control-point spacing of the uniform cubic B-spline surface, m.
+    pub grid_m: f64,
+    pub x_range: [f64; 2],
+    pub y_range: [f64; 2],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SceneSpec {
+    pub pipe: PipeSpec,
+    pub defects: Vec<DefectSpec>,
+    pub seabed: SeabedSpec,
+    pub texture_seed: u64,
+}
+
+/// Surface kinds; also the primitive id the renderer uses to find silhouettes.
+pub mod material {
+    pub const MISS: u8 = 0;
+    pub const SAND: u8 = 1;
+    pub const SECTION: u8 = 2;
+    pub const FLANGE: u8 = 3;
+    pub const FACE: u8 = 4;
+    pub const GROWTH: u8 = 5;
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    pub t: f64,
+    pub point: Point3<f64>,
+    /// Unit normal facing the incoming ray.
+    pub normal: Vector3<f64>,
+    pub material: u8,
+    /// Texture coordinates fixed to the surface: (x, y) on sand, (axial, arc) on the pipe.
+    pub uv: (f64, f64),
+}
+
+#[derive(Debug, Clone)]
+struct Piece {
+    x0: f64,
+    x1: f64,
+    radius: f64,
+    material: u8,
+    defects: Vec<usize>,
+    /// Radial shell that contains the displaced surface.
+    r_lo: f64,
+    r_hi: f64,
+    /// Lipschitz bound of ρ − r_surf along a unit-speed ray.
+    lipschitz: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Face {
+    x: f64,
+    r_in: f64,
+    r_out: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Defect {
+    x_c: f64,
+    theta_c: f64,
+    half_l: f64,
+    half_w: f64,
+    /// Signed: negative for a depression.
+    amp: f64,
+    /// Nominal radius of the section it sits on.
+    radius: f64,
+    m: f64,
+}
+
+impl Defect {
+    /// (δ, ∂δ/∂x, ∂δ/∂θ) at pipe-local axial x and clock angle θ.
+    #[inline]
+    fn eval(&self, x: f64, theta: f64) -> (f64, f64, f64) {
+        let u = (x - self.x_c) / self.half_l;
+        if u.abs() >= 1.0 {
+            return (0.0, 0.0, 0.0);
+        }
+        let w = self.radius * wrap_angle(theta - self.theta_c) / self.half_w;
+        let q2 = u * u + w * w;
+        if q2 >= 1.0 {
+            return (0.0, 0.0, 0.0);
+        }
+        let qm = q2.powf(0.5 * self.m);
+        let one = 1.0 - qm;
+        let delta = self.amp * one * one;
+        // d/dq (1 − q^m)² / q = −2 m q^(m−2) (1 − q^m)
+        let k = -2.0 * self.amp * self.m * q2.powf(0.5 * self.m - 1.0) * one;
+        (
+            delta,
+            k * u / self.half_l,
+            k * w * self.radius / self.half_w,
+        )
+    }
+}
+
+fn wrap_angle(a: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let mut a = a % two_pi;
+    if a > std::f64::consts::PI {
+        a -= two_pi;
+    } else if a < -std::f64::consts::PI {
+        a += two_pi;
+    }
+    a
+}
+
+/// Seabed: z = h(x, y), a uniform cubic B-spline over a control grid (C², gentle slopes).
+#[derive(Debug, Clone)]
+struct Seabed {
+    nx: usize,
+    ny: usize,
+    x0: f64,
+    y0: f64,
+    step: f64,
+    c: Vec<f64>,
+}
+
+#[inline]
+fn bspline_weights(u: f64) -> ([f64; 4], [f64; 4]) {
+    let u2 = u * u;
+    let u3 = u2 * u;
+    let w = [
+        (1.0 - u) * (1.0 - u) * (1.0 - u) / 6.0,
+        (3.0 * u3 - 6.0 * u2 + 4.0) / 6.0,
+        (-3.0 * u3 + 3.0 * u2 + 3.0 * u + 1.0) / 6.0,
+        u3 / 6.0,
+    ];
+    let dw = [
+        -(1.0 - u) * (1.0 - u) / 2.0,
+        (9.0 * u2 - 12.0 * u) / 6.0,
+        (-9.0 * u2 + 6.0 * u + 3.0) / 6.0,
+        u2 / 2.0,
+    ];
+    (w, dw)
+}
+
+impl Seabed {
+    fn new(spec: &SeabedSpec) -> Seabed {
+        let step = spec.grid_m.max(1e-4);
+        let nx = (((spec.x_range[1] - spec.x_range[0]) / step).ceil() as usize + 4).max(4);
+        let ny = (((spec.y_range[1] - spec.y_range[0]) / step).ceil() as usize + 4).max(4);
+        let x0 = spec.x_range[0] - step;
+        let y0 = spec.y_range[0] - step;
+        let mut c = vec![0.0; nx * ny];
+        for j in 0..ny {
+            for i in 0..nx {
+                let (x, y) = (x0 + i as f64 * step, y0 + j as f64 * step);
+                let mut h = 0.0;
+                for (k, o) in spec.octaves.iter().enumerate() {
+                    let s = noise::mix(spec.seed, k as u64);
+                    h += o[1] * noise::value_noise(s, x / o[0], y / o[0]);
+                }
+                c[j * nx + i] = h;
+            }
+        }
+        // The seabed mean is the z = 0 datum.
+        let mean = c.iter().sum::<f64>() / c.len() as f64;
+        c.iter_mut().for_each(|v| *v -= mean);
+        Seabed {
+            nx,
+            ny,
+            x0,
+            y0,
+            step,
+            c,
+        }
+    }
+
+    /// (h, ∂h/∂x, ∂h/∂y).
+    #[inline]
+    fn eval(&self, x: f64, y: f64) -> (f64, f64, f64) {
+        let gx = (x - self.x0) / self.step;
+        let gy = (y - self.y0) / self.step;
+        let fx = gx.floor();
+        let fy = gy.floor();
+        let (wx, dwx) = bspline_weights(gx - fx);
+        let (wy, dwy) = bspline_weights(gy - fy);
+        let (ix, iy) = (fx as i64 - 1, fy as i64 - 1);
+        let (mut h, mut hx, mut hy) = (0.0, 0.0, 0.0);
+        for (b, (&wyb, &dwyb)) in wy.iter().zip(dwy.iter()).enumerate() {
+            let j = (iy + b as i64).clamp(0, self.ny as i64 - 1) as usize;
+            let row = &self.c[j * self.nx..(j + 1) * self.nx];
+            let (mut r, mut rx) = (0.0, 0.0);
+            for a in 0..4 {
+                let i = (ix + a as i64).clamp(0, self.nx as i64 - 1) as usize;
+                r += wx[a] * row[i];
+                rx += dwx[a] * row[i];
+            }
+            h += wyb * r;
+            hx += wyb * rx;
+            hy += dwyb * r;
+        }
+        (h, hx / self.step, hy / self.step)
+    }
+
+    fn intersect(
+        &self,
+        o: &Point3<f64>,
+        d: &Vector3<f64>,
+        t_max: f64,
+    ) -> Option<(f64, Vector3<f64>)> {
+        if d.z > -1e-6 {
+            return None;
+        }
+        let mut t = -o.z / d.z;
+        for _ in 0..30 {
+            let p = o + d * t;
+            let (h, hx, hy) = self.eval(p.x, p.y);
+            let g = p.z - h;
+            let dg = d.z - hx * d.x - hy * d.y;
+            if dg >= -1e-9 {
+                break;
+            }
+            let dt = g / dg;
+            t -= dt;
+            if dt.abs() < 1e-11 {
+                if t <= 1e-9 || t > t_max {
+                    return None;
+                }
+                let n = Vector3::new(-hx, -hy, 1.0).normalize();
+                return Some((t, n));
+            }
+        }
+        None
+    }
+
+    /// Distance to the height field: distance to the tangent plane, re-linearised at the foot.
+    fn distance(&self, p: &Point3<f64>) -> f64 {
+        let (mut fx, mut fy) = (p.x, p.y);
+        let mut d = 0.0;
+        for _ in 0..3 {
+            let (h, hx, hy) = self.eval(fx, fy);
+            // Tangent plane through (fx, fy, h) with normal (−hx, −hy, 1).
+            let n = Vector3::new(-hx, -hy, 1.0);
+            let nn = n.norm();
+            let s = ((p.x - fx) * n.x + (p.y - fy) * n.y + (p.z - h) * n.z) / nn;
+            d = s;
+            fx = p.x - s * n.x / nn;
+            fy = p.y - s * n.y / nn;
+        }
+        d.abs()
+    }
+}
+
+/// The rebuilt scene, ready for ray queries.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    spec: SceneSpec,
+    origin: Point3<f64>,
+    /// Columns: pipe-local x (axis), y, z (up, orthogonalised) in sim world.
+    rot: Matrix3<f64>,
+    length: f64,
+    r_max: f64,
+    pieces: Vec<Piece>,
+    faces: Vec<Face>,
+    defects: Vec<Defect>,
+    seabed: Seabed,
+}
+
+/// Ray hit on the pipe in pipe-local coordinates.
+#[derive(Debug, Clone, Copy)]
+struct LocalHit {
+    t: f64,
+    normal: Vector3<f64>,
+    material: u8,
+    p: Vector3<f64>,
+}
+
+const EPS_T: f64 = 1e-9;
+
+impl Scene {
+    pub fn new(spec: &SceneSpec) -> Scene {
+        let dir = Vector3::from(spec.pipe.direction);
+        let xl = if dir.norm() > 1e-12 {
+            dir.normalize()
+        } else {
+            Vector3::x()
+        };
+        let up = Vector3::z();
+        let mut zl = up - xl * xl.dot(&up);
+        if zl.norm() < 1e-9 {
+            zl = Vector3::y();
+        }
+        let zl = zl.normalize();
+        let yl = zl.cross(&xl);
+        let rot = Matrix3::from_columns(&[xl, yl, zl]);
+        let mut pieces: Vec<Piece> = spec
+            .pipe
+            .segments
+            .iter()
+            .map(|s| Piece {
+                x0: s.start_m,
+                x1: s.start_m + s.length_m,
+                radius: s.radius_m,
+                material: match s.kind {
+                    SegmentKind::Section => material::SECTION,
+                    SegmentKind::Flange => material::FLANGE,
+                },
+                defects: Vec::new(),
+                r_lo: s.radius_m,
+                r_hi: s.radius_m,
+                lipschitz: 1.0,
+            })
+            .collect();
+        let length = pieces.last().map(|p| p.x1).unwrap_or(0.0);
+        let mut defects = Vec::new();
+        for d in &spec.defects {
+            // A defect belongs to the section that holds its centre.
+            let Some(pi) = pieces.iter().position(|p| {
+                p.material == material::SECTION && d.axial_m >= p.x0 && d.axial_m < p.x1
+            }) else {
+                continue;
+            };
+            let radius = pieces[pi].radius;
+            let amp = match d.kind {
+                DefectKind::Depression => -d.amplitude_m.abs(),
+                DefectKind::Attachment => d.amplitude_m.abs(),
+            };
+            let m = d.profile_exponent.max(2.0);
+            let def = Defect {
+                x_c: d.axial_m,
+                theta_c: d.clock_deg.to_radians(),
+                half_l: 0.5 * d.length_m.max(1e-6),
+                half_w: 0.5 * d.width_m.max(1e-6),
+                amp,
+                radius,
+                m,
+            };
+            // Max |dg/dq| of (1 − q^m)², sampled.
+            let gmax = (1..1000)
+                .map(|k| {
+                    let q = k as f64 / 1000.0;
+                    2.0 * m * q.powf(m - 1.0) * (1.0 - q.powf(m))
+                })
+                .fold(0.0, f64::max);
+            let slope = amp.abs() * gmax / def.half_l.min(def.half_w);
+            let p = &mut pieces[pi];
+            p.defects.push(defects.len());
+            p.r_lo = p.r_lo.min(radius + amp.min(0.0));
+            p.r_hi = p.r_hi.max(radius + amp.max(0.0));
+            // |d(ρ − r)/dt| ≤ 1 + |∂r/∂x| + |∂r/∂θ|/ρ, with ρ ≥ r_lo; summed over defects.
+            p.lipschitz += 2.0 * slope * radius / p.r_lo.max(1e-6);
+            defects.push(def);
+        }
+        let mut faces = Vec::new();
+        if let (Some(first), Some(last)) = (pieces.first(), pieces.last()) {
+            faces.push(Face {
+                x: first.x0,
+                r_in: 0.0,
+                r_out: first.radius,
+            });
+            faces.push(Face {
+                x: last.x1,
+                r_in: 0.0,
+                r_out: last.radius,
+            });
+        }
+        for w in pieces.windows(2) {
+            let (a, b) = (w[0].radius, w[1].radius);
+            if (a - b).abs() > 1e-12 {
+                faces.push(Face {
+                    x: w[0].x1,
+                    r_in: a.min(b),
+                    r_out: a.max(b),
+                });
+            }
+        }
+        let r_max = pieces.iter().map(|p| p.r_hi).fold(0.0, f64::max);
+        Scene {
+            spec: spec.clone(),
+            origin: Point3::from(spec.pipe.start),
+            rot,
+            length,
+            r_max,
+            pieces,
+            faces,
+            defects,
+            seabed: Seabed::new(&spec.seabed),
+        }
+    }
+
+    pub fn spec(&self) -> &SceneSpec {
+        &self.spec
+    }
+
+    /// Seabed height and gradient at (x, y), sim world.
+    pub fn seabed_height(&self, x: f64, y: f64) -> (f64, f64, f64) {
+        self.seabed.eval(x, y)
+    }
+
+    pub fn to_local(&self, p: &Point3<f64>) -> Vector3<f64> {
+        self.rot.transpose() * (p - self.origin)
+    }
+
+    pub fn from_local(&self, l: &Vector3<f64>) -> Point3<f64> {
+        self.origin + self.rot * l
+    }
+
+    /// Pipe-local clock angle: 0 at the top, positive toward local −y.
+    pub fn clock_angle(y: f64, z: f64) -> f64 {
+        (-y).atan2(z)
+    }
+
+    /// Nominal surface radius plus defects, and its partials (∂r/∂x, ∂r/∂θ), for a piece.
+    #[inline]
+    fn piece_radius(&self, piece: &Piece, x: f64, theta: f64) -> (f64, f64, f64) {
+        let (mut r, mut rx, mut rt) = (piece.radius, 0.0, 0.0);
+        for &k in &piece.defects {
+            let (d, dx, dt) = self.defects[k].eval(x, theta);
+            r += d;
+            rx += dx;
+            rt += dt;
+        }
+        (r, rx, rt)
+    }
+
+    /// True pipe surface radius at pipe-local (x, θ), m (nominal where no piece holds x).
+    pub fn pipe_radius(&self, x: f64, theta: f64) -> f64 {
+        self.pieces
+            .iter()
+            .find(|p| x >= p.x0 && x <= p.x1)
+            .map(|p| self.piece_radius(p, x, theta).0)
+            .unwrap_or(0.0)
+    }
+
+    #[inline]
+    fn surf_f(&self, piece: &Piece, o: &Vector3<f64>, d: &Vector3<f64>, t: f64) -> f64 {
+        let p = o + d * t;
+        let rho = p.y.hypot(p.z);
+        rho - self.piece_radius(piece, p.x, Self::clock_angle(p.y, p.z)).0
+    }
+
+    /// First crossing of a displaced section surface on [t0, t1], by conservative sphere
+    /// tracing followed by secant steps.
+    fn march_piece(
+        &self,
+        piece: &Piece,
+        o: &Vector3<f64>,
+        d: &Vector3<f64>,
+        t0: f64,
+        t1: f64,
+    ) -> Option<LocalHit> {
+        let mut t = t0;
+        let mut f = self.surf_f(piece, o, d, t);
+        let mut converged = false;
+        for _ in 0..2000 {
+            if f < 2e-7 {
+                converged = true;
+                break;
+            }
+            t += f / piece.lipschitz;
+            if t > t1 {
+                return None;
+            }
+            f = self.surf_f(piece, o, d, t);
+        }
+        if !converged {
+            return None;
+        }
+        for _ in 0..4 {
+            let h = 1e-7;
+            let f2 = self.surf_f(piece, o, d, t + h);
+            let df = (f2 - f) / h;
+            if df.abs() < 1e-12 {
+                break;
+            }
+            let step = f / df;
+            t -= step;
+            f = self.surf_f(piece, o, d, t);
+            if step.abs() < 1e-13 {
+                break;
+            }
+        }
+        let p = o + d * t;
+        if p.x < piece.x0 || p.x > piece.x1 || t <= EPS_T {
+            return None;
+        }
+        let rho = p.y.hypot(p.z);
+        let theta = Self::clock_angle(p.y, p.z);
+        let (r, rx, rt) = self.piece_radius(piece, p.x, theta);
+        // ∇(ρ − r(x, θ)) with ∇θ = (0, −z, y)/ρ².
+        let n = Vector3::new(
+            -rx,
+            p.y / rho + rt * p.z / (rho * rho),
+            p.z / rho - rt * p.y / (rho * rho),
+        )
+        .normalize();
+        let material = if r - piece.radius > 0.1e-3 {
+            material::GROWTH
+        } else {
+            piece.material
+        };
+        Some(LocalHit {
+            t,
+            normal: n,
+            material,
+            p,
+        })
+    }
+
+    /// Nearest pipe hit in pipe-local coordinates with t in (EPS, t_max).
+    fn intersect_pipe_local(
+        &self,
+        o: &Vector3<f64>,
+        d: &Vector3<f64>,
+        t_max: f64,
+    ) -> Option<LocalHit> {
+        let a = d.y * d.y + d.z * d.z;
+        if a < 1e-18 {
+            return None;
+        }
+        let b = o.y * d.y + o.z * d.z;
+        let c0 = o.y * o.y + o.z * o.z;
+        let roots = |r: f64| -> Option<(f64, f64)> {
+            let disc = b * b - a * (c0 - r * r);
+            if disc < 0.0 {
+                return None;
+            }
+            let s = disc.sqrt();
+            Some(((-b - s) / a, (-b + s) / a))
+        };
+        let (tb0, tb1) = roots(self.r_max)?;
+        if tb1 <= EPS_T || tb0 >= t_max {
+            return None;
+        }
+        // Axial culling over the part of the ray inside the bounding cylinder.
+        let xa = o.x + d.x * tb0.max(0.0);
+        let xb = o.x + d.x * tb1.min(t_max);
+        if xa.max(xb) < -1e-9 || xa.min(xb) > self.length + 1e-9 {
+            return None;
+        }
+        let mut best: Option<LocalHit> = None;
+        let mut t_best = t_max;
+        for piece in &self.pieces {
+            if !piece.defects.is_empty() {
+                if let Some((s0, s1)) = roots(piece.r_hi) {
+                    let s0 = s0.max(EPS_T);
+                    let s_end = match roots(piece.r_lo) {
+                        Some((l0, _)) if l0 > s0 => l0.min(s1),
+                        _ => s1,
+                    }
+                    .min(t_best);
+                    if s_end > s0 && self.segment_touches_defects(piece, o, d, s0, s_end) {
+                        // The displaced surface lies inside the shell, so the first
+                        // crossing in [s0, s_end] is the hit (or there is none).
+                        let s_stop = if piece.r_lo < piece.radius {
+                            s1.min(t_best)
+                        } else {
+                            s_end
+                        };
+                        if let Some(h) = self.march_piece(piece, o, d, s0, s_stop) {
+                            if h.t < t_best {
+                                t_best = h.t;
+                                best = Some(h);
+                            }
+                        }
+                        continue;
+                    }
+                }
+            }
+            if let Some((t0, t1)) = roots(piece.radius) {
+                for t in [t0, t1] {
+                    if t > EPS_T && t < t_best {
+                        let p = o + d * t;
+                        if p.x >= piece.x0 && p.x <= piece.x1 {
+                            let rho = p.y.hypot(p.z);
+                            t_best = t;
+                            best = Some(LocalHit {
+                                t,
+                                normal: Vector3::new(0.0, p.y / rho, p.z / rho),
+                                material: piece.material,
+                                p,
+                            });
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+        if d.x.abs() > 1e-15 {
+            for face in &self.faces {
+                let t = (face.x - o.x) / d.x;
+                if t > EPS_T && t < t_best {
+                    let p = o + d * t;
+                    let r = p.y.hypot(p.z);
+                    if r >= face.r_in && r <= face.r_out {
+                        t_best = t;
+                        best = Some(LocalHit {
+                            t,
+                            normal: Vector3::x(),
+                            material: material::FACE,
+                            p,
+                        });
+                    }
+                }
+            }
+        }
+        best.map(|mut h| {
+            if h.normal.dot(d) > 0.0 {
+                h.normal = -h.normal;
+            }
+            h
+        })
+    }
+
+    /// Whether the ray segment [s0, s1] passes over any defect footprint of the piece (the
+    /// polar angle of a point moving on a line is monotonic, so end angles bound it).
+    fn segment_touches_defects(
+        &self,
+        piece: &Piece,
+        o: &Vector3<f64>,
+        d: &Vector3<f64>,
+        s0: f64,
+        s1: f64,
+    ) -> bool {
+        let pa = o + d * s0;
+        let pb = o + d * s1;
+        let (xa, xb) = (pa.x.min(pb.x), pa.x.max(pb.x));
+        let ta = Self::clock_angle(pa.y, pa.z);
+        let tb = Self::clock_angle(pb.y, pb.z);
+        piece.defects.iter().any(|&k| {
+            let df = &self.defects[k];
+            if xb < df.x_c - df.half_l || xa > df.x_c + df.half_l {
+                return false;
+            }
+            let half_ang = df.half_w / df.radius;
+            let da = wrap_angle(ta - df.theta_c);
+            let db = wrap_angle(tb - df.theta_c);
+            // Either end inside, or the ends straddle the footprint (short way round).
+            da.abs() <= half_ang
+                || db.abs() <= half_ang
+                || (da.signum() != db.signum() && (da - db).abs() < std::f64::consts::PI)
+        })
+    }
+
+    /// Nearest surface hit (pipe or seabed) of a ray in sim world; `dir` must be unit.
+    pub fn intersect(&self, origin: &Point3<f64>, dir: &Vector3<f64>, t_max: f64) -> Option<Hit> {
+        let mut best: Option<Hit> = None;
+        let lo = self.to_local(origin);
+        let ld = self.rot.transpose() * dir;
+        let mut t_lim = t_max;
+        if let Some(h) = self.intersect_pipe_local(&lo, &ld, t_max) {
+            t_lim = h.t;
+            let theta = Self::clock_angle(h.p.y, h.p.z);
+            best = Some(Hit {
+                t: h.t,
+                point: self.from_local(&h.p),
+                normal: self.rot * h.normal,
+                material: h.material,
+                uv: (h.p.x, theta * self.pieces[0].radius),
+            });
+        }
+        if let Some((t, n)) = self.seabed.intersect(origin, dir, t_lim) {
+            if t < t_lim {
+                let p = origin + dir * t;
+                best = Some(Hit {
+                    t,
+                    point: p,
+                    normal: n,
+                    material: material::SAND,
+                    uv: (p.x, p.y),
+                });
+            }
+        }
+        best
+    }
+
+    /// Whether the pipe blocks the straight segment from `from` to `to` (laser shadowing; the
+    /// seabed's few-mm relief cannot hide a point from an emitter 0.3 m above it).
+    pub fn pipe_blocks(&self, from: &Point3<f64>, to: &Point3<f64>) -> bool {
+        let v = to - from;
+        let len = v.norm();
+        if len < 1e-12 {
+            return false;
+        }
+        let d = v / len;
+        let lo = self.to_local(&(from + d * 2e-7));
+        let ld = self.rot.transpose() * d;
+        self.intersect_pipe_local(&lo, &ld, len).is_some()
+    }
+
+    /// Ambient visibility of the seabed next to the pipe: the fraction of the overhead light the
+    /// pipe does not hide (the sand under a free span is darker, as edge detection sees it).
+    pub fn ambient_visibility(&self, p: &Point3<f64>, material: u8) -> f64 {
+        if material != material::SAND {
+            return 1.0;
+        }
+        let l = self.to_local(p);
+        let r = self.pieces.first().map(|p| p.radius).unwrap_or(0.0);
+        let dist = l.y.hypot(l.z).max(1e-9);
+        let along = if l.x < 0.0 {
+            (-l.x / (2.0 * r)).min(1.0)
+        } else if l.x > self.length {
+            ((l.x - self.length) / (2.0 * r)).min(1.0)
+        } else {
+            0.0
+        };
+        let ang = (r / dist).min(1.0).asin() / std::f64::consts::FRAC_PI_2;
+        1.0 - 0.7 * ang * (1.0 - along)
+    }
+
+    /// Albedo and specular strength of a surface point; `footprint` (m) band-limits texture.
+    pub fn albedo(&self, hit: &Hit, footprint: f64) -> (f64, f64) {
+        let s = self.spec.texture_seed;
+        let (u, v) = hit.uv;
+        match hit.material {
+            material::SAND => {
+                const SAND: [[f64; 2]; 6] = [
+                    [0.016, 0.07],
+                    [0.008, 0.07],
+                    [0.004, 0.08],
+                    [0.002, 0.08],
+                    [0.001, 0.07],
+                    [0.0005, 0.06],
+                ];
+                let a = 0.5 + noise::fbm(s, u, v, &SAND, footprint);
+                (a.clamp(0.05, 0.95), 0.0)
+            }
+            material::SECTION => {
+                const PAINT: [[f64; 2]; 4] =
+                    [[0.03, 0.05], [0.008, 0.04], [0.002, 0.03], [0.0008, 0.02]];
+                let a = 0.42 + noise::fbm(noise::mix(s, 11), u, v, &PAINT, footprint);
+                (a.clamp(0.05, 0.95), 0.15)
+            }
+            material::FLANGE => {
+                const METAL: [[f64; 2]; 3] = [[0.01, 0.04], [0.003, 0.03], [0.001, 0.02]];
+                let a = 0.6 + noise::fbm(noise::mix(s, 12), u, v, &METAL, footprint);
+                (a.clamp(0.05, 0.95), 0.6)
+            }
+            material::GROWTH => {
+                const GROWTH: [[f64; 2]; 4] =
+                    [[0.006, 0.08], [0.003, 0.07], [0.0015, 0.06], [0.0007, 0.05]];
+                let a = 0.3 + noise::fbm(noise::mix(s, 13), u, v, &GROWTH, footprint);
+                (a.clamp(0.05, 0.95), 0.0)
+            }
+            _ => (0.5, 0.2),
+        }
+    }
+
+    /// Unsigned distance (m) from a point to the pipe surface alone: exact on the surface of
+    /// revolution (sections, flanges, faces, caps), first-order near defects.
+    pub fn pipe_surface_distance(&self, p_sim: Point3<f64>) -> f64 {
+        let l = self.to_local(&p_sim);
+        let rho = l.y.hypot(l.z);
+        let theta = Self::clock_angle(l.y, l.z);
+        let seg = |ax: f64, ar: f64, bx: f64, br: f64| -> f64 {
+            let (vx, vr) = (bx - ax, br - ar);
+            let len2 = vx * vx + vr * vr;
+            let s = if len2 > 0.0 {
+                (((l.x - ax) * vx + (rho - ar) * vr) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            (l.x - ax - s * vx).hypot(rho - ar - s * vr)
+        };
+        let mut best = f64::INFINITY;
+        for piece in &self.pieces {
+            let d = if l.x >= piece.x0 && l.x <= piece.x1 {
+                let (r, rx, rt) = self.piece_radius(piece, l.x, theta);
+                let g2 = rx * rx + (rt / piece.radius) * (rt / piece.radius);
+                (rho - r).abs() / (1.0 + g2).sqrt()
+            } else {
+                seg(piece.x0, piece.radius, piece.x1, piece.radius)
+            };
+            best = best.min(d);
+        }
+        for f in &self.faces {
+            best = best.min(seg(f.x, f.r_in, f.x, f.r_out));
+        }
+        best
+    }
+
+    /// Unsigned distance (m) from a point to the nearest true surface (pipe or seabed).
+    pub fn surface_distance(&self, p_sim: Point3<f64>) -> f64 {
+        self.pipe_surface_distance(p_sim)
+            .min(self.seabed.distance(&p_sim))
+    }
+
+    /// Distance from a point to the seabed alone, m.
+    pub fn seabed_distance(&self, p_sim: Point3<f64>) -> f64 {
+        self.seabed.distance(&p_sim)
+    }
+
+    pub fn pipe_length(&self) -> f64 {
+        self.length
+    }
+}

@@ -1,0 +1,173 @@
+//! `truth.json` (`"format": "uwsld-truth/1"`): what the simulated log really shows. Field names
+//! match report.json wherever both hold the same quantity (`pipe.diameter_mm`, `length_mm`, …).
+use nalgebra::{Isometry3, Matrix4, Point3};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use super::motion::Trajectory;
+use super::scene::{Scene, SceneSpec};
+use super::sensors::{DvlTruth, ImuTruth};
+use super::SimOptions;
+use crate::calib::CalibrationFile;
+use crate::error::{Error, Result};
+
+pub const TRUTH_FORMAT: &str = "uwsld-truth/1";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Truth {
+    pub format: String,
+    pub scenario: String,
+    pub seed: u64,
+    pub options: SimOptions,
+    pub pipe: PipeTruth,
+    pub defects: Vec<DefectTruth>,
+    pub motion: MotionTruth,
+    pub world: WorldTruth,
+    /// Camera height above the seabed mean at the first frame, m.
+    pub camera_height_m: f64,
+    /// Everything needed to rebuild the analytic surface (`Truth::scene`).
+    pub scene: SceneSpec,
+    /// The true calibration (also written alone as truth_calib.json).
+    pub calibration: CalibrationFile,
+    pub sensors: SensorTruth,
+    pub frames: usize,
+    pub duration_s: f64,
+    /// Header stamp of the first camera message, ns.
+    pub first_camera_stamp_ns: i64,
+    /// Header stamp that corresponds to sim time 0, ns.
+    pub epoch_ns: i64,
+    /// Expected stripe peak on the pipe top, DN (auto-exposure target) and the laser level used.
+    pub laser_level: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AxisTruth {
+    pub point: [f64; 3],
+    pub direction: [f64; 3],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SegmentTruth {
+    /// "section" | "flange"
+    pub kind: String,
+    pub start_mm: f64,
+    pub length_mm: f64,
+    pub diameter_mm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PipeTruth {
+    /// Outer diameter of the sections, mm.
+    pub diameter_mm: f64,
+    pub flange_diameter_mm: f64,
+    pub length_mm: f64,
+    /// Axis in the sim world; `point` is the pipe start.
+    pub axis: AxisTruth,
+    pub segments: Vec<SegmentTruth>,
+    /// Per section: "suspended" (resting on its flanges, clear of the sand) or "normal".
+    pub section_states: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DefectTruth {
+    pub id: String,
+    /// "depression" | "attachment"
+    pub kind: String,
+    pub axial_position_mm: f64,
+    /// 0 = top, clockwise looking along the axis direction.
+    pub clock_position_deg: f64,
+    pub length_mm: f64,
+    pub width_mm: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_mm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub height_mm: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_percent_od: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MotionTruth {
+    pub speed_m_s: f64,
+    /// The analytic base trajectory in the sim world (time = sim time, s).
+    pub trajectory: Trajectory,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WorldTruth {
+    /// Pose of the reconstruction's world frame in the sim frame, 4×4 row-major. That world is
+    /// level (z up), with its origin at the true base position at the first camera stamp and
+    /// its x axis along the base heading there.
+    #[serde(rename = "T_sim_world")]
+    pub t_sim_world: [f64; 16],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SensorTruth {
+    pub imu: ImuTruth,
+    pub dvl: DvlTruth,
+}
+
+pub fn iso_to_rowmajor(t: &Isometry3<f64>) -> [f64; 16] {
+    let m = t.to_homogeneous();
+    let mut out = [0.0; 16];
+    for r in 0..4 {
+        for c in 0..4 {
+            out[r * 4 + c] = m[(r, c)];
+        }
+    }
+    out
+}
+
+pub fn rowmajor_to_iso(a: &[f64; 16]) -> Isometry3<f64> {
+    let m = Matrix4::from_row_slice(a);
+    let rot = nalgebra::Rotation3::from_matrix(&m.fixed_view::<3, 3>(0, 0).into_owned());
+    Isometry3::from_parts(
+        nalgebra::Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
+        nalgebra::UnitQuaternion::from_rotation_matrix(&rot),
+    )
+}
+
+impl Truth {
+    pub fn load(path: &Path) -> Result<Truth> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let t: Truth = serde_json::from_str(&text)
+            .map_err(|e| Error::input(path, format!("not a valid truth file: {e}")))?;
+        if t.format != TRUTH_FORMAT {
+            return Err(Error::input(
+                path,
+                format!(
+                    "field `format`: expected \"{TRUTH_FORMAT}\", found \"{}\"",
+                    t.format
+                ),
+            ));
+        }
+        Ok(t)
+    }
+
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let text =
+            serde_json::to_string_pretty(self).map_err(|e| Error::Internal(e.to_string()))?;
+        crate::fsutil::write_atomic(path, text.as_bytes())
+    }
+
+    pub fn t_sim_world(&self) -> Isometry3<f64> {
+        rowmajor_to_iso(&self.world.t_sim_world)
+    }
+
+    pub fn scene(&self) -> Scene {
+        Scene::new(&self.scene)
+    }
+
+    /// True pose of `base` in the sim world at a header stamp (IMU clock), ns.
+    pub fn base_pose_at(&self, stamp_ns: i64) -> Isometry3<f64> {
+        self.motion
+            .trajectory
+            .pose((stamp_ns - self.epoch_ns) as f64 * 1e-9)
+    }
+
+    /// A point given in the reconstruction's world frame, in the sim frame.
+    pub fn world_to_sim(&self, p_world: &Point3<f64>) -> Point3<f64> {
+        self.t_sim_world() * p_world
+    }
+}
