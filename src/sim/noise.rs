@@ -32,9 +32,25 @@ pub fn rng_for(seed: u64, stream: u64, index: u64) -> ChaCha8Rng {
 
 #[inline]
 fn lattice(seed: u64, ix: i64, iy: i64) -> f64 {
-    let h = mix(mix(seed, ix as u64), iy as u64);
+    // One multiply-xorshift round: plenty for texture, and far cheaper than splitmix chains.
+    let mut h = seed
+        ^ (ix as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (iy as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    h = (h ^ (h >> 31)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    h ^= h >> 29;
     // 53 random bits → [-1, 1).
     (h >> 11) as f64 * (2.0 / (1u64 << 53) as f64) - 1.0
+}
+
+/// `floor` without the libm call (inputs are far inside the i64 range).
+#[inline]
+pub fn fast_floor(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
 }
 
 #[inline]
@@ -45,8 +61,8 @@ fn quintic(t: f64) -> f64 {
 /// Smooth value noise in [-1, 1] with unit lattice spacing.
 #[inline]
 pub fn value_noise(seed: u64, x: f64, y: f64) -> f64 {
-    let fx = x.floor();
-    let fy = y.floor();
+    let fx = fast_floor(x);
+    let fy = fast_floor(y);
     let (ix, iy) = (fx as i64, fy as i64);
     let (tx, ty) = (quintic(x - fx), quintic(y - fy));
     let a = lattice(seed, ix, iy);
@@ -68,7 +84,13 @@ pub fn fbm(seed: u64, x: f64, y: f64, octaves: &[[f64; 2]], footprint: f64) -> f
         if w <= 0.0 {
             continue;
         }
-        sum += w * amp * value_noise(mix(seed, k as u64), x / lambda, y / lambda);
+        sum += w
+            * amp
+            * value_noise(
+                seed.wrapping_add((k as u64).wrapping_mul(0x632B_E59B_D9B4_E019)),
+                x / lambda,
+                y / lambda,
+            );
     }
     sum
 }

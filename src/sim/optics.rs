@@ -212,7 +212,7 @@ impl FlatPort {
                 lo = s;
             }
             let mut next = s - r / dr;
-            if !(next > lo && next < hi) || !next.is_finite() {
+            if !(next > lo && next < hi && next.is_finite()) {
                 next = 0.5 * (lo + hi);
             }
             if (next - s).abs() < 1e-16 {

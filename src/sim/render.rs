@@ -91,6 +91,8 @@ pub struct Renderer<'a> {
     vignette: Vec<f32>,
     ss_index: Vec<u32>,
     ss_rays: Vec<RayF>,
+    /// Exact edge_ss × edge_ss subsample rays of every pixel (silhouettes move everywhere).
+    edge_rays: Vec<RayF>,
 }
 
 /// Per-frame state: the camera and laser in the sim world.
@@ -109,6 +111,8 @@ struct Sample {
     t: f64,
     cos: f64,
     sigma: f64,
+    albedo: f64,
+    ks: f64,
 }
 
 pub fn t_base_camera(cfg: &ScenarioConfig) -> Isometry3<f64> {
@@ -181,7 +185,9 @@ impl<'a> Renderer<'a> {
             vignette,
             ss_index: vec![NOT_CACHED; w * h],
             ss_rays: Vec::new(),
+            edge_rays: Vec::new(),
         };
+        r.cache_edges();
         r.cache_band(cfg);
         r.laser_level = r.auto_exposure(cfg);
         r
@@ -211,6 +217,28 @@ impl<'a> Renderer<'a> {
                 });
             }
         }
+    }
+
+    fn cache_edges(&mut self) {
+        let (w, h) = (self.cam.width as usize, self.cam.height as usize);
+        let e = self.p.edge_ss;
+        if e <= 1 {
+            return;
+        }
+        use rayon::prelude::*;
+        let rows: Vec<Vec<RayF>> = (0..h)
+            .into_par_iter()
+            .map(|y| {
+                let mut row = Vec::with_capacity(w * e * e);
+                let mut tmp = Vec::with_capacity(e * e);
+                for x in 0..w {
+                    self.subsample_rays(x, y, e, &mut tmp);
+                    row.extend_from_slice(&tmp);
+                }
+                row
+            })
+            .collect();
+        self.edge_rays = rows.concat();
     }
 
     /// Cache exact subsample rays for every pixel whose ray can meet the sheet inside the
@@ -353,8 +381,18 @@ impl<'a> Renderer<'a> {
         }
     }
 
+    /// Radiance of one (sub)sample. `surface` reuses the pixel centre's (albedo, specular) for
+    /// subsamples of a pixel with one surface, where the band-limited texture already is the
+    /// pixel mean; `hint` is a nearby ray's seabed range.
     #[inline]
-    fn shade(&self, f: &Frame, r: &RayF, ang: f64) -> Sample {
+    fn shade(
+        &self,
+        f: &Frame,
+        r: &RayF,
+        ang: f64,
+        surface: Option<(f64, f64)>,
+        hint: Option<f64>,
+    ) -> Sample {
         let miss = Sample {
             radiance: self.p.backscatter_dn,
             material: material::MISS,
@@ -362,6 +400,8 @@ impl<'a> Renderer<'a> {
             t: f64::INFINITY,
             cos: 1.0,
             sigma: 1.0,
+            albedo: 0.0,
+            ks: 0.0,
         };
         if !r[0].is_finite() {
             return Sample {
@@ -372,14 +412,14 @@ impl<'a> Renderer<'a> {
         let o = Point3::from(f.rot * Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64) + f.tr);
         let d = (f.rot * Vector3::new(r[3] as f64, r[4] as f64, r[5] as f64)).normalize();
         let c = self.p.atten;
-        let Some(hit) = self.scene.intersect(&o, &d, 20.0) else {
+        let Some(hit) = self.scene.intersect_hinted(&o, &d, 20.0, hint) else {
             return miss;
         };
         let att_c = (-c * hit.t).exp();
         let n = hit.normal;
         let cos_c = (-n.dot(&d)).max(0.0);
         let footprint = hit.t * ang / cos_c.max(0.2);
-        let (albedo, ks) = self.scene.albedo(&hit, footprint);
+        let (albedo, ks) = surface.unwrap_or_else(|| self.scene.albedo(&hit, footprint));
         let vis = self.scene.ambient_visibility(&hit.point, hit.material);
         let ambient = self.p.ambient_dn * albedo * (0.15 + 0.85 * (0.5 + 0.5 * n.z)) * vis;
         let lv = f.emitter - hit.point;
@@ -410,6 +450,8 @@ impl<'a> Renderer<'a> {
             t: hit.t,
             cos: cos_c,
             sigma,
+            albedo,
+            ks,
         }
     }
 
@@ -462,13 +504,20 @@ impl<'a> Renderer<'a> {
         let mut mat = vec![0u8; w * h];
         let mut near = vec![false; w * h];
         let mut depth = vec![0.0f32; w * h];
+        let mut surf = vec![(0.0f64, 0.0f64); w * h];
+        let mut hint = None;
         for i in 0..w * h {
-            let s = self.shade(&f, &self.center[i], self.ang[i] as f64);
+            if i % w == 0 {
+                hint = None;
+            }
+            let s = self.shade(&f, &self.center[i], self.ang[i] as f64, None, hint);
+            hint = (s.material == material::SAND).then_some(s.t);
+            surf[i] = (s.albedo, s.ks);
             img[i] = s.radiance as f32;
             mat[i] = s.material;
             depth[i] = s.t as f32;
             let foot = s.t * self.ang[i] as f64 / s.cos.max(0.05);
-            near[i] = s.delta.abs() < 5.0 * s.sigma + 1.5 * foot;
+            near[i] = s.delta.abs() < 3.5 * s.sigma + foot;
         }
         let mut rays = Vec::with_capacity(self.p.ss * self.p.ss);
         for y in 0..h {
@@ -479,12 +528,13 @@ impl<'a> Renderer<'a> {
                     || (x + 1 < w && mat[i + 1] != m)
                     || (y > 0 && mat[i - w] != m)
                     || (y + 1 < h && mat[i + w] != m);
-                // A pixel next to one lit by the sheet may hold part of the stripe too.
+                // At a silhouette the centre may miss the lit surface that part of the pixel sees.
                 let near_any = near[i]
-                    || (x > 0 && near[i - 1])
-                    || (x + 1 < w && near[i + 1])
-                    || (y > 0 && near[i - w])
-                    || (y + 1 < h && near[i + w]);
+                    || (edge
+                        && ((x > 0 && near[i - 1])
+                            || (x + 1 < w && near[i + 1])
+                            || (y > 0 && near[i - w])
+                            || (y + 1 < h && near[i + w])));
                 if !(near_any || edge) {
                     continue;
                 }
@@ -493,17 +543,23 @@ impl<'a> Renderer<'a> {
                     continue;
                 }
                 let sub_ang = self.ang[i] as f64 / s as f64;
+                let seabed_hint = (m == material::SAND).then_some(depth[i] as f64);
                 let cached = self.ss_index[i];
                 let slice: &[RayF] = if s == self.p.ss && cached != NOT_CACHED {
                     let k = cached as usize;
                     &self.ss_rays[k..k + s * s]
+                } else if s == self.p.edge_ss && !self.edge_rays.is_empty() {
+                    &self.edge_rays[i * s * s..(i + 1) * s * s]
                 } else {
                     self.subsample_rays(x, y, s, &mut rays);
                     &rays
                 };
                 let sum: f64 = slice
                     .iter()
-                    .map(|r| self.shade(&f, r, sub_ang).radiance)
+                    .map(|r| {
+                        self.shade(&f, r, sub_ang, (!edge).then_some(surf[i]), seabed_hint)
+                            .radiance
+                    })
                     .sum();
                 img[i] = (sum / (s * s) as f64) as f32;
             }

@@ -237,12 +237,24 @@ impl Seabed {
     fn eval(&self, x: f64, y: f64) -> (f64, f64, f64) {
         let gx = (x - self.x0) / self.step;
         let gy = (y - self.y0) / self.step;
-        let fx = gx.floor();
-        let fy = gy.floor();
+        let fx = noise::fast_floor(gx);
+        let fy = noise::fast_floor(gy);
         let (wx, dwx) = bspline_weights(gx - fx);
         let (wy, dwy) = bspline_weights(gy - fy);
         let (ix, iy) = (fx as i64 - 1, fy as i64 - 1);
         let (mut h, mut hx, mut hy) = (0.0, 0.0, 0.0);
+        if ix >= 0 && iy >= 0 && ix + 3 < self.nx as i64 && iy + 3 < self.ny as i64 {
+            let (ix, iy) = (ix as usize, iy as usize);
+            for b in 0..4 {
+                let row = &self.c[(iy + b) * self.nx + ix..(iy + b) * self.nx + ix + 4];
+                let r = wx[0] * row[0] + wx[1] * row[1] + wx[2] * row[2] + wx[3] * row[3];
+                let rx = dwx[0] * row[0] + dwx[1] * row[1] + dwx[2] * row[2] + dwx[3] * row[3];
+                h += wy[b] * r;
+                hx += wy[b] * rx;
+                hy += dwy[b] * r;
+            }
+            return (h, hx / self.step, hy / self.step);
+        }
         for (b, (&wyb, &dwyb)) in wy.iter().zip(dwy.iter()).enumerate() {
             let j = (iy + b as i64).clamp(0, self.ny as i64 - 1) as usize;
             let row = &self.c[j * self.nx..(j + 1) * self.nx];
@@ -264,11 +276,14 @@ impl Seabed {
         o: &Point3<f64>,
         d: &Vector3<f64>,
         t_max: f64,
+        hint: Option<f64>,
     ) -> Option<(f64, Vector3<f64>)> {
         if d.z > -1e-6 {
             return None;
         }
-        let mut t = -o.z / d.z;
+        let mut t = hint
+            .filter(|h| h.is_finite() && *h > 0.0)
+            .unwrap_or(-o.z / d.z);
         for _ in 0..30 {
             let p = o + d * t;
             let (h, hx, hy) = self.eval(p.x, p.y);
@@ -279,7 +294,7 @@ impl Seabed {
             }
             let dt = g / dg;
             t -= dt;
-            if dt.abs() < 1e-11 {
+            if dt.abs() < 1e-10 {
                 if t <= 1e-9 || t > t_max {
                     return None;
                 }
@@ -492,7 +507,7 @@ impl Scene {
     #[inline]
     fn surf_f(&self, piece: &Piece, o: &Vector3<f64>, d: &Vector3<f64>, t: f64) -> f64 {
         let p = o + d * t;
-        let rho = p.y.hypot(p.z);
+        let rho = (p.y * p.y + p.z * p.z).sqrt();
         rho - self.piece_radius(piece, p.x, Self::clock_angle(p.y, p.z)).0
     }
 
@@ -541,7 +556,7 @@ impl Scene {
         if p.x < piece.x0 || p.x > piece.x1 || t <= EPS_T {
             return None;
         }
-        let rho = p.y.hypot(p.z);
+        let rho = (p.y * p.y + p.z * p.z).sqrt();
         let theta = Self::clock_angle(p.y, p.z);
         let (r, rx, rt) = self.piece_radius(piece, p.x, theta);
         // ∇(ρ − r(x, θ)) with ∇θ = (0, −z, y)/ρ².
@@ -629,7 +644,7 @@ impl Scene {
                     if t > EPS_T && t < t_best {
                         let p = o + d * t;
                         if p.x >= piece.x0 && p.x <= piece.x1 {
-                            let rho = p.y.hypot(p.z);
+                            let rho = (p.y * p.y + p.z * p.z).sqrt();
                             t_best = t;
                             best = Some(LocalHit {
                                 t,
@@ -648,7 +663,7 @@ impl Scene {
                 let t = (face.x - o.x) / d.x;
                 if t > EPS_T && t < t_best {
                     let p = o + d * t;
-                    let r = p.y.hypot(p.z);
+                    let r = (p.y * p.y + p.z * p.z).sqrt();
                     if r >= face.r_in && r <= face.r_out {
                         t_best = t;
                         best = Some(LocalHit {
@@ -682,25 +697,39 @@ impl Scene {
         let pa = o + d * s0;
         let pb = o + d * s1;
         let (xa, xb) = (pa.x.min(pb.x), pa.x.max(pb.x));
-        let ta = Self::clock_angle(pa.y, pa.z);
-        let tb = Self::clock_angle(pb.y, pb.z);
         piece.defects.iter().any(|&k| {
             let df = &self.defects[k];
             if xb < df.x_c - df.half_l || xa > df.x_c + df.half_l {
                 return false;
             }
-            let half_ang = df.half_w / df.radius;
-            let da = wrap_angle(ta - df.theta_c);
-            let db = wrap_angle(tb - df.theta_c);
-            // Either end inside, or the ends straddle the footprint (short way round).
-            da.abs() <= half_ang
-                || db.abs() <= half_ang
-                || (da.signum() != db.signum() && (da - db).abs() < std::f64::consts::PI)
+            // Angles compared through dot and cross products with the footprint's centre
+            // direction (clock θ ↔ (y, z) = (−sin θ, cos θ)), so no atan2 per ray.
+            let (cy, cz) = (-df.theta_c.sin(), df.theta_c.cos());
+            let cos_h = (df.half_w / df.radius).min(std::f64::consts::PI).cos();
+            let inside = |y: f64, z: f64| cy * y + cz * z >= (y * y + z * z).sqrt() * cos_h;
+            let side = |y: f64, z: f64| cy * z - cz * y;
+            inside(pa.y, pa.z)
+                || inside(pb.y, pb.z)
+                || (side(pa.y, pa.z).signum() != side(pb.y, pb.z).signum()
+                    && cy * pa.y + cz * pa.z > 0.0
+                    && cy * pb.y + cz * pb.z > 0.0)
         })
     }
 
     /// Nearest surface hit (pipe or seabed) of a ray in sim world; `dir` must be unit.
     pub fn intersect(&self, origin: &Point3<f64>, dir: &Vector3<f64>, t_max: f64) -> Option<Hit> {
+        self.intersect_hinted(origin, dir, t_max, None)
+    }
+
+    /// As `intersect`; `seabed_hint` (a nearby ray's seabed range) only speeds up the
+    /// height-field solve, the root it converges to is the same.
+    pub fn intersect_hinted(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        t_max: f64,
+        seabed_hint: Option<f64>,
+    ) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let lo = self.to_local(origin);
         let ld = self.rot.transpose() * dir;
@@ -716,7 +745,7 @@ impl Scene {
                 uv: (h.p.x, theta * self.pieces[0].radius),
             });
         }
-        if let Some((t, n)) = self.seabed.intersect(origin, dir, t_lim) {
+        if let Some((t, n)) = self.seabed.intersect(origin, dir, t_lim, seabed_hint) {
             if t < t_lim {
                 let p = origin + dir * t;
                 best = Some(Hit {
@@ -753,7 +782,7 @@ impl Scene {
         }
         let l = self.to_local(p);
         let r = self.pieces.first().map(|p| p.radius).unwrap_or(0.0);
-        let dist = l.y.hypot(l.z).max(1e-9);
+        let dist = (l.y * l.y + l.z * l.z).sqrt().max(1e-9);
         let along = if l.x < 0.0 {
             (-l.x / (2.0 * r)).min(1.0)
         } else if l.x > self.length {
@@ -761,7 +790,10 @@ impl Scene {
         } else {
             0.0
         };
-        let ang = (r / dist).min(1.0).asin() / std::f64::consts::FRAC_PI_2;
+        let x = (r / dist).min(1.0);
+        // asin(x)/(π/2) by its series: a shading weight needs no libm call per sand sample.
+        let ang = (x * (1.0 + x * x * (1.0 / 6.0 + x * x * 0.075)) / std::f64::consts::FRAC_PI_2)
+            .min(1.0);
         1.0 - 0.7 * ang * (1.0 - along)
     }
 
