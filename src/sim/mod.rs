@@ -31,6 +31,7 @@ use crate::calib::{
 };
 use crate::error::{Error, Result};
 use crate::log::msg::{CameraInfoMsg, Header, ImageMsg, Message, MessageKind};
+use crate::log::{LogWriter, TopicId, WriterOptions};
 use optics::{BrownConrady, CameraModel, FlatPort, Intrinsics};
 use scene::{DefectKind, PipeSpec, SeabedSpec, SegmentKind, SegmentSpec};
 
@@ -615,21 +616,13 @@ pub fn simulate(
     let log_path = out_dir.join("log.mcap");
     let truth_path = out_dir.join("truth.json");
     let calib_path = out_dir.join("truth_calib.json");
-    let tmp = crate::fsutil::temp_path(&log_path);
-    let result = (|| -> Result<Truth> {
-        let mut w = McapSink::create(&tmp)?;
-        let truth = run_into(&plan, &mut w, progress)?;
-        w.finish()?;
-        Ok(truth)
-    })();
-    let truth = match result {
-        Ok(t) => t,
-        Err(e) => {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(e);
-        }
+    // The writer renames its temporary file into place only on finish.
+    let mut sink = McapSink {
+        writer: LogWriter::create(&log_path, WriterOptions { big_endian: false })?,
+        ids: Vec::new(),
     };
-    std::fs::rename(&tmp, &log_path).map_err(|e| Error::io(&log_path, e))?;
+    let truth = run_into(&plan, &mut sink, progress)?;
+    sink.writer.finish()?;
     truth.save(&truth_path)?;
     truth.calibration.save(&calib_path)?;
     Ok(SimSummary {
@@ -641,28 +634,21 @@ pub fn simulate(
     })
 }
 
-/// Adapter from the log module's writer to [`LogSink`].
 struct McapSink {
-    inner: Option<()>,
-}
-
-impl McapSink {
-    fn create(_path: &Path) -> Result<McapSink> {
-        Err(Error::Internal(
-            "the MCAP writer is not available in this build yet".into(),
-        ))
-    }
-    fn finish(self) -> Result<()> {
-        let _ = self.inner;
-        Ok(())
-    }
+    writer: LogWriter,
+    ids: Vec<TopicId>,
 }
 
 impl LogSink for McapSink {
-    fn add_topic(&mut self, _topic: &str, _kind: MessageKind) -> Result<usize> {
-        Ok(0)
+    fn add_topic(&mut self, topic: &str, kind: MessageKind) -> Result<usize> {
+        self.ids.push(self.writer.add_topic(topic, kind)?);
+        Ok(self.ids.len() - 1)
     }
-    fn write(&mut self, _topic: usize, _log_time_ns: i64, _msg: &Message) -> Result<()> {
-        Ok(())
+    fn write(&mut self, topic: usize, log_time_ns: i64, msg: &Message) -> Result<()> {
+        let id = *self
+            .ids
+            .get(topic)
+            .ok_or_else(|| Error::Internal(format!("unknown topic index {topic}")))?;
+        self.writer.write(id, log_time_ns, msg)
     }
 }
