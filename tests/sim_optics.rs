@@ -23,7 +23,13 @@ fn snell_holds_at_both_faces_and_rays_stay_coplanar() {
     for normal in [Vector3::z(), Vector3::new(0.03, -0.02, 1.0)] {
         let p = port(normal);
         let n = p.normal;
-        for &(x, y) in &[(0.0, 0.0), (0.1, 0.0), (-0.3, 0.2), (0.4, -0.35), (0.05, 0.45)] {
+        for &(x, y) in &[
+            (0.0, 0.0),
+            (0.1, 0.0),
+            (-0.3, 0.2),
+            (0.4, -0.35),
+            (0.05, 0.45),
+        ] {
             let a = Vector3::new(x, y, 1.0).normalize();
             let t = p.trace(&a).expect("ray through the port");
             let (sa, sg, sw) = (
@@ -32,7 +38,10 @@ fn snell_holds_at_both_faces_and_rays_stay_coplanar() {
                 sin_to_normal(&t.water_dir, &n),
             );
             assert!((1.0 * sa - p.n_glass * sg).abs() < 1e-12, "air→glass");
-            assert!((p.n_glass * sg - p.n_water * sw).abs() < 1e-12, "glass→water");
+            assert!(
+                (p.n_glass * sg - p.n_water * sw).abs() < 1e-12,
+                "glass→water"
+            );
             // Incident ray, normal and refracted rays lie in one plane.
             let plane = a.cross(&n);
             if plane.norm() > 1e-9 {
@@ -85,7 +94,10 @@ fn distortion_inverse_round_trips() {
             let (x, y) = (i as f64 * 0.045, j as f64 * 0.045);
             let (xd, yd) = d.distort(x, y);
             let (ux, uy) = d.undistort(xd, yd).expect("invertible inside the image");
-            assert!((ux - x).abs() < 1e-12 && (uy - y).abs() < 1e-12, "({x}, {y})");
+            assert!(
+                (ux - x).abs() < 1e-12 && (uy - y).abs() < 1e-12,
+                "({x}, {y})"
+            );
         }
     }
     // Analytic Jacobian agrees with finite differences.
@@ -105,12 +117,21 @@ fn pixel_ray_and_projection_are_inverse() {
     opts.height = Some(240);
     let cfg = scenario_config(&opts).unwrap();
     let cam = camera_model(&cfg);
-    for &(u, v) in &[(0.0, 0.0), (160.0, 120.0), (319.0, 239.0), (12.3, 200.7), (300.2, 15.5)] {
+    for &(u, v) in &[
+        (0.0, 0.0),
+        (160.0, 120.0),
+        (319.0, 239.0),
+        (12.3, 200.7),
+        (300.2, 15.5),
+    ] {
         let r = cam.pixel_ray(u, v).unwrap();
         for s in [0.1, 0.35, 0.6] {
             let p: Point3<f64> = r.origin + r.dir * s;
             let (pu, pv) = cam.project(&p).unwrap();
-            assert!((pu - u).abs() < 1e-7 && (pv - v).abs() < 1e-7, "({u}, {v}) at {s}: ({pu}, {pv})");
+            assert!(
+                (pu - u).abs() < 1e-7 && (pv - v).abs() < 1e-7,
+                "({u}, {v}) at {s}: ({pu}, {pv})"
+            );
         }
     }
 }

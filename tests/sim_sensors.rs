@@ -50,7 +50,10 @@ fn imu_white_noise_gravity_and_turn_on_bias() {
         let expect = if axis == 2 { cfg.gravity_m_s2 } else { 0.0 };
         let b0 = truth.accel_bias_initial_m_s2[axis];
         let b1 = truth.accel_bias_final_m_s2[axis];
-        assert!((ma - expect - 0.5 * (b0 + b1)).abs() < 0.02, "accel mean {ma}");
+        assert!(
+            (ma - expect - 0.5 * (b0 + b1)).abs() < 0.02,
+            "accel mean {ma}"
+        );
     }
     // Bias random walk: the bias wanders by σ_rw·√T over T seconds (checked over many seeds).
     let runs = 200;
@@ -79,9 +82,15 @@ fn dvl_noise_bias_and_dropouts() {
     for speed in [0.0, 0.2] {
         let (msgs, truth) = dvl_samples(&cfg, &still(speed), &scene, &mount, speed, 0.0, 4000.0, 5);
         assert_eq!(truth.pings, msgs.len());
-        let valid: Vec<_> = msgs.iter().filter(|m| m.velocity_covariance[0] >= 0.0).collect();
+        let valid: Vec<_> = msgs
+            .iter()
+            .filter(|m| m.velocity_covariance[0] >= 0.0)
+            .collect();
         let drop_rate = 1.0 - valid.len() as f64 / msgs.len() as f64;
-        assert!((drop_rate - cfg.dropout_prob).abs() < 0.006, "dropouts {drop_rate}");
+        assert!(
+            (drop_rate - cfg.dropout_prob).abs() < 0.006,
+            "dropouts {drop_rate}"
+        );
         assert!(msgs
             .iter()
             .filter(|m| m.velocity_covariance[0] < 0.0)
@@ -90,9 +99,15 @@ fn dvl_noise_bias_and_dropouts() {
         let v_true = mount.rotation.inverse() * nalgebra::Vector3::new(speed, 0.0, 0.0);
         let sigma = cfg.noise_const_m_s + cfg.noise_prop * speed;
         for axis in 0..3 {
-            let e: Vec<f64> = valid.iter().map(|m| m.velocity[axis] - v_true[axis]).collect();
+            let e: Vec<f64> = valid
+                .iter()
+                .map(|m| m.velocity[axis] - v_true[axis])
+                .collect();
             let (m, s) = mean_std(&e);
-            assert!((s / sigma - 1.0).abs() < 0.05, "speed {speed} axis {axis}: σ {s} vs {sigma}");
+            assert!(
+                (s / sigma - 1.0).abs() < 0.05,
+                "speed {speed} axis {axis}: σ {s} vs {sigma}"
+            );
             assert!((m - truth.bias_m_s[axis]).abs() < 4.0 * sigma / (e.len() as f64).sqrt());
             assert!(truth.bias_m_s[axis].abs() <= cfg.bias_prop_max * speed + 1e-15);
         }
@@ -110,7 +125,9 @@ fn servo_is_quantised_noisy_and_late() {
     let msgs = servo_samples(&cfg, |_| 0.0, 0.0, 400.0, 9);
     assert_eq!(msgs.len(), 20_001);
     let pos: Vec<f64> = msgs.iter().map(|m| m.position[0]).collect();
-    assert!(pos.iter().all(|p| ((p / step) - (p / step).round()).abs() < 1e-9));
+    assert!(pos
+        .iter()
+        .all(|p| ((p / step) - (p / step).round()).abs() < 1e-9));
     // σ of quantised N(0, 0.05°) with a 0.088° step.
     let (m, s) = mean_std(&pos);
     assert!(m.abs() < 2e-4);
