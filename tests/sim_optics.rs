@@ -111,10 +111,12 @@ fn distortion_inverse_round_trips() {
 
 #[test]
 fn pixel_ray_and_projection_are_inverse() {
-    let mut opts = SimOptions::default();
-    opts.scenario = "tiny".into();
-    opts.width = Some(320);
-    opts.height = Some(240);
+    let opts = SimOptions {
+        scenario: "tiny".into(),
+        width: Some(320),
+        height: Some(240),
+        ..Default::default()
+    };
     let cfg = scenario_config(&opts).unwrap();
     let cam = camera_model(&cfg);
     for &(u, v) in &[
