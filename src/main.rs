@@ -260,12 +260,22 @@ fn run_simulate(a: SimulateArgs) -> Result<(), Error> {
     };
     let summary = simulate_with_progress(&opts, &a.out)?;
     eprintln!(
-        "simulated {} frames into {}",
+        "simulated {} frames ({:.1} s of log) into {}",
         summary.frames,
+        summary.duration_s,
         a.out.display()
     );
+    for p in [&summary.log_path, &summary.truth_path, &summary.calib_path] {
+        eprintln!("  {}", p.display());
+    }
     if a.json {
-        print_json(&summary)?;
+        print_json(&serde_json::json!({
+            "frames": summary.frames,
+            "duration_s": summary.duration_s,
+            "log": summary.log_path,
+            "truth": summary.truth_path,
+            "calibration": summary.calib_path,
+        }))?;
     }
     Ok(())
 }

@@ -25,6 +25,16 @@ pub struct StripeConfig {
     /// Columns within this many pixels of the left/right border are skipped (blur and
     /// vignetting make them unreliable).
     pub border: usize,
+    /// Neighbouring centres further apart than this (rows) start a new run. A stripe on a
+    /// cylinder side seen from above rises < 2 px per column until ~80° round the pipe.
+    pub max_step_px: f64,
+    /// Runs of fewer columns are dropped: the stripe is a continuous curve, while a glint or a
+    /// texture peak in a column the laser does not reach stands alone.
+    pub min_run_columns: usize,
+    /// Samples below this fraction of the peak height are left out of the centre fit: the
+    /// tails carry mostly noise and texture, not position (on simulated Pipeline A, 0.35
+    /// halved the seabed depth scatter against using the whole window).
+    pub centroid_floor: f32,
 }
 
 impl Default for StripeConfig {
@@ -36,6 +46,9 @@ impl Default for StripeConfig {
             max_saturated: 1,
             reflection_ratio: 0.6,
             border: 2,
+            max_step_px: 3.0,
+            min_run_columns: 5,
+            centroid_floor: 0.35,
         }
     }
 }
@@ -55,6 +68,8 @@ pub struct RejectCounts {
     pub no_stripe: u64,
     pub saturated: u64,
     pub reflection: u64,
+    /// Centres dropped because they did not belong to a run of `min_run_columns`.
+    pub isolated: u64,
 }
 
 impl RejectCounts {
@@ -62,6 +77,7 @@ impl RejectCounts {
         self.no_stripe += other.no_stripe;
         self.saturated += other.saturated;
         self.reflection += other.reflection;
+        self.isolated += other.isolated;
     }
 }
 
@@ -126,23 +142,103 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
             rejects.reflection += 1;
             continue;
         }
-        let (mut sw, mut swr) = (0.0f64, 0.0f64);
-        for r in lo..=hi {
-            let wgt = (at(r, c) - bg).max(0.0) as f64;
-            sw += wgt;
-            swr += wgt * r as f64;
-        }
-        if sw <= 0.0 {
+        // Background under the stripe: the straight line between the two sides (each side the
+        // mean of two rows), so a sloping ambient gradient does not drag the centre toward
+        // its bright side.
+        // Rows r and r + step (step pointing away from the peak) that lie inside the image.
+        let side_mean = |r: isize, step: isize| {
+            let rows = [r, r + step];
+            let inside: Vec<f32> = rows
+                .iter()
+                .filter(|&&x| x >= 0 && (x as usize) < h)
+                .map(|&x| at(x as usize, c))
+                .collect();
+            (!inside.is_empty()).then(|| inside.iter().sum::<f32>() / inside.len() as f32)
+        };
+        let (up, down) = (r0 as isize - gap as isize, (r0 + gap) as isize);
+        let (bg_up, bg_down) = match (side_mean(up, -1), side_mean(down, 1)) {
+            (Some(a), Some(b)) => (a, b),
+            (Some(a), None) => (a, a),
+            (None, Some(b)) => (b, b),
+            (None, None) => (bg, bg),
+        };
+        let floor = cfg.centroid_floor * height;
+        let samples: Vec<(f64, f64)> = (lo..=hi)
+            .filter_map(|r| {
+                let f = (r as f32 - up as f32) / (down - up) as f32;
+                let y = at(r, c) - (bg_up + (bg_down - bg_up) * f);
+                (y > floor).then_some(((r as f64) - r0 as f64, y as f64))
+            })
+            .collect();
+        let Some(dv) = gaussian_centre(&samples) else {
             rejects.no_stripe += 1;
             continue;
-        }
+        };
         out.push(StripePoint {
             u: c as f64,
-            v: swr / sw,
+            v: r0 as f64 + dv,
             peak: height,
         });
     }
-    (out, rejects)
+    let kept = keep_long_runs(&out, cfg);
+    rejects.isolated += (out.len() - kept.len()) as u64;
+    (kept, rejects)
+}
+
+/// Sub-pixel centre (relative row) of a Gaussian profile from background-free samples
+/// (row offset, intensity): a weighted least-squares parabola through log intensity, which is
+/// exact for a Gaussian. Weights y² make each sample count by its signal-to-noise ratio
+/// (the error of log y is σ/y). Falls back to the centroid when the fit is not a peak.
+fn gaussian_centre(samples: &[(f64, f64)]) -> Option<f64> {
+    let (sw, swr) = samples
+        .iter()
+        .fold((0.0, 0.0), |(a, b), &(r, y)| (a + y, b + y * r));
+    if sw <= 0.0 {
+        return None;
+    }
+    let centroid = swr / sw;
+    if samples.len() < 3 {
+        return Some(centroid);
+    }
+    // Normal equations of [1 r r²]·(a b c) = ln y.
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    let mut rhs = nalgebra::Vector3::<f64>::zeros();
+    for &(r, y) in samples {
+        let w = y * y;
+        let row = nalgebra::Vector3::new(1.0, r, r * r);
+        m += w * row * row.transpose();
+        rhs += w * y.ln() * row;
+    }
+    let coef = m.lu().solve(&rhs)?;
+    let (b, c) = (coef[1], coef[2]);
+    let lo = samples.first()?.0;
+    let hi = samples.last()?.0;
+    if c < 0.0 {
+        let centre = -b / (2.0 * c);
+        if centre >= lo && centre <= hi {
+            return Some(centre);
+        }
+    }
+    Some(centroid)
+}
+
+/// Keeps the centres that belong to runs of at least `min_run_columns` adjacent columns
+/// (one skipped column allowed) whose rows change by at most `max_step_px` per step.
+fn keep_long_runs(points: &[StripePoint], cfg: &StripeConfig) -> Vec<StripePoint> {
+    let mut kept = Vec::with_capacity(points.len());
+    let mut start = 0;
+    for i in 1..=points.len() {
+        let breaks = i == points.len()
+            || points[i].u - points[i - 1].u > 2.0
+            || (points[i].v - points[i - 1].v).abs() > cfg.max_step_px;
+        if breaks {
+            if i - start >= cfg.min_run_columns {
+                kept.extend_from_slice(&points[start..i]);
+            }
+            start = i;
+        }
+    }
+    kept
 }
 
 #[cfg(test)]
@@ -193,8 +289,8 @@ mod tests {
 
     #[test]
     fn empty_saturated_and_double_columns_are_rejected() {
-        let mut f = frame_with_stripe(20, 60, |_| 20.0, 1.0);
-        let w = 20;
+        let w = 40;
+        let mut f = frame_with_stripe(w, 60, |_| 20.0, 1.0);
         // Column 5: no stripe.
         for r in 0..60 {
             f.pixels[r * w + 5] = 20.0;
@@ -205,10 +301,16 @@ mod tests {
         }
         // Column 11: a reflection as bright as the stripe, far below it.
         f.pixels[45 * w + 11] = f.pixels[20 * w + 11];
+        // Column 14: the stripe is missing and a lone bright speck sits far from it.
+        for r in 0..60 {
+            f.pixels[r * w + 14] = 20.0;
+        }
+        f.pixels[50 * w + 14] = 120.0;
         let (pts, rej) = extract_stripe(&f, &StripeConfig::default());
         assert_eq!(rej.no_stripe, 1);
         assert_eq!(rej.saturated, 1);
         assert_eq!(rej.reflection, 1);
-        assert_eq!(pts.len(), 16 - 3);
+        assert_eq!(rej.isolated, 1);
+        assert_eq!(pts.len(), 36 - 4);
     }
 }
