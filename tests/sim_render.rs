@@ -282,13 +282,18 @@ fn same_seed_same_bytes_and_a_readable_log() {
         let e = cam * Point3::from(-pl[3] * Vector3::new(pl[0], pl[1], pl[2]));
         e.x - (n.y * (0.0 - e.y) + n.z * (z - e.z)) / n.x
     };
-    let first = uwsld::sim::sensors::sim_time(truth.first_camera_stamp_ns) + ext.time_offset_camera_imu_s;
+    let first =
+        uwsld::sim::sensors::sim_time(truth.first_camera_stamp_ns) + ext.time_offset_camera_imu_s;
     let last = first + (truth.frames - 1) as f64 / 2.0;
     for z in [0.0, 0.04, 0.08] {
         assert!(stripe_x(first, z) < -0.01, "start {}", stripe_x(first, z));
         assert!(stripe_x(last, z) > 0.51, "end {}", stripe_x(last, z));
     }
-    assert!((0.36..=0.39).contains(&truth.camera_height_m), "{}", truth.camera_height_m);
+    assert!(
+        (0.36..=0.39).contains(&truth.camera_height_m),
+        "{}",
+        truth.camera_height_m
+    );
 }
 
 #[test]

@@ -449,7 +449,22 @@ pub fn run_into(
     );
     others.sort_by_key(|a| (a.0, a.1));
 
-    let renderer = render::Renderer::new(cfg, plan.cam.clone(), &plan.scene);
+    let mut renderer = render::Renderer::new(cfg, plan.cam.clone(), &plan.scene);
+    {
+        // The seabed area the camera sweeps: the base track plus the half field of view.
+        let half = 0.5 * cfg.camera.width.max(cfg.camera.height) as f64
+            / (cfg.camera.focal_per_width * cfg.camera.width as f64)
+            * (cfg.motion.camera_height_m + 0.02)
+            + 0.03;
+        let xa = plan.traj.position(0.0).x;
+        let xb = plan.traj.position(plan.t_end).x;
+        let y = cfg.motion.lateral_offset_m;
+        renderer.cache_sand(
+            [xa.min(xb) - half, xa.max(xb) + half],
+            [y - half, y + half],
+            cfg.motion.camera_height_m,
+        );
+    }
     let batch = (rayon::current_num_threads() * 2).max(2);
     let mut next_other = 0;
     let total = cams.len();

@@ -74,26 +74,81 @@ pub fn value_noise(seed: u64, x: f64, y: f64) -> f64 {
     ab + (cd - ab) * ty
 }
 
-/// Band-limited multi-octave texture: octaves whose wavelength is under about two footprints
-/// fade out, so a coarse pixel sees the local mean instead of aliased grain.
-pub fn fbm(seed: u64, x: f64, y: f64, octaves: &[[f64; 2]], footprint: f64) -> f64 {
-    let mut sum = 0.0;
-    for (k, o) in octaves.iter().enumerate() {
-        let (lambda, amp) = (o[0], o[1]);
-        let w = (lambda / (2.0 * footprint) - 1.0).clamp(0.0, 1.0);
-        if w <= 0.0 {
-            continue;
-        }
-        sum += w
-            * amp
-            * value_noise(
-                seed.wrapping_add((k as u64).wrapping_mul(0x632B_E59B_D9B4_E019)),
-                x / lambda,
-                y / lambda,
-            );
-    }
-    sum
+/// A seeded 256×256 lattice of values in [-1, 1] for texture: table lookups instead of hashing
+/// keep texturing cheap. Each octave and material reads the table at its own offset, so the
+/// sum has no visible period at the scales the camera sees.
+#[derive(Debug, Clone)]
+pub struct NoiseTable {
+    v: Vec<f32>,
 }
+
+const TABLE: usize = 256;
+
+impl NoiseTable {
+    pub fn new(seed: u64) -> NoiseTable {
+        let v = (0..TABLE * TABLE)
+            .map(|i| {
+                let h = splitmix64(seed ^ splitmix64(i as u64));
+                ((h >> 40) as f64 * (2.0 / (1u64 << 24) as f64) - 1.0) as f32
+            })
+            .collect();
+        NoiseTable { v }
+    }
+
+    #[inline]
+    fn at(&self, ix: i64, iy: i64) -> f64 {
+        let i = (ix as usize) & (TABLE - 1);
+        let j = (iy as usize) & (TABLE - 1);
+        self.v.get(j * TABLE + i).copied().unwrap_or(0.0) as f64
+    }
+
+    /// Smooth value noise with unit lattice spacing; `offset` selects an independent layer.
+    #[inline]
+    pub fn value_noise(&self, x: f64, y: f64, offset: (i64, i64)) -> f64 {
+        let fx = fast_floor(x);
+        let fy = fast_floor(y);
+        let (ix, iy) = (fx as i64 + offset.0, fy as i64 + offset.1);
+        let (tx, ty) = (quintic(x - fx), quintic(y - fy));
+        let a = self.at(ix, iy);
+        let b = self.at(ix + 1, iy);
+        let c = self.at(ix, iy + 1);
+        let d = self.at(ix + 1, iy + 1);
+        let ab = a + (b - a) * tx;
+        let cd = c + (d - c) * tx;
+        ab + (cd - ab) * ty
+    }
+
+    /// Band-limited multi-octave texture ([wavelength m, amplitude] per octave): octaves whose
+    /// wavelength is under about two footprints fade out, so a coarse pixel sees the local mean
+    /// instead of aliased grain.
+    pub fn fbm(&self, layer: u64, x: f64, y: f64, octaves: &[[f64; 2]], footprint: f64) -> f64 {
+        let mut sum = 0.0;
+        for (k, o) in octaves.iter().enumerate() {
+            let (lambda, amp) = (o[0], o[1]);
+            let w = (lambda / (2.0 * footprint) - 1.0).clamp(0.0, 1.0);
+            if w <= 0.0 {
+                continue;
+            }
+            let h = splitmix64(layer * 64 + k as u64);
+            let off = ((h & 0xFF) as i64, ((h >> 8) & 0xFF) as i64);
+            // Rotate each octave's lattice a little so the octaves' grids do not line up.
+            let (ca, sa) = ROT[k % ROT.len()];
+            let (u, v) = ((ca * x - sa * y) / lambda, (sa * x + ca * y) / lambda);
+            sum += w * amp * self.value_noise(u, v, off);
+        }
+        sum
+    }
+}
+
+/// (cos, sin) of a few unrelated angles.
+const ROT: [(f64, f64); 6] = [
+    (1.0, 0.0),
+    (0.819_152_044_288_991_8, 0.573_576_436_351_046),
+    (0.275_637_355_816_999_2, 0.961_261_695_938_318_9),
+    (-0.422_618_261_740_699_4, 0.906_307_787_036_649_9),
+    (0.939_692_620_785_908_4, -0.342_020_143_325_668_7),
+    (0.544_639_035_015_027_1, -0.838_670_567_945_424),
+];
 
 /// Abramowitz–Stegun 7.1.26 (|error| < 1.5e-7), enough for a scattering integral.
 pub fn erf(x: f64) -> f64 {

@@ -11,7 +11,7 @@ use rand_distr::StandardNormal;
 use super::config::ScenarioConfig;
 use super::noise;
 use super::optics::CameraModel;
-use super::scene::{material, Scene};
+use super::scene::{material, Hit, Scene};
 
 /// Camera-frame ray in compact form: origin xyz, direction xyz.
 type RayF = [f32; 6];
@@ -63,6 +63,41 @@ impl LaserSheet {
     }
 }
 
+/// Tabulated sand albedo, bilinear.
+#[derive(Debug, Clone)]
+struct SandMap {
+    x0: f64,
+    y0: f64,
+    inv: f64,
+    nx: usize,
+    ny: usize,
+    v: Vec<f32>,
+}
+
+impl SandMap {
+    #[inline]
+    fn sample(&self, x: f64, y: f64) -> Option<f64> {
+        let gx = (x - self.x0) * self.inv;
+        let gy = (y - self.y0) * self.inv;
+        if !(gx >= 0.0 && gy >= 0.0) {
+            return None;
+        }
+        let (i, j) = (gx as usize, gy as usize);
+        if i + 1 >= self.nx || j + 1 >= self.ny {
+            return None;
+        }
+        let (fx, fy) = (gx - i as f64, gy - j as f64);
+        let k = j * self.nx + i;
+        let a = *self.v.get(k)? as f64;
+        let b = *self.v.get(k + 1)? as f64;
+        let c = *self.v.get(k + self.nx)? as f64;
+        let d = *self.v.get(k + self.nx + 1)? as f64;
+        let ab = a + (b - a) * fx;
+        let cd = c + (d - c) * fx;
+        Some(ab + (cd - ab) * fy)
+    }
+}
+
 /// Numbers the shading needs, copied out of the scenario.
 #[derive(Debug, Clone)]
 struct Params {
@@ -93,6 +128,7 @@ pub struct Renderer<'a> {
     ss_rays: Vec<RayF>,
     /// Exact edge_ss × edge_ss subsample rays of every pixel (silhouettes move everywhere).
     edge_rays: Vec<RayF>,
+    sand: Option<SandMap>,
 }
 
 /// Per-frame state: the camera and laser in the sim world.
@@ -186,11 +222,58 @@ impl<'a> Renderer<'a> {
             ss_index: vec![NOT_CACHED; w * h],
             ss_rays: Vec::new(),
             edge_rays: Vec::new(),
+            sand: None,
         };
         r.cache_edges();
         r.cache_band(cfg);
         r.laser_level = r.auto_exposure(cfg);
         r
+    }
+
+    /// Tabulate the sand albedo over the area a run will see (x, y ranges in the sim world):
+    /// the same band-limited texture as `Scene::albedo` at this camera's seabed footprint,
+    /// sampled at twice that rate, so each pixel costs a lookup instead of six noise octaves.
+    pub fn cache_sand(&mut self, x_range: [f64; 2], y_range: [f64; 2], camera_height: f64) {
+        let (w, h) = (self.cam.width as usize, self.cam.height as usize);
+        let centre = (h / 2) * w + w / 2;
+        let footprint = camera_height * self.ang.get(centre).copied().unwrap_or(1e-3) as f64;
+        let texel = 0.5 * footprint;
+        if !(texel > 0.0) {
+            return;
+        }
+        let nx = ((x_range[1] - x_range[0]) / texel).ceil() as usize + 2;
+        let ny = ((y_range[1] - y_range[0]) / texel).ceil() as usize + 2;
+        if nx.saturating_mul(ny) > 200_000_000 {
+            return;
+        }
+        use rayon::prelude::*;
+        let scene = self.scene;
+        let rows: Vec<Vec<f32>> = (0..ny)
+            .into_par_iter()
+            .map(|j| {
+                (0..nx)
+                    .map(|i| {
+                        let (x, y) = (x_range[0] + i as f64 * texel, y_range[0] + j as f64 * texel);
+                        let hit = Hit {
+                            t: 0.0,
+                            point: Point3::new(x, y, 0.0),
+                            normal: Vector3::z(),
+                            material: material::SAND,
+                            uv: (x, y),
+                        };
+                        scene.albedo(&hit, footprint).0 as f32
+                    })
+                    .collect()
+            })
+            .collect();
+        self.sand = Some(SandMap {
+            x0: x_range[0],
+            y0: y_range[0],
+            inv: 1.0 / texel,
+            nx,
+            ny,
+            v: rows.concat(),
+        });
     }
 
     pub fn sheet(&self) -> &LaserSheet {
@@ -419,7 +502,14 @@ impl<'a> Renderer<'a> {
         let n = hit.normal;
         let cos_c = (-n.dot(&d)).max(0.0);
         let footprint = hit.t * ang / cos_c.max(0.2);
-        let (albedo, ks) = surface.unwrap_or_else(|| self.scene.albedo(&hit, footprint));
+        let (albedo, ks) = surface.unwrap_or_else(|| {
+            match (&self.sand, hit.material) {
+                (Some(map), material::SAND) => map.sample(hit.point.x, hit.point.y),
+                _ => None,
+            }
+            .map(|a| (a, 0.0))
+            .unwrap_or_else(|| self.scene.albedo(&hit, footprint))
+        });
         let vis = self.scene.ambient_visibility(&hit.point, hit.material);
         let ambient = self.p.ambient_dn * albedo * (0.15 + 0.85 * (0.5 + 0.5 * n.z)) * vis;
         let lv = f.emitter - hit.point;

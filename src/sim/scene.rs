@@ -185,17 +185,19 @@ struct Seabed {
 fn bspline_weights(u: f64) -> ([f64; 4], [f64; 4]) {
     let u2 = u * u;
     let u3 = u2 * u;
+    const S: f64 = 1.0 / 6.0;
+    let v = 1.0 - u;
     let w = [
-        (1.0 - u) * (1.0 - u) * (1.0 - u) / 6.0,
-        (3.0 * u3 - 6.0 * u2 + 4.0) / 6.0,
-        (-3.0 * u3 + 3.0 * u2 + 3.0 * u + 1.0) / 6.0,
-        u3 / 6.0,
+        v * v * v * S,
+        (3.0 * u3 - 6.0 * u2 + 4.0) * S,
+        (-3.0 * u3 + 3.0 * u2 + 3.0 * u + 1.0) * S,
+        u3 * S,
     ];
     let dw = [
-        -(1.0 - u) * (1.0 - u) / 2.0,
-        (9.0 * u2 - 12.0 * u) / 6.0,
-        (-9.0 * u2 + 6.0 * u + 3.0) / 6.0,
-        u2 / 2.0,
+        -0.5 * v * v,
+        1.5 * u2 - 2.0 * u,
+        -1.5 * u2 + u + 0.5,
+        0.5 * u2,
     ];
     (w, dw)
 }
@@ -244,9 +246,12 @@ impl Seabed {
         let (ix, iy) = (fx as i64 - 1, fy as i64 - 1);
         let (mut h, mut hx, mut hy) = (0.0, 0.0, 0.0);
         if ix >= 0 && iy >= 0 && ix + 3 < self.nx as i64 && iy + 3 < self.ny as i64 {
-            let (ix, iy) = (ix as usize, iy as usize);
+            let base = iy as usize * self.nx + ix as usize;
             for b in 0..4 {
-                let row = &self.c[(iy + b) * self.nx + ix..(iy + b) * self.nx + ix + 4];
+                let k = base + b * self.nx;
+                let Some(Ok(row)) = self.c.get(k..k + 4).map(<&[f64; 4]>::try_from) else {
+                    break;
+                };
                 let r = wx[0] * row[0] + wx[1] * row[1] + wx[2] * row[2] + wx[3] * row[3];
                 let rx = dwx[0] * row[0] + dwx[1] * row[1] + dwx[2] * row[2] + dwx[3] * row[3];
                 h += wy[b] * r;
@@ -294,7 +299,9 @@ impl Seabed {
             }
             let dt = g / dg;
             t -= dt;
-            if dt.abs() < 1e-10 {
+            // Newton's error after a step is ~ curvature·dt² (< 1e-10 m for dt < 1 µm here),
+            // and the normal from the previous point is off by ~1e-6·curvature rad.
+            if dt.abs() < 1e-6 {
                 if t <= 1e-9 || t > t_max {
                     return None;
                 }
@@ -336,6 +343,7 @@ pub struct Scene {
     faces: Vec<Face>,
     defects: Vec<Defect>,
     seabed: Seabed,
+    tex: noise::NoiseTable,
 }
 
 /// Ray hit on the pipe in pipe-local coordinates.
@@ -457,6 +465,7 @@ impl Scene {
             faces,
             defects,
             seabed: Seabed::new(&spec.seabed),
+            tex: noise::NoiseTable::new(spec.texture_seed),
         }
     }
 
@@ -612,7 +621,12 @@ impl Scene {
         }
         let mut best: Option<LocalHit> = None;
         let mut t_best = t_max;
+        let (x_lo, x_hi) = (xa.min(xb) - 1e-9, xa.max(xb) + 1e-9);
         for piece in &self.pieces {
+            // Camera rays cross the axis steeply, so most pieces are out of axial reach.
+            if piece.x1 < x_lo || piece.x0 > x_hi {
+                continue;
+            }
             if !piece.defects.is_empty() {
                 if let Some((s0, s1)) = roots(piece.r_hi) {
                     let s0 = s0.max(EPS_T);
@@ -660,6 +674,9 @@ impl Scene {
         }
         if d.x.abs() > 1e-15 {
             for face in &self.faces {
+                if face.x < x_lo || face.x > x_hi {
+                    continue;
+                }
                 let t = (face.x - o.x) / d.x;
                 if t > EPS_T && t < t_best {
                     let p = o + d * t;
@@ -799,7 +816,6 @@ impl Scene {
 
     /// Albedo and specular strength of a surface point; `footprint` (m) band-limits texture.
     pub fn albedo(&self, hit: &Hit, footprint: f64) -> (f64, f64) {
-        let s = self.spec.texture_seed;
         let (u, v) = hit.uv;
         match hit.material {
             material::SAND => {
@@ -811,24 +827,24 @@ impl Scene {
                     [0.001, 0.07],
                     [0.0005, 0.06],
                 ];
-                let a = 0.5 + noise::fbm(s, u, v, &SAND, footprint);
+                let a = 0.5 + self.tex.fbm(1, u, v, &SAND, footprint);
                 (a.clamp(0.05, 0.95), 0.0)
             }
             material::SECTION => {
                 const PAINT: [[f64; 2]; 4] =
                     [[0.03, 0.05], [0.008, 0.04], [0.002, 0.03], [0.0008, 0.02]];
-                let a = 0.42 + noise::fbm(noise::mix(s, 11), u, v, &PAINT, footprint);
+                let a = 0.42 + self.tex.fbm(2, u, v, &PAINT, footprint);
                 (a.clamp(0.05, 0.95), 0.15)
             }
             material::FLANGE => {
                 const METAL: [[f64; 2]; 3] = [[0.01, 0.04], [0.003, 0.03], [0.001, 0.02]];
-                let a = 0.6 + noise::fbm(noise::mix(s, 12), u, v, &METAL, footprint);
+                let a = 0.6 + self.tex.fbm(3, u, v, &METAL, footprint);
                 (a.clamp(0.05, 0.95), 0.6)
             }
             material::GROWTH => {
                 const GROWTH: [[f64; 2]; 4] =
                     [[0.006, 0.08], [0.003, 0.07], [0.0015, 0.06], [0.0007, 0.05]];
-                let a = 0.3 + noise::fbm(noise::mix(s, 13), u, v, &GROWTH, footprint);
+                let a = 0.3 + self.tex.fbm(4, u, v, &GROWTH, footprint);
                 (a.clamp(0.05, 0.95), 0.0)
             }
             _ => (0.5, 0.2),
