@@ -238,7 +238,7 @@ impl<'a> Renderer<'a> {
         let centre = (h / 2) * w + w / 2;
         let footprint = camera_height * self.ang.get(centre).copied().unwrap_or(1e-3) as f64;
         let texel = 0.5 * footprint;
-        if !(texel > 0.0) {
+        if texel.is_nan() || texel <= 0.0 {
             return;
         }
         let nx = ((x_range[1] - x_range[0]) / texel).ceil() as usize + 2;
