@@ -143,3 +143,34 @@ fn servo_is_quantised_noisy_and_late() {
     let (lag, _) = mean_std(&lags);
     assert!((lag - cfg.latency_s).abs() < 0.5e-3, "lag {lag}");
 }
+
+#[test]
+fn body_rate_and_specific_force_follow_the_sway() {
+    let mut tr = still(0.0);
+    tr.sway_amp_rad = [0.0, 0.0, 0.01];
+    tr.sway_period_s = [1.0, 1.0, 5.0];
+    tr.sway_phase_rad = [0.0, 0.0, 0.3];
+    let w = std::f64::consts::TAU / 5.0;
+    for t in [0.0, 1.3, 2.7] {
+        let rate = tr.angular_velocity_body(t);
+        let expect = 0.01 * w * (w * t + 0.3).cos();
+        assert!(
+            (rate.z - expect).abs() < 1e-9 && rate.xy().norm() < 1e-9,
+            "{rate:?} vs {expect}"
+        );
+    }
+    // Level with a constant pitch: gravity appears on body x and z as a tilted accelerometer sees it.
+    let mut tilt = still(0.0);
+    tilt.sway_amp_rad = [0.0, 0.1, 0.0];
+    tilt.sway_period_s = [1.0, 1e9, 1.0];
+    tilt.sway_phase_rad = [0.0, std::f64::consts::FRAC_PI_2, 0.0];
+    let mut cfg = ScenarioConfig::pipeline_a().imu;
+    cfg.accel_noise_density = 0.0;
+    cfg.accel_random_walk = 0.0;
+    cfg.accel_turn_on_bias_m_s2 = 0.0;
+    let (msgs, _) = imu_samples(&cfg, &tilt, 0.0, 0.01, 1);
+    let f = msgs[0].linear_acceleration;
+    let p = 0.1f64;
+    assert!((f[0] + cfg.gravity_m_s2 * p.sin()).abs() < 1e-9, "{f:?}");
+    assert!((f[2] - cfg.gravity_m_s2 * p.cos()).abs() < 1e-9, "{f:?}");
+}

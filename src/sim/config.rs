@@ -287,14 +287,15 @@ impl ScenarioConfig {
         }
     }
 
-    /// Quick look: small images, faster motion, a few seconds to simulate.
+    /// Quick look for `uwsld demo`: small images and faster motion (2 mm between profiles), so
+    /// simulation and every later stage take seconds.
     pub fn demo() -> Self {
         let mut c = Self::pipeline_a();
         c.name = "demo".into();
-        c.camera.width = 480;
-        c.camera.height = 360;
+        c.camera.width = 320;
+        c.camera.height = 240;
         c.camera.fps = 10.0;
-        c.motion.speed_m_s = 0.010;
+        c.motion.speed_m_s = 0.020;
         c.water.particles_per_frame = 6;
         c
     }

@@ -87,9 +87,15 @@ impl Trajectory {
         let r0 = self.rotation(t - h);
         let r1 = self.rotation(t + h);
         let r = self.rotation(t);
-        // Body rate: R(t)ᵀ Ṙ(t) = [ω]×; use the rotation R(t−h)ᵀ R(t+h) ≈ exp([ω]× 2h) expressed at t.
-        let d = (r0.transpose() * r1).scaled_axis() / (2.0 * h);
-        // R(t−h)ᵀR(t+h) is in the body frame at t−h; rotate to t (difference is O(h)·ω, tiny).
+        // R(t−h)ᵀR(t+h) ≈ exp([ω]× 2h); its skew part gives ω·sin(2h|ω|)/|ω| with an O(θ³)
+        // error, where an acos-based angle would lose half the digits at these tiny angles.
+        let m = (r0.transpose() * r1).into_inner();
+        let d = Vector3::new(
+            m[(2, 1)] - m[(1, 2)],
+            m[(0, 2)] - m[(2, 0)],
+            m[(1, 0)] - m[(0, 1)],
+        ) / (4.0 * h);
+        // That rate is in the body frame at t−h; rotate it to t.
         let corr = r.transpose() * r0;
         corr * d
     }

@@ -569,8 +569,13 @@ impl<'a> Renderer<'a> {
         let sigma = self.sheet.sigma_at(r_q);
         let integral = if dn.abs() > 1e-9 {
             let k = std::f64::consts::SQRT_2 * sigma;
-            (sigma * (std::f64::consts::PI / 2.0).sqrt() / dn.abs())
-                * (noise::erf(d1 / k) - noise::erf(d0 / k)).abs()
+            // Crossing well inside the path: the whole Gaussian is integrated (erf difference 2).
+            let span = if d0.signum() != d1.signum() && d0.abs().min(d1.abs()) > 6.0 * sigma {
+                2.0
+            } else {
+                (noise::erf(d1 / k) - noise::erf(d0 / k)).abs()
+            };
+            (sigma * (std::f64::consts::PI / 2.0).sqrt() / dn.abs()) * span
         } else {
             t_hit * (-0.5 * (d0 / sigma).powi(2)).exp()
         }
