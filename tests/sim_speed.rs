@@ -36,7 +36,10 @@ fn render_cost_per_frame() {
         p.cfg.motion.camera_height_m,
     );
     let setup = t0.elapsed();
-    let n = 10;
+    let n: u64 = std::env::var("SIM_FRAMES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10);
     let c0 = thread_cpu_ns();
     let w0 = std::time::Instant::now();
     for i in 0..n {

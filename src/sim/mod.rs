@@ -5,9 +5,18 @@
 //!
 //! Frames: sim world (z up, seabed mean at z = 0, pipe axis along +x at y = 0); `base` (REP-103,
 //! = IMU) moves along +x; camera optical frame looks straight down (camera x = base −y,
-//! camera y = base −x, camera z = base −z). Sim time 0 is header stamp [`sensors::EPOCH_NS`].
+//! camera y = base −x, camera z = base −z).
+//!
+//! Clocks: sim time 0 is header stamp [`sensors::EPOCH_NS`]; IMU, DVL, servo and ground truth
+//! are stamped in sim time; camera stamps follow Kalibr's convention
+//! t_imu = t_camera_stamp + `time_offset_camera_imu_s` (plus σ 0.3 ms jitter), and each image
+//! shows the scene at that true time.
 //!
 //! Scenarios and all their defaults: [`config::ScenarioConfig::pipeline_a`].
+//!
+//! Outputs of [`simulate`]: `log.mcap` (topics in [`TOPICS`], log time = header stamp),
+//! `truth.json` ([`Truth`]) and `truth_calib.json` (the true calibration). Calibration image
+//! sets (checkerboards) are not produced yet.
 pub mod config;
 pub mod motion;
 pub mod noise;

@@ -299,9 +299,10 @@ impl Seabed {
             }
             let dt = g / dg;
             t -= dt;
-            // Newton's error after a step is ~ curvature·dt² (< 1e-10 m for dt < 1 µm here),
-            // and the normal from the previous point is off by ~1e-6·curvature rad.
-            if dt.abs() < 1e-6 {
+            // Newton's error after a step is ~ ½·curvature·dt²/|g'|: with the relief's
+            // curvature (≲ 50 /m) and dt < 20 µm that is < 1e-8 m, and the normal taken at the
+            // previous point is off by < 1e-3 rad.
+            if dt.abs() < 2e-5 {
                 if t <= 1e-9 || t > t_max {
                     return None;
                 }

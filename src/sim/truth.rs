@@ -36,7 +36,8 @@ pub struct Truth {
     pub first_camera_stamp_ns: i64,
     /// Header stamp that corresponds to sim time 0, ns.
     pub epoch_ns: i64,
-    /// Expected stripe peak on the pipe top, DN (auto-exposure target) and the laser level used.
+    /// Laser power the auto-exposure chose (renderer units: DN of a white surface facing the
+    /// emitter at the reference range, on the sheet's centre plane, before attenuation).
     pub laser_level: f64,
 }
 
@@ -96,8 +97,9 @@ pub struct MotionTruth {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WorldTruth {
     /// Pose of the reconstruction's world frame in the sim frame, 4×4 row-major. That world is
-    /// level (z up), with its origin at the true base position at the first camera stamp and
-    /// its x axis along the base heading there.
+    /// level (z up), with its origin at the true base position at the first camera message's
+    /// header stamp (read as sim/IMU time, without the camera–IMU offset) and its x axis along
+    /// the base heading there.
     #[serde(rename = "T_sim_world")]
     pub t_sim_world: [f64; 16],
 }
