@@ -87,14 +87,15 @@ impl SandMap {
             return None;
         }
         let (fx, fy) = (gx - i as f64, gy - j as f64);
-        let k = j * self.nx + i;
+        // y is the fast axis: an image row runs along sim y, so a row scan stays in cache.
+        let k = i * self.ny + j;
         let a = *self.v.get(k)? as f64;
         let b = *self.v.get(k + 1)? as f64;
-        let c = *self.v.get(k + self.nx)? as f64;
-        let d = *self.v.get(k + self.nx + 1)? as f64;
-        let ab = a + (b - a) * fx;
-        let cd = c + (d - c) * fx;
-        Some(ab + (cd - ab) * fy)
+        let c = *self.v.get(k + self.ny)? as f64;
+        let d = *self.v.get(k + self.ny + 1)? as f64;
+        let ab = a + (b - a) * fy;
+        let cd = c + (d - c) * fy;
+        Some(ab + (cd - ab) * fx)
     }
 }
 
@@ -248,11 +249,11 @@ impl<'a> Renderer<'a> {
         }
         use rayon::prelude::*;
         let scene = self.scene;
-        let rows: Vec<Vec<f32>> = (0..ny)
+        let rows: Vec<Vec<f32>> = (0..nx)
             .into_par_iter()
-            .map(|j| {
-                (0..nx)
-                    .map(|i| {
+            .map(|i| {
+                (0..ny)
+                    .map(|j| {
                         let (x, y) = (x_range[0] + i as f64 * texel, y_range[0] + j as f64 * texel);
                         let hit = Hit {
                             t: 0.0,
