@@ -328,7 +328,7 @@ impl<'a> Renderer<'a> {
     /// Cache exact subsample rays for every pixel whose ray can meet the sheet inside the
     /// scene's depth range; the camera and sheet are rigid, so this band never changes.
     fn cache_band(&mut self, cfg: &ScenarioConfig) {
-        let (w, h) = (self.cam.width as usize, self.cam.height as usize);
+        let w = self.cam.width as usize;
         let s = self.p.ss;
         let spec = self.scene.spec();
         let axis_z = spec.pipe.start[2];
@@ -388,7 +388,6 @@ impl<'a> Renderer<'a> {
             self.ss_index[i] = (k * s * s) as u32;
             self.ss_rays.extend_from_slice(r);
         }
-        let _ = h;
     }
 
     /// Pick the laser power so the stripe on the pipe top peaks near the target DN after blur,
@@ -423,7 +422,7 @@ impl<'a> Renderer<'a> {
         let Some((u, v)) = self.cam.project(&pc) else {
             return 1.0;
         };
-        let r_c = (pc - self.cam.port.normal * 0.0).coords.norm();
+        let r_c = pc.coords.norm();
         let l = e - top;
         let r_l = l.norm();
         let cos_l = (l / r_l).z.max(0.0);
