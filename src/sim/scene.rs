@@ -205,8 +205,12 @@ fn bspline_weights(u: f64) -> ([f64; 4], [f64; 4]) {
 impl Seabed {
     fn new(spec: &SeabedSpec) -> Seabed {
         let step = spec.grid_m.max(1e-4);
-        let nx = (((spec.x_range[1] - spec.x_range[0]) / step).ceil() as usize + 4).max(4);
-        let ny = (((spec.y_range[1] - spec.y_range[0]) / step).ceil() as usize + 4).max(4);
+        // Capped so a hand-edited truth file cannot ask for an absurd grid (beyond the grid the
+        // surface continues from its edge control points).
+        let nx =
+            (((spec.x_range[1] - spec.x_range[0]) / step).ceil() as usize + 4).clamp(4, 20_000);
+        let ny =
+            (((spec.y_range[1] - spec.y_range[0]) / step).ceil() as usize + 4).clamp(4, 20_000);
         let x0 = spec.x_range[0] - step;
         let y0 = spec.y_range[0] - step;
         let mut c = vec![0.0; nx * ny];
