@@ -207,10 +207,8 @@ impl Seabed {
         let step = spec.grid_m.max(1e-4);
         // Capped so a hand-edited truth file cannot ask for an absurd grid (beyond the grid the
         // surface continues from its edge control points).
-        let nx =
-            (((spec.x_range[1] - spec.x_range[0]) / step).ceil() as usize + 4).clamp(4, 20_000);
-        let ny =
-            (((spec.y_range[1] - spec.y_range[0]) / step).ceil() as usize + 4).clamp(4, 20_000);
+        let nx = (((spec.x_range[1] - spec.x_range[0]) / step).ceil() as usize + 4).clamp(4, 4096);
+        let ny = (((spec.y_range[1] - spec.y_range[0]) / step).ceil() as usize + 4).clamp(4, 4096);
         let x0 = spec.x_range[0] - step;
         let y0 = spec.y_range[0] - step;
         let mut c = vec![0.0; nx * ny];
