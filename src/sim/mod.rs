@@ -5,9 +5,18 @@
 //!
 //! Frames: sim world (z up, seabed mean at z = 0, pipe axis along +x at y = 0); `base` (REP-103,
 //! = IMU) moves along +x; camera optical frame looks straight down (camera x = base −y,
-//! camera y = base −x, camera z = base −z). Sim time 0 is header stamp [`sensors::EPOCH_NS`].
+//! camera y = base −x, camera z = base −z).
+//!
+//! Clocks: sim time 0 is header stamp [`sensors::EPOCH_NS`]; IMU, DVL, servo and ground truth
+//! are stamped in sim time; camera stamps follow Kalibr's convention
+//! t_imu = t_camera_stamp + `time_offset_camera_imu_s` (plus σ 0.3 ms jitter), and each image
+//! shows the scene at that true time.
 //!
 //! Scenarios and all their defaults: [`config::ScenarioConfig::pipeline_a`].
+//!
+//! Outputs of [`simulate`]: `log.mcap` (topics in [`TOPICS`], log time = header stamp),
+//! `truth.json` ([`Truth`]) and `truth_calib.json` (the true calibration). Calibration image
+//! sets (checkerboards) are not produced yet.
 pub mod config;
 pub mod motion;
 pub mod noise;
@@ -449,7 +458,22 @@ pub fn run_into(
     );
     others.sort_by_key(|a| (a.0, a.1));
 
-    let renderer = render::Renderer::new(cfg, plan.cam.clone(), &plan.scene);
+    let mut renderer = render::Renderer::new(cfg, plan.cam.clone(), &plan.scene);
+    {
+        // The seabed area the camera sweeps: the base track plus the half field of view.
+        let half = 0.5 * cfg.camera.width.max(cfg.camera.height) as f64
+            / (cfg.camera.focal_per_width * cfg.camera.width as f64)
+            * (cfg.motion.camera_height_m + 0.02)
+            + 0.03;
+        let xa = plan.traj.position(0.0).x;
+        let xb = plan.traj.position(plan.t_end).x;
+        let y = cfg.motion.lateral_offset_m;
+        renderer.cache_sand(
+            [xa.min(xb) - half, xa.max(xb) + half],
+            [y - half, y + half],
+            cfg.motion.camera_height_m,
+        );
+    }
     let batch = (rayon::current_num_threads() * 2).max(2);
     let mut next_other = 0;
     let total = cams.len();
