@@ -116,12 +116,10 @@ fn main() {
     let t = Instant::now();
     let mut bytes = 0u64;
     let mut n = 0usize;
-    for item in reader.messages(&[camera.as_str()]) {
-        if let Ok(item) = item {
-            if let Message::Image(img) = &item.msg {
-                bytes += img.data.iter().map(|&b| b as u64).sum::<u64>();
-                n += 1;
-            }
+    for item in reader.messages(&[camera.as_str()]).flatten() {
+        if let Message::Image(img) = &item.msg {
+            bytes += img.data.iter().map(|&b| b as u64).sum::<u64>();
+            n += 1;
         }
     }
     black_box(bytes);

@@ -35,7 +35,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     // Signed residuals: radial on the pipe (by clock angle band), vertical on the seabed.
-    let mut bands = vec![(0.0f64, 0.0f64, 0usize); 8];
+    let mut bands = [(0.0f64, 0.0f64, 0usize); 8];
     let (mut sb, mut sb2, mut nsb) = (0.0, 0.0, 0usize);
     for r in &rows {
         if r.0 > 2.0 {
@@ -73,7 +73,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     // Seabed residuals by lateral position (image column direction).
-    let mut lat = vec![(0.0f64, 0.0f64, 0usize); 12];
+    let mut lat = [(0.0f64, 0.0f64, 0usize); 12];
     for r in &rows {
         if r.0 > 5.0 || r.1 <= r.0 + 1e-9 {
             continue;

@@ -12,6 +12,7 @@ pub mod fsutil;
 pub mod log;
 pub mod nav;
 pub mod pipeline;
+pub mod register;
 pub mod report;
 pub mod scan;
 pub mod sim;

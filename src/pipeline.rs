@@ -6,6 +6,7 @@ use crate::camera::CameraModel;
 use crate::error::{Error, Result};
 use crate::log::{decode_gray, LogReader, Message, MessageKind};
 use crate::nav::{AnchoredMotion, MotionModel, MotionSource};
+use crate::register::{remove_small_components, OutlierConfig};
 use crate::report::{self, CloudPoint, TrajectorySample};
 use crate::scan::{extract_stripe, triangulate, RejectCounts, StripeConfig};
 use nalgebra::{Isometry3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion};
@@ -36,6 +37,7 @@ pub struct ReconstructConfig {
     pub topic_dvl: Option<String>,
     pub stripe: StripeConfig,
     pub pipe: PipeFitConfig,
+    pub outliers: OutlierConfig,
     /// Triangulated points farther than this from the camera are discarded (default 2 m: the
     /// laser is invisible beyond ~1.5 m in turbid water, so such points are mismatches).
     pub max_range_m: f64,
@@ -54,6 +56,7 @@ impl Default for ReconstructConfig {
             topic_dvl: None,
             stripe: StripeConfig::default(),
             pipe: PipeFitConfig::default(),
+            outliers: OutlierConfig::default(),
             max_range_m: 2.0,
             batch_frames: 64,
         }
@@ -305,6 +308,22 @@ pub fn reconstruct(
         ));
     }
 
+    progress(Progress::Stage("outliers"));
+    let anchored = anchored.ok_or_else(|| Error::Internal("frames without an anchor".into()))?;
+    let travelled = match (stamps.first(), stamps.last()) {
+        (Some(&a), Some(&b)) => (anchored.position_at(b) - anchored.position_at(a)).norm(),
+        _ => 0.0,
+    };
+    let stripe_spacing_m = travelled / (frames_seen.max(2) - 1) as f64;
+    let outlier_cfg = OutlierConfig {
+        voxel_m: cfg.outliers.voxel_m.max(1.2 * stripe_spacing_m),
+        ..cfg.outliers.clone()
+    };
+    let positions: Vec<[f32; 3]> = cloud.iter().map(|c| c.p).collect();
+    let (keep, isolated_removed) = remove_small_components(&positions, &outlier_cfg);
+    let mut keep_iter = keep.iter();
+    cloud.retain(|_| *keep_iter.next().unwrap_or(&false));
+
     progress(Progress::Stage("pipe model"));
     let t_fit = Instant::now();
     let world: Vec<Point3<f64>> = cloud
@@ -325,7 +344,6 @@ pub fn reconstruct(
 
     progress(Progress::Stage("writing outputs"));
     let t_write = Instant::now();
-    let anchored = anchored.ok_or_else(|| Error::Internal("frames without an anchor".into()))?;
     let trajectory: Vec<TrajectorySample> = stamps
         .iter()
         .map(|&s| TrajectorySample {
@@ -378,6 +396,7 @@ pub fn reconstruct(
             points: cloud.len() as u64,
             pipe_points: pipe.as_ref().map(|p| p.pipe_points as u64),
             rejected_columns: rejects,
+            isolated_points_removed: isolated_removed as u64,
             registration_rmse_mm: None,
             dvl_outage_s: motion.outage_s(),
         },

@@ -219,6 +219,8 @@ pub struct Quality {
     pub points: u64,
     pub pipe_points: Option<u64>,
     pub rejected_columns: RejectCounts,
+    /// Points in clusters too small to be a surface (particles in the water).
+    pub isolated_points_removed: u64,
     pub registration_rmse_mm: Option<f64>,
     pub dvl_outage_s: Option<f64>,
 }
