@@ -4,6 +4,7 @@
 //! Until camera calibration lands (next issue) the reconstruction is fed the simulator's
 //! `truth_calib.json`; the simulator itself renders with exact refraction and distortion.
 use std::path::Path;
+use std::sync::OnceLock;
 use uwsld::eval::{evaluate, Evaluation};
 use uwsld::pipeline::{reconstruct, ReconstructConfig};
 use uwsld::sim::{simulate, SimOptions, Truth};
@@ -20,6 +21,16 @@ fn simulate_pipeline_a(dir: &Path, seed: u64) -> Truth {
     };
     simulate(&opts, dir, &mut |_, _| {}).expect("simulate pipeline-a");
     Truth::load(&dir.join("truth.json")).expect("truth.json")
+}
+
+/// One simulated log shared by the tests of this file (simulation dominates their cost).
+fn shared_log() -> &'static (tempfile::TempDir, Truth) {
+    static LOG: OnceLock<(tempfile::TempDir, Truth)> = OnceLock::new();
+    LOG.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let truth = simulate_pipeline_a(dir.path(), 11);
+        (dir, truth)
+    })
 }
 
 fn run(dir: &Path, speed: Option<f64>, out: &str) -> Evaluation {
@@ -54,8 +65,7 @@ fn describe(e: &Evaluation) -> String {
 
 #[test]
 fn pipeline_a_with_known_speed_meets_the_paper_targets() {
-    let dir = tempfile::tempdir().unwrap();
-    let truth = simulate_pipeline_a(dir.path(), 11);
+    let (dir, truth) = shared_log();
     let e = run(dir.path(), Some(truth.motion.speed_m_s), "known_speed");
     let text = describe(&e);
     eprintln!("known speed:\n{text}");
@@ -75,8 +85,7 @@ fn pipeline_a_with_dvl_speed_reports_its_figures() {
     // The DVL's 1 mm/s noise integrates to ~1 % along-track error at these speeds (design,
     // sensor table); the fusion issue closes that gap. Here the figures are reported, and only
     // what must hold regardless of along-track scale is asserted.
-    let dir = tempfile::tempdir().unwrap();
-    simulate_pipeline_a(dir.path(), 12);
+    let (dir, _) = shared_log();
     let e = run(dir.path(), None, "dvl");
     let text = describe(&e);
     eprintln!("DVL speed:\n{text}");
