@@ -180,7 +180,8 @@ pub fn reconstruct(
                     }
                 }
             }
-            let (model, dvl_warnings) = MotionModel::from_dvl(&samples, &r_base_dvl, &dvl_topic)?;
+            let (model, dvl_warnings) =
+                MotionModel::from_dvl(&samples, &r_base_dvl, &dvl_topic, true)?;
             warnings.extend(dvl_warnings);
             model
         }

@@ -34,12 +34,14 @@ impl MotionModel {
 
     /// Builds the DVL model from decoded DVL messages (either type), rotated into the base frame
     /// by `r_base_dvl`. Attitude is taken as constant (translation mode), so base = world axes.
-    /// Times are relative to the first camera frame, which the caller supplies later via
-    /// `position(t)`; here they are kept absolute in ns and shifted at query time.
+    /// With `along_track_only`, only the velocity along the vehicle's x axis is kept: the
+    /// translation mode moves along x, and integrating the DVL's lateral and vertical noise
+    /// (1 mm/s per ping) would bend a straight pipe by millimetres.
     pub fn from_dvl(
         messages: &[Message],
         r_base_dvl: &UnitQuaternion<f64>,
         topic: &str,
+        along_track_only: bool,
     ) -> Result<(MotionModel, Vec<String>)> {
         let mut warnings = Vec::new();
         let mut samples: Vec<(i64, Vector3<f64>)> = Vec::new();
@@ -55,7 +57,12 @@ impl MotionModel {
                 invalid += 1;
                 continue;
             }
-            samples.push((stamp, r_base_dvl * v));
+            let mut v_base = r_base_dvl * v;
+            if along_track_only {
+                v_base.y = 0.0;
+                v_base.z = 0.0;
+            }
+            samples.push((stamp, v_base));
         }
         if samples.len() < 2 {
             return Err(Error::input(
@@ -218,7 +225,8 @@ mod tests {
         let msgs: Vec<Message> = (0..50)
             .map(|i| twist(100.0 + i as f64 * 0.2, 0.01 + 0.002 * i as f64 * 0.2))
             .collect();
-        let (m, w) = MotionModel::from_dvl(&msgs, &UnitQuaternion::identity(), "/dvl").unwrap();
+        let (m, w) =
+            MotionModel::from_dvl(&msgs, &UnitQuaternion::identity(), "/dvl", false).unwrap();
         assert!(w.is_empty());
         let a = AnchoredMotion {
             model: m,
@@ -236,7 +244,8 @@ mod tests {
         if let Message::TwistCov(t) = &mut msgs[2] {
             t.covariance[0] = -1.0;
         }
-        let err = MotionModel::from_dvl(&msgs, &UnitQuaternion::identity(), "/dvl").unwrap_err();
+        let err =
+            MotionModel::from_dvl(&msgs, &UnitQuaternion::identity(), "/dvl", false).unwrap_err();
         assert!(err.to_string().contains("2 invalid"), "{err}");
     }
 }
