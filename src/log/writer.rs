@@ -34,8 +34,9 @@ pub struct LogWriter {
 }
 
 impl LogWriter {
-    /// Default uncompressed chunk size: large enough for a few camera frames per chunk.
-    pub const DEFAULT_CHUNK_SIZE: u64 = 4 * 1024 * 1024;
+    /// Default uncompressed chunk size. A chunk is the unit a truncated log loses, so it is
+    /// kept to about 1 MiB: a crash mid-recording costs at most a second or so of small frames.
+    pub const DEFAULT_CHUNK_SIZE: u64 = 1024 * 1024;
 
     pub fn create(path: impl AsRef<Path>, options: WriterOptions) -> Result<LogWriter> {
         Self::create_with_chunk_size(path, options, Self::DEFAULT_CHUNK_SIZE)

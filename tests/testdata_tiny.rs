@@ -1,0 +1,122 @@
+//! The committed sample log (`testdata/tiny`, 160×120 at 5 fps, 4 mm between stripes): the
+//! reconstruction of a log nobody regenerates per run, truncated-log handling and `info`.
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn testdata() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("testdata/tiny")
+}
+
+fn uwsld(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_uwsld"))
+        .args(args)
+        .output()
+        .expect("run uwsld");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn reconstruct(log: &Path, out: &Path) -> (i32, String, String) {
+    let calib = testdata().join("truth_calib.json");
+    uwsld(&[
+        "reconstruct",
+        log.to_str().unwrap(),
+        "--calib",
+        calib.to_str().unwrap(),
+        "--speed",
+        "0.02",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ])
+}
+
+#[test]
+fn committed_log_reconstructs_within_its_resolution() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let (code, _, err) = reconstruct(&testdata().join("log.mcap"), &out);
+    assert_eq!(code, 0, "{err}");
+    let truth = testdata().join("truth.json");
+    let (code, json, err) = uwsld(&[
+        "evaluate",
+        out.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let e: serde_json::Value = serde_json::from_str(&json).unwrap();
+    eprintln!("{err}");
+    // At 160×120 a pixel spans ~1.4 mm on the pipe and stripes are 4 mm apart, so the bounds
+    // are those of that resolution (the full-resolution targets are in accuracy_pipeline_a).
+    let diameter_pct = e["diameter"]["relative_error_pct"].as_f64().unwrap();
+    let length_pct = e["length"]["relative_error_pct"].as_f64().unwrap();
+    let rmse = e["surface_all"]["rmse_mm"].as_f64().unwrap();
+    assert!(diameter_pct.abs() <= 1.5, "diameter error {diameter_pct} %");
+    assert!(length_pct.abs() <= 0.3, "length error {length_pct} %");
+    assert!(rmse <= 1.5, "surface RMSE {rmse} mm");
+    for f in ["cloud.ply", "report.json", "trajectory.csv"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+}
+
+#[test]
+fn truncated_log_keeps_every_complete_frame_and_warns() {
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(testdata().join("log.mcap")).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).unwrap();
+    let out = dir.path().join("out");
+    let (code, json, err) = reconstruct(&cut, &out);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("truncated"), "{err}");
+    let report: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let used = report["input"]["frames_used"].as_u64().unwrap();
+    // The committed log has 144 frames; 60 % of its bytes hold a bit over half of them.
+    assert!((60..144).contains(&used), "frames used {used}");
+    assert!(report["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|w| w.as_str().unwrap().contains("truncated")));
+
+    let early = dir.path().join("early.mcap");
+    std::fs::write(&early, &bytes[..2000]).unwrap();
+    let out2 = dir.path().join("out2");
+    let (code, _, err) = reconstruct(&early, &out2);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("early.mcap"), "{err}");
+    assert!(!out2.join("cloud.ply").exists() && !out2.join("report.json").exists());
+}
+
+#[test]
+fn info_lists_topics_rates_and_span() {
+    let log = testdata().join("log.mcap");
+    let (code, json, err) = uwsld(&["info", log.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let s: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let topics = s["topics"].as_array().unwrap();
+    let camera = topics
+        .iter()
+        .find(|t| t["topic"] == "/camera/image_raw")
+        .expect("camera topic");
+    assert_eq!(camera["count"], 144);
+    // 5 fps scenario: rate from stamps, jitter of 0.3 ms does not move it.
+    assert!((camera["rate_hz"].as_f64().unwrap() - 5.0).abs() < 0.05);
+    let imu = topics
+        .iter()
+        .find(|t| t["topic"] == "/imu/data")
+        .expect("imu topic");
+    assert!((imu["rate_hz"].as_f64().unwrap() - 200.0).abs() < 1.0);
+    assert!(s["duration_s"].as_f64().unwrap() > 28.0);
+    let (code, _, text) = uwsld(&["info", log.to_str().unwrap()]);
+    assert_eq!(code, 0);
+    assert!(
+        text.contains("/dvl/data") && text.contains("marine_acoustic_msgs/msg/Dvl"),
+        "{text}"
+    );
+}
