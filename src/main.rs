@@ -87,7 +87,8 @@ impl From<ModeArg> for Mode {
 
 #[derive(Args)]
 struct SimulateArgs {
-    /// Scenario name (see --help of the library's list: pipeline-a, demo, tiny).
+    /// Scenario: `pipeline-a` (the paper's Pipeline A: 1280x960, 30 fps, 3 mm/s, about 5700
+    /// frames), `demo` (320x240, 10 fps, 20 mm/s) or `tiny` (160x120, 5 fps, 20 mm/s).
     #[arg(long, default_value = "pipeline-a")]
     scenario: String,
     /// Output directory.

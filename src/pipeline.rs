@@ -140,6 +140,13 @@ pub fn reconstruct(
         }
     };
 
+    if let Ok(Some(imu)) = reader.find_topic(MessageKind::Imu, None) {
+        warnings.push(format!(
+            "IMU topic {} not used: this version assumes constant attitude (translation mode \
+             without pose fusion)",
+            imu.topic
+        ));
+    }
     // Motion first: the DVL stream is small, and every frame needs the pose at its stamp.
     progress(Progress::Stage("motion"));
     let t_motion = Instant::now();
@@ -183,6 +190,11 @@ pub fn reconstruct(
             let (model, dvl_warnings) =
                 MotionModel::from_dvl(&samples, &r_base_dvl, &dvl_topic, true)?;
             warnings.extend(dvl_warnings);
+            warnings.push(format!(
+                "motion integrated from the DVL alone ({dvl_topic}, along-track speed only): \
+                 DVL noise of ~1 mm/s integrates to about 1 % of length at slow scan speeds; \
+                 give --speed for a calibrated motion platform"
+            ));
             model
         }
     };

@@ -94,11 +94,12 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
     let mut best = vec![f32::MIN; w];
     let mut best_row = vec![0u32; w];
     for (r, row) in px.chunks_exact(w).take(h).enumerate() {
+        // Branch-free selects so the loop vectorises.
+        let r = r as u32;
         for ((b, br), &v) in best.iter_mut().zip(best_row.iter_mut()).zip(row) {
-            if v > *b {
-                *b = v;
-                *br = r as u32;
-            }
+            let gt = v > *b;
+            *b = if gt { v } else { *b };
+            *br = if gt { r } else { *br };
         }
     }
     let hw = cfg.half_window;
@@ -108,10 +109,10 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
     // here that is comparable to the peak is a second light source (a reflection).
     let mut second = vec![f32::MIN; w];
     for (r, row) in px.chunks_exact(w).take(h).enumerate() {
+        let (r, gap) = (r as u32, gap as u32);
         for ((s, &br), &v) in second.iter_mut().zip(&best_row).zip(row) {
-            if (r as u32).abs_diff(br) as usize > gap && v > *s {
-                *s = v;
-            }
+            let far = r.abs_diff(br) > gap;
+            *s = if far { s.max(v) } else { *s };
         }
     }
     let at = |r: usize, c: usize| px[r * w + c];
