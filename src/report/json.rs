@@ -1,7 +1,7 @@
 //! `report.json` (`"format": "uwsld-report/1"`): what an integrity team reads. Lengths are mm
 //! and say so in their names; `truth.json` uses the same names for the same quantities.
 use crate::assess::{PipeModel, SegmentKind};
-use crate::calib::CalibrationFile;
+use crate::calib::{Axis, CalibrationFile};
 use crate::error::{Error, Result};
 use crate::scan::RejectCounts;
 use serde::{Deserialize, Serialize};
@@ -169,15 +169,10 @@ pub struct SegmentReport {
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct AxisReport {
-    pub point: [f64; 3],
-    pub direction: [f64; 3],
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct PipeReport {
     pub diameter_mm: f64,
-    pub axis: AxisReport,
+    /// Point on the axis at the pipe start and unit direction, world frame, m.
+    pub axis: Axis,
     pub length_mm: f64,
     pub segments: Vec<SegmentReport>,
     pub fit_rmse_mm: f64,
@@ -188,7 +183,7 @@ impl PipeReport {
     pub fn from_model(m: &PipeModel) -> Self {
         PipeReport {
             diameter_mm: m.diameter_mm,
-            axis: AxisReport {
+            axis: Axis {
                 point: m.axis.point.into(),
                 direction: m.axis.direction.into(),
             },
