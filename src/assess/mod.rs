@@ -70,8 +70,12 @@ pub struct PipeFitConfig {
     pub flange_min_excess_mm: f64,
     /// Shorter flange-like runs are ignored. Default 2 mm.
     pub flange_min_length_mm: f64,
-    /// Half-width of the radial band that assigns a point to a surface (section or flange) when
-    /// refining edges; the band is at least 5 robust sigmas. Default 1 mm.
+    /// Floor of the half-width of the radial band that assigns a point to a surface (section or
+    /// flange) when refining edges; the band itself is 5 robust sigmas of the cylinder fit.
+    /// Default 0.25 mm: it only keeps the band open on near noise-free clouds. A wider floor
+    /// would admit points many sigmas off the surface — on real stripes, the clipped-sheet
+    /// centres piled up along a shadowed rim, which sit 0.3–1.3 mm off it and push the edge
+    /// outward (a 1 mm floor cost ≈ 0.4 mm per shadowed flange edge on simulated Pipeline A).
     pub surface_band_mm: f64,
     /// Axial window outside a coarse edge searched for that surface's points. Default 3 mm
     /// (a few bins plus the flange shadow and the noise).
@@ -108,7 +112,7 @@ impl Default for PipeFitConfig {
             max_clock_deg: 110.0,
             flange_min_excess_mm: 5.0,
             flange_min_length_mm: 2.0,
-            surface_band_mm: 1.0,
+            surface_band_mm: 0.25,
             edge_window_mm: 2.5,
             edge_margin_mm: 1.5,
             density_span_mm: 10.0,

@@ -10,6 +10,13 @@
 //! measured and the count is matched against whole-period copies of the plateau instead
 //! (see [`refine_edge`]). Face points seen at grazing angle are discounted.
 //! The section side of a flange edge is not used: the flange shadows it.
+//! A surface's points are those within a band of 5 robust sigmas of its radius, not wider: at a
+//! rim the laser sheet runs off into the shadow beyond, its thickness straddles the rim for a
+//! few columns, and the clipped stripe's centre stays on the rim while the sheet's centre plane
+//! (the one triangulation uses) has left it. Those centres pile up along the rim, triangulated
+//! off the surface by their clipping (0.3–1.3 mm above a flange top on simulated Pipeline A,
+//! against σ ≈ 0.08 mm); counted as surface, they would move the edge outward by their number
+//! over the plateau density (≈ 0.4 mm there).
 use nalgebra::Point3;
 use rayon::prelude::*;
 
@@ -185,6 +192,7 @@ pub(crate) fn segment_pipe(
         i = e + 1;
     }
 
+    // Statistical assignment: 5 robust sigmas, with a floor only for near noise-free clouds.
     let band = cfg.surface_band_mm.max(5.0 * sigma);
     let w = cfg.edge_window_mm;
     let m = cfg.edge_margin_mm;

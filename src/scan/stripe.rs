@@ -103,14 +103,30 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
     }
     let hw = cfg.half_window;
     let gap = cfg.background_gap.max(hw + 1);
-    // Second pass, also row-major: the brightest value of each column away from its peak.
-    // A stripe's own shoulder `gap` rows out is below e^-6 of its peak, so whatever is found
-    // here that is comparable to the peak is a second light source (a reflection).
+    // Second pass, also row-major: the highest peak of each column away from its stripe, each
+    // candidate measured above its own local background (the lower of the values `gap` rows to
+    // either side, as for the stripe). A stripe's own shoulder `gap` rows out is below e^-6 of
+    // its peak, so a peak found here that is comparable to the stripe is a second light source
+    // (a reflection). Measured against the stripe's background instead, a plain step in ambient
+    // light would pass for one: where the stripe runs along a dark, shadowed surface next to
+    // brighter sand (the pipe's end, a flange rim), the sand alone would reject the column.
     let mut second = vec![f32::MIN; w];
     for (r, row) in px.chunks_exact(w).take(h).enumerate() {
-        for ((s, &br), &v) in second.iter_mut().zip(&best_row).zip(row) {
-            if (r as u32).abs_diff(br) as usize > gap && v > *s {
-                *s = v;
+        let above = r.checked_sub(gap).map(|a| &px[a * w..(a + 1) * w]);
+        let below = (r + gap < h).then(|| &px[(r + gap) * w..(r + gap + 1) * w]);
+        for (c, ((s, &br), &v)) in second.iter_mut().zip(&best_row).zip(row).enumerate() {
+            if (r as u32).abs_diff(br) as usize <= gap {
+                continue;
+            }
+            let local = match (above, below) {
+                (Some(a), Some(b)) => a[c].min(b[c]),
+                (Some(a), None) => a[c],
+                (None, Some(b)) => b[c],
+                (None, None) => 0.0,
+            };
+            let prominence = v - local;
+            if prominence > *s {
+                *s = prominence;
             }
         }
     }
@@ -138,7 +154,7 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
             rejects.saturated += 1;
             continue;
         }
-        if second[c] - bg >= cfg.reflection_ratio * height {
+        if second[c] >= cfg.reflection_ratio * height {
             rejects.reflection += 1;
             continue;
         }
