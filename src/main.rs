@@ -88,7 +88,7 @@ impl From<ModeArg> for Mode {
 #[derive(Args)]
 struct SimulateArgs {
     /// Scenario: `pipeline-a` (the paper's Pipeline A: 1280x960, 30 fps, 3 mm/s, about 5700
-    /// frames), `demo` (320x240, 10 fps, 20 mm/s) or `tiny` (160x120, 5 fps, 20 mm/s).
+    /// frames), `demo` (480x360, 10 fps, 15 mm/s) or `tiny` (160x120, 5 fps, 20 mm/s).
     #[arg(long, default_value = "pipeline-a")]
     scenario: String,
     /// Output directory.
