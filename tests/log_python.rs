@@ -1,7 +1,7 @@
 //! `testdata/python_writer.mcap` was written by the official `mcap-ros2-support` Python writer
 //! (`testdata/make_python_log.py`); every value below is the one the script wrote. This guards
 //! against the reader agreeing only with uwsld's own writer.
-#[path = "log_samples.rs"]
+#[path = "support/log_samples.rs"]
 mod samples;
 
 use std::collections::HashMap;

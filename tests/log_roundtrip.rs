@@ -1,4 +1,4 @@
-#[path = "log_samples.rs"]
+#[path = "support/log_samples.rs"]
 mod samples;
 
 use samples::*;

@@ -1,5 +1,5 @@
-//! Sample messages shared by the log tests (included with `#[path]`; as its own test crate it
-//! has no tests).
+//! Sample messages shared by the log tests (included with `#[path]` from tests/support, so
+//! cargo does not build it as a test crate of its own).
 #![allow(dead_code)]
 
 use uwsld::log::*;
