@@ -137,8 +137,8 @@ fn main() {
     println!(
         "reconstruct end to end, demo scenario ({} frames, {}x{}), {} threads:",
         summary.frames,
-        out.report.calibration.width,
-        out.report.calibration.height,
+        out.report.calibration.camera.width,
+        out.report.calibration.camera.height,
         rayon::current_num_threads()
     );
     println!(

@@ -1,6 +1,6 @@
 //! Writes camera frame N of a log as a PNG, with the extracted stripe centres marked
 //! (`cargo run --release --example dump_frame -- LOG N out.png`).
-use uwsld::log::{decode_gray, LogReader, MessageKind};
+use uwsld::log::{decode_gray, LogReader};
 use uwsld::scan::{extract_stripe, StripeConfig};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -10,15 +10,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         std::process::exit(2);
     }
     let reader = LogReader::open(&args[1])?;
-    let topic = reader
-        .find_topic_of(
-            &[MessageKind::Image, MessageKind::CompressedImage],
-            None,
-            "--topic-camera",
-        )?
-        .ok_or("no camera topic")?
-        .topic
-        .clone();
+    let topic = reader.camera_topic(None)?;
     let n: usize = args[2].parse()?;
     let item = reader
         .messages(&[topic.as_str()])

@@ -1,20 +1,12 @@
 //! Stripe centres and raw column profiles of frame N in a column range
 //! (`cargo run --release --example stripe_cols -- LOG N U0 U1`).
-use uwsld::log::{decode_gray, LogReader, MessageKind};
+use uwsld::log::{decode_gray, LogReader};
 use uwsld::scan::{extract_stripe, StripeConfig};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let reader = LogReader::open(&args[1])?;
-    let topic = reader
-        .find_topic_of(
-            &[MessageKind::Image, MessageKind::CompressedImage],
-            None,
-            "--topic-camera",
-        )?
-        .ok_or("no camera topic")?
-        .topic
-        .clone();
+    let topic = reader.camera_topic(None)?;
     let n: usize = args[2].parse()?;
     let (u0, u1): (usize, usize) = (args[3].parse()?, args[4].parse()?);
     let item = reader

@@ -110,7 +110,7 @@ pub fn reconstruct(
     }
 
     let reader = LogReader::open(log_path)?;
-    let camera_topic = find_camera_topic(&reader, cfg.topic_camera.as_deref())?;
+    let camera_topic = reader.camera_topic(cfg.topic_camera.as_deref())?;
     let calib_path = cfg.calib.clone().ok_or_else(|| {
         Error::Usage(
             "no calibration given: pass --calib calib.json (a CameraInfo in the log has no \
@@ -480,21 +480,6 @@ fn process_frame(
         points,
         rejects,
     })
-}
-
-/// The one camera stream (Image or CompressedImage).
-fn find_camera_topic(reader: &LogReader, explicit: Option<&str>) -> Result<String> {
-    let kinds = [MessageKind::Image, MessageKind::CompressedImage];
-    match reader.find_topic_of(&kinds, explicit, "--topic-camera")? {
-        Some(t) => Ok(t.topic.clone()),
-        None => Err(Error::input(
-            reader.path(),
-            format!(
-                "no camera topic (sensor_msgs/msg/Image or CompressedImage); {}",
-                reader.topic_list()
-            ),
-        )),
-    }
 }
 
 fn find_dvl_topic(reader: &LogReader, explicit: Option<&str>) -> Result<Option<String>> {

@@ -720,6 +720,22 @@ impl LogReader {
         self.find_topic_of(&[kind], explicit, topic_flag(kind))
     }
 
+    /// The one camera stream (Image or CompressedImage), or the explicit one; an error that
+    /// lists the log's topics when there is none.
+    pub fn camera_topic(&self, explicit: Option<&str>) -> Result<String> {
+        let kinds = [MessageKind::Image, MessageKind::CompressedImage];
+        match self.find_topic_of(&kinds, explicit, "--topic-camera")? {
+            Some(t) => Ok(t.topic.clone()),
+            None => Err(Error::input(
+                &self.path,
+                format!(
+                    "no camera topic (sensor_msgs/msg/Image or CompressedImage); {}",
+                    self.topic_list()
+                ),
+            )),
+        }
+    }
+
     /// Like [`LogReader::find_topic`] for a stream that accepts several types (the camera:
     /// Image or CompressedImage); `flag` is named in the ambiguity error.
     pub fn find_topic_of(

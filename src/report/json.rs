@@ -1,7 +1,7 @@
 //! `report.json` (`"format": "uwsld-report/1"`): what an integrity team reads. Lengths are mm
 //! and say so in their names; `truth.json` uses the same names for the same quantities.
 use crate::assess::{PipeModel, SegmentKind};
-use crate::calib::{Axis, CalibrationFile};
+use crate::calib::{Axis, CalibrationFile, CameraCalib};
 use crate::error::{Error, Result};
 use crate::scan::RejectCounts;
 use serde::{Deserialize, Serialize};
@@ -125,13 +125,7 @@ fn sha256_of_log(path: &Path) -> Result<String> {
 #[derive(Debug, Clone, Serialize)]
 pub struct CalibrationSummary {
     pub path: String,
-    pub model: String,
-    pub width: u32,
-    pub height: u32,
-    #[serde(rename = "K")]
-    pub k: [f64; 5],
-    pub dist: [f64; 5],
-    pub rms_px: Option<f64>,
+    pub camera: CameraCalib,
     pub laser_plane: Option<[f64; 4]>,
 }
 
@@ -139,12 +133,7 @@ impl CalibrationSummary {
     pub fn from_file(path: &Path, c: &CalibrationFile) -> Self {
         CalibrationSummary {
             path: path.display().to_string(),
-            model: c.camera.model.clone(),
-            width: c.camera.width,
-            height: c.camera.height,
-            k: c.camera.k,
-            dist: c.camera.dist,
-            rms_px: c.camera.rms_px,
+            camera: c.camera.clone(),
             laser_plane: c.laser.as_ref().map(|l| l.plane),
         }
     }
