@@ -50,7 +50,7 @@ struct ReconstructArgs {
     mode: ModeArg,
     /// Known uniform platform speed in m/s along the vehicle's x axis (the paper's uniform
     /// translation mode). Without it the DVL velocity is integrated.
-    #[arg(long, value_name = "M_PER_S")]
+    #[arg(long, value_name = "M_PER_S", allow_negative_numbers = true)]
     speed: Option<f64>,
     /// Output directory (created if missing).
     #[arg(long, default_value = "out")]

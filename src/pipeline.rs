@@ -150,54 +150,14 @@ pub fn reconstruct(
     // Motion first: the DVL stream is small, and every frame needs the pose at its stamp.
     progress(Progress::Stage("motion"));
     let t_motion = Instant::now();
-    let motion = match cfg.speed_m_s {
-        Some(v) => MotionModel::uniform(v),
-        None => {
-            let dvl_topic =
-                find_dvl_topic(&reader, cfg.topic_dvl.as_deref())?.ok_or_else(|| {
-                    Error::input(
-                        log_path,
-                        format!(
-                        "no DVL topic (types {} or {}) and no --speed given: the motion along the \
-                         pipe is unknown; {}",
-                        MessageKind::Dvl.ros_type(),
-                        MessageKind::TwistWithCovarianceStamped.ros_type(),
-                        reader.topic_list()
-                    ),
-                    )
-                })?;
-            let r_base_dvl = match &calib.extrinsics {
-                Some(x) => {
-                    let t_camera_dvl = isometry_from_row_major(
-                        &x.t_camera_dvl,
-                        &calib_path,
-                        "extrinsics.T_camera_dvl",
-                    )?;
-                    (t_base_camera * t_camera_dvl).rotation
-                }
-                None => UnitQuaternion::identity(),
-            };
-            let mut samples = Vec::new();
-            for item in reader.messages(&[dvl_topic.as_str()]) {
-                match item {
-                    Ok(item) => samples.push(item.msg),
-                    Err(e) => {
-                        warnings.push(format!("DVL stream ends early: {e}"));
-                        break;
-                    }
-                }
-            }
-            let (model, dvl_warnings) =
-                MotionModel::from_dvl(&samples, &r_base_dvl, &dvl_topic, true)?;
-            warnings.extend(dvl_warnings);
-            warnings.push(format!(
-                "motion integrated from the DVL alone ({dvl_topic}, along-track speed only): \
-                 DVL noise of ~1 mm/s integrates to about 1 % of length at slow scan speeds; \
-                 give --speed for a calibrated motion platform"
-            ));
-            model
-        }
-    };
+    let motion = build_motion(
+        &reader,
+        cfg,
+        &calib,
+        &calib_path,
+        &t_base_camera,
+        &mut warnings,
+    )?;
     let motion_s = t_motion.elapsed().as_secs_f64();
 
     // Frames, in batches decoded and processed in parallel.
@@ -232,13 +192,15 @@ pub fn reconstruct(
                 })
                 .collect()
         };
-    let mut stream_error = None;
+    // The reader yields an Err for each undecodable message and goes on, and ends the stream
+    // after one Err where the file is truncated or corrupt; both are collected here.
+    let mut stream_errors: Vec<Error> = Vec::new();
     for item in reader.messages(&[camera_topic.as_str()]) {
         let item = match item {
             Ok(item) => item,
             Err(e) => {
-                stream_error = Some(e);
-                break;
+                stream_errors.push(e);
+                continue;
             }
         };
         let stamp = item.msg.header().stamp_ns;
@@ -268,16 +230,17 @@ pub fn reconstruct(
         done: frames_seen,
         total: total_frames.max(frames_seen),
     });
-    if let Some(e) = &stream_error {
+    if let Some(last) = stream_errors.last() {
         if results.iter().all(|r| r.points.is_empty()) {
             return Err(Error::input(
                 log_path,
-                format!("the log is unreadable before any usable frame: {e}"),
+                format!("the log is unreadable before any usable frame: {last}"),
             ));
         }
         warnings.push(format!(
-            "log truncated or corrupt after {frames_seen} camera frames; reconstructed every \
-             complete frame before that point ({e})"
+            "log truncated or corrupt: {} camera message(s) unreadable after {frames_seen} \
+             readable frames; every complete frame was reconstructed (last error: {last})",
+            stream_errors.len()
         ));
     }
     if frames_seen == 0 {
@@ -479,6 +442,68 @@ fn process_frame(
         index,
         points,
         rejects,
+    })
+}
+
+/// The vehicle's motion: the known uniform speed, or the DVL's along-track speed integrated.
+fn build_motion(
+    reader: &LogReader,
+    cfg: &ReconstructConfig,
+    calib: &CalibrationFile,
+    calib_path: &Path,
+    t_base_camera: &Isometry3<f64>,
+    warnings: &mut Vec<String>,
+) -> Result<MotionModel> {
+    Ok(match cfg.speed_m_s {
+        Some(v) => MotionModel::uniform(v),
+        None => {
+            let dvl_topic = find_dvl_topic(reader, cfg.topic_dvl.as_deref())?.ok_or_else(|| {
+                Error::input(
+                    reader.path(),
+                    format!(
+                        "no DVL topic (types {} or {}) and no --speed given: the motion along the \
+                         pipe is unknown; {}",
+                        MessageKind::Dvl.ros_type(),
+                        MessageKind::TwistWithCovarianceStamped.ros_type(),
+                        reader.topic_list()
+                    ),
+                )
+            })?;
+            let r_base_dvl = match &calib.extrinsics {
+                Some(x) => {
+                    let t_camera_dvl = isometry_from_row_major(
+                        &x.t_camera_dvl,
+                        calib_path,
+                        "extrinsics.T_camera_dvl",
+                    )?;
+                    (t_base_camera * t_camera_dvl).rotation
+                }
+                None => UnitQuaternion::identity(),
+            };
+            let mut samples = Vec::new();
+            let mut unreadable = Vec::new();
+            for item in reader.messages(&[dvl_topic.as_str()]) {
+                match item {
+                    Ok(item) => samples.push(item.msg),
+                    Err(e) => unreadable.push(e),
+                }
+            }
+            if let Some(last) = unreadable.last() {
+                warnings.push(format!(
+                    "{} DVL message(s) on {dvl_topic} unreadable (last: {last})",
+                    unreadable.len()
+                ));
+            }
+            let (model, dvl_warnings) =
+                MotionModel::from_dvl(&samples, &r_base_dvl, &dvl_topic, true)?;
+            warnings.extend(dvl_warnings);
+            warnings.push(format!(
+                "motion integrated from the DVL alone ({dvl_topic}, along-track speed only): \
+                 DVL noise of ~1 mm/s integrates to about 1 % of length at slow scan speeds; \
+                 give --speed for a calibrated motion platform"
+            ));
+            model
+        }
     })
 }
 

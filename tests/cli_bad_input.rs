@@ -227,3 +227,48 @@ fn frames_without_stripe_are_a_clear_error() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("no laser stripe"), "{err}");
 }
+
+#[test]
+fn no_dvl_and_no_speed_names_what_is_missing() {
+    let c = Case::new();
+    let log = c.path("camera_only.mcap");
+    write_log(&log, &[("/camera/image_raw", "mono8")]);
+    let calib = c.path("calib.json");
+    std::fs::write(&calib, VALID_CALIB).unwrap();
+    let out = c.out();
+    let (code, err) = uwsld(&[
+        "reconstruct",
+        log.to_str().unwrap(),
+        "--calib",
+        calib.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("no DVL topic")
+            && err.contains("--speed")
+            && err.contains("/camera/image_raw"),
+        "{err}"
+    );
+    assert!(!out.join("cloud.ply").exists());
+}
+
+#[test]
+fn a_negative_speed_is_a_usage_error() {
+    let c = Case::new();
+    let log = c.path("ok.mcap");
+    write_log(&log, &[("/camera/image_raw", "mono8")]);
+    let calib = c.path("calib.json");
+    std::fs::write(&calib, VALID_CALIB).unwrap();
+    let (code, err) = uwsld(&[
+        "reconstruct",
+        log.to_str().unwrap(),
+        "--calib",
+        calib.to_str().unwrap(),
+        "--speed",
+        "-0.01",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--speed must be a positive number"), "{err}");
+}
