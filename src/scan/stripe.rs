@@ -159,18 +159,18 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
             rejects.reflection += 1;
             continue;
         }
-        // Background under the stripe: the straight line between the two sides (each side the
-        // mean of two rows), so a sloping ambient gradient does not drag the centre toward
-        // its bright side.
-        // Rows r and r + step (step pointing away from the peak) that lie inside the image.
+        // Background under the stripe: the straight line between the two sides, each side the
+        // mean of the two rows just beyond `gap` (rows outside the image skipped), so a sloping
+        // ambient gradient does not drag the centre toward its bright side.
         let side_mean = |r: isize, step: isize| {
-            let rows = [r, r + step];
-            let inside: Vec<f32> = rows
-                .iter()
-                .filter(|&&x| x >= 0 && (x as usize) < h)
-                .map(|&x| at(x as usize, c))
-                .collect();
-            (!inside.is_empty()).then(|| inside.iter().sum::<f32>() / inside.len() as f32)
+            let (mut sum, mut n) = (0.0f32, 0u32);
+            for x in [r, r + step] {
+                if x >= 0 && (x as usize) < h {
+                    sum += at(x as usize, c);
+                    n += 1;
+                }
+            }
+            (n > 0).then(|| sum / n as f32)
         };
         let (up, down) = (r0 as isize - gap as isize, (r0 + gap) as isize);
         let (bg_up, bg_down) = match (side_mean(up, -1), side_mean(down, 1)) {
