@@ -34,10 +34,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             100.0 * n as f64 / rows.len() as f64
         );
     }
-    // Signed residuals: radial on the pipe (by clock angle band), vertical on the seabed.
-    let mut bands = [(0.0f64, 0.0f64, 0usize); 8];
-    let (mut sb, mut sb2, mut nsb) = (0.0, 0.0, 0usize);
+    // Signed residuals: radial on the pipe (by clock angle band), vertical on the seabed
+    // (overall and by lateral position, the image column direction).
+    let mut bands = [Moments::default(); 8];
+    let mut seabed = Moments::default();
+    let mut lateral = [Moments::default(); 12];
     for r in &rows {
+        let seabed_e = || (r.2.z - scene.seabed_height(r.2.x, r.2.y).0) * 1e3;
+        if r.0 <= 5.0 && r.1 > r.0 + 1e-9 {
+            let b = (((r.2.y + 0.12) / 0.02).floor() as isize).clamp(0, 11) as usize;
+            lateral[b].add(seabed_e());
+        }
         if r.0 > 2.0 {
             continue;
         }
@@ -47,64 +54,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let rad = scene.pipe_radius(l.x, theta);
         if r.1 <= r.0 + 1e-9 && rad > 0.0 && (rho - rad).abs() < 2e-3 {
             let b = (((theta.to_degrees() + 90.0) / 22.5).floor() as isize).clamp(0, 7) as usize;
-            let e = (rho - rad) * 1e3;
-            bands[b].0 += e;
-            bands[b].1 += e * e;
-            bands[b].2 += 1;
+            bands[b].add((rho - rad) * 1e3);
         } else {
-            let (h, _, _) = scene.seabed_height(r.2.x, r.2.y);
-            let e = (r.2.z - h) * 1e3;
-            sb += e;
-            sb2 += e * e;
-            nsb += 1;
+            seabed.add(seabed_e());
         }
     }
     for (i, b) in bands.iter().enumerate() {
-        if b.2 > 0 {
-            let m = b.0 / b.2 as f64;
-            println!(
-                "pipe clock {:>6.1}..{:>6.1} deg: {:>7} pts, radial mean {:+.3} mm, sd {:.3} mm",
-                -90.0 + 22.5 * i as f64,
-                -67.5 + 22.5 * i as f64,
-                b.2,
-                m,
-                (b.1 / b.2 as f64 - m * m).max(0.0).sqrt()
-            );
-        }
+        b.print(&format!(
+            "pipe clock {:>6.1}..{:>6.1} deg, radial",
+            -90.0 + 22.5 * i as f64,
+            -67.5 + 22.5 * i as f64
+        ));
     }
-    // Seabed residuals by lateral position (image column direction).
-    let mut lat = [(0.0f64, 0.0f64, 0usize); 12];
-    for r in &rows {
-        if r.0 > 5.0 || r.1 <= r.0 + 1e-9 {
-            continue;
-        }
-        let (h, _, _) = scene.seabed_height(r.2.x, r.2.y);
-        let e = (r.2.z - h) * 1e3;
-        let b = (((r.2.y + 0.12) / 0.02).floor() as isize).clamp(0, 11) as usize;
-        lat[b].0 += e;
-        lat[b].1 += e * e;
-        lat[b].2 += 1;
+    for (i, b) in lateral.iter().enumerate() {
+        b.print(&format!(
+            "seabed y {:+.2}..{:+.2} m",
+            -0.12 + 0.02 * i as f64,
+            -0.10 + 0.02 * i as f64
+        ));
     }
-    for (i, b) in lat.iter().enumerate() {
-        if b.2 > 0 {
-            let m = b.0 / b.2 as f64;
-            println!(
-                "seabed y {:+.2}..{:+.2} m: {:>7} pts, mean {:+.3} mm, sd {:.3} mm",
-                -0.12 + 0.02 * i as f64,
-                -0.10 + 0.02 * i as f64,
-                b.2,
-                m,
-                (b.1 / b.2 as f64 - m * m).max(0.0).sqrt()
-            );
-        }
-    }
-    if nsb > 0 {
-        let m = sb / nsb as f64;
-        println!(
-            "seabed: {nsb} pts, vertical mean {m:+.3} mm, sd {:.3} mm",
-            (sb2 / nsb as f64 - m * m).max(0.0).sqrt()
-        );
-    }
+    seabed.print("seabed, vertical");
     for r in rows.iter().take(15) {
         println!(
             "d {:8.3} mm (pipe {:8.3})  sim ({:.4}, {:.4}, {:.4})  frame {}",
@@ -112,4 +81,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     Ok(())
+}
+
+/// Count, mean and standard deviation of residuals, mm.
+#[derive(Clone, Copy, Default)]
+struct Moments {
+    sum: f64,
+    sum_sq: f64,
+    n: usize,
+}
+
+impl Moments {
+    fn add(&mut self, e: f64) {
+        self.sum += e;
+        self.sum_sq += e * e;
+        self.n += 1;
+    }
+    fn print(&self, label: &str) {
+        if self.n == 0 {
+            return;
+        }
+        let m = self.sum / self.n as f64;
+        let sd = (self.sum_sq / self.n as f64 - m * m).max(0.0).sqrt();
+        println!("{label}: {:>7} pts, mean {m:+.3} mm, sd {sd:.3} mm", self.n);
+    }
 }

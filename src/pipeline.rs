@@ -5,11 +5,11 @@ use crate::calib::CalibrationFile;
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
 use crate::log::{decode_gray, LogReader, Message, MessageKind};
-use crate::nav::{AnchoredMotion, MotionModel, MotionSource};
+use crate::nav::{AnchoredMotion, MotionModel};
 use crate::register::{remove_small_components, OutlierConfig};
 use crate::report::{self, CloudPoint, TrajectorySample};
 use crate::scan::{extract_stripe, triangulate, RejectCounts, StripeConfig};
-use nalgebra::{Isometry3, Matrix4, Point3, Rotation3, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -127,9 +127,9 @@ pub fn reconstruct(
     })?;
     let camera = CameraModel::from_calib(&calib.camera);
     let t_base_camera = match &calib.extrinsics {
-        Some(x) => {
-            isometry_from_row_major(&x.t_imu_camera, &calib_path, "extrinsics.T_imu_camera")?
-        }
+        Some(x) => x
+            .imu_camera()
+            .ok_or_else(|| validated_but_not_rigid("T_imu_camera"))?,
         None => {
             warnings.push(
                 "calibration has no extrinsics: the camera is taken to look straight down with \
@@ -150,14 +150,7 @@ pub fn reconstruct(
     // Motion first: the DVL stream is small, and every frame needs the pose at its stamp.
     progress(Progress::Stage("motion"));
     let t_motion = Instant::now();
-    let motion = build_motion(
-        &reader,
-        cfg,
-        &calib,
-        &calib_path,
-        &t_base_camera,
-        &mut warnings,
-    )?;
+    let motion = build_motion(&reader, cfg, &calib, &t_base_camera, &mut warnings)?;
     let motion_s = t_motion.elapsed().as_secs_f64();
 
     // Frames, in batches decoded and processed in parallel.
@@ -450,7 +443,6 @@ fn build_motion(
     reader: &LogReader,
     cfg: &ReconstructConfig,
     calib: &CalibrationFile,
-    calib_path: &Path,
     t_base_camera: &Isometry3<f64>,
     warnings: &mut Vec<String>,
 ) -> Result<MotionModel> {
@@ -471,11 +463,9 @@ fn build_motion(
             })?;
             let r_base_dvl = match &calib.extrinsics {
                 Some(x) => {
-                    let t_camera_dvl = isometry_from_row_major(
-                        &x.t_camera_dvl,
-                        calib_path,
-                        "extrinsics.T_camera_dvl",
-                    )?;
+                    let t_camera_dvl = x
+                        .camera_dvl()
+                        .ok_or_else(|| validated_but_not_rigid("T_camera_dvl"))?;
                     (t_base_camera * t_camera_dvl).rotation
                 }
                 None => UnitQuaternion::identity(),
@@ -514,19 +504,11 @@ fn find_dvl_topic(reader: &LogReader, explicit: Option<&str>) -> Result<Option<S
         .map(|t| t.topic.clone()))
 }
 
-pub fn isometry_from_row_major(m: &[f64; 16], path: &Path, field: &str) -> Result<Isometry3<f64>> {
-    let mat = Matrix4::from_row_slice(m);
-    let r = mat.fixed_view::<3, 3>(0, 0).into_owned();
-    let orthogonality = (r.transpose() * r - nalgebra::Matrix3::identity()).norm();
-    if orthogonality > 1e-6 || (r.determinant() - 1.0).abs() > 1e-6 || mat[(3, 3)] != 1.0 {
-        return Err(Error::input(
-            path,
-            format!("field `{field}`: not a rigid transform"),
-        ));
-    }
-    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    let t = Translation3::new(mat[(0, 3)], mat[(1, 3)], mat[(2, 3)]);
-    Ok(Isometry3::from_parts(t, rot))
+/// `CalibrationFile::load` rejects non-rigid extrinsics, so reaching this is a bug.
+fn validated_but_not_rigid(field: &str) -> Error {
+    Error::Internal(format!(
+        "extrinsics.{field} passed validation but is not rigid"
+    ))
 }
 
 /// Camera looking straight down, image x to the vehicle's right, image y backwards.
@@ -536,13 +518,4 @@ fn default_t_base_camera() -> Isometry3<f64> {
         Translation3::identity(),
         UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)),
     )
-}
-
-impl MotionSource {
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            MotionSource::UniformSpeed => "speed",
-            MotionSource::Dvl => "dvl",
-        }
-    }
 }

@@ -68,7 +68,14 @@ impl Case {
     fn out(&self) -> PathBuf {
         self.path("out")
     }
+    /// `reconstruct` at a known speed (so motion is never what fails), plus `extra`.
     fn reconstruct(&self, log: &Path, extra: &[&str]) -> (i32, String) {
+        self.reconstruct_raw(log, &[&["--speed", "0.01"], extra].concat())
+    }
+
+    /// `reconstruct LOG --out OUT [--calib calib.json] EXTRA…`, checking that a failed run
+    /// leaves no output behind.
+    fn reconstruct_raw(&self, log: &Path, extra: &[&str]) -> (i32, String) {
         let calib = self.path("calib.json");
         if !calib.exists() {
             std::fs::write(&calib, VALID_CALIB).unwrap();
@@ -79,8 +86,6 @@ impl Case {
             log.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
-            "--speed",
-            "0.01",
         ];
         if !extra.contains(&"--calib") {
             args.extend(["--calib", calib.to_str().unwrap()]);
@@ -233,17 +238,7 @@ fn no_dvl_and_no_speed_names_what_is_missing() {
     let c = Case::new();
     let log = c.path("camera_only.mcap");
     write_log(&log, &[("/camera/image_raw", "mono8")]);
-    let calib = c.path("calib.json");
-    std::fs::write(&calib, VALID_CALIB).unwrap();
-    let out = c.out();
-    let (code, err) = uwsld(&[
-        "reconstruct",
-        log.to_str().unwrap(),
-        "--calib",
-        calib.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, err) = c.reconstruct_raw(&log, &[]);
     assert_eq!(code, 2, "{err}");
     assert!(
         err.contains("no DVL topic")
@@ -251,7 +246,6 @@ fn no_dvl_and_no_speed_names_what_is_missing() {
             && err.contains("/camera/image_raw"),
         "{err}"
     );
-    assert!(!out.join("cloud.ply").exists());
 }
 
 #[test]
@@ -259,16 +253,7 @@ fn a_negative_speed_is_a_usage_error() {
     let c = Case::new();
     let log = c.path("ok.mcap");
     write_log(&log, &[("/camera/image_raw", "mono8")]);
-    let calib = c.path("calib.json");
-    std::fs::write(&calib, VALID_CALIB).unwrap();
-    let (code, err) = uwsld(&[
-        "reconstruct",
-        log.to_str().unwrap(),
-        "--calib",
-        calib.to_str().unwrap(),
-        "--speed",
-        "-0.01",
-    ]);
+    let (code, err) = c.reconstruct_raw(&log, &["--speed", "-0.01"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--speed must be a positive number"), "{err}");
 }

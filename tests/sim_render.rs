@@ -274,7 +274,7 @@ fn same_seed_same_bytes_and_a_readable_log() {
     assert_eq!(calib.camera.model, "flat-port");
     // From the truth alone: the stripe starts before the pipe and ends past it, at every height.
     let ext = calib.extrinsics.as_ref().unwrap();
-    let t_bc = uwsld::sim::truth::rowmajor_to_iso(&ext.t_imu_camera);
+    let t_bc = uwsld::calib::rigid_from_row_major(&ext.t_imu_camera).unwrap();
     let pl = calib.laser.as_ref().unwrap().plane;
     let stripe_x = |t_s: f64, z: f64| {
         let cam = truth.motion.trajectory.pose(t_s) * t_bc;

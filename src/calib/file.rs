@@ -1,5 +1,6 @@
 //! `calib.json` (`"format": "uwsld-calibration/1"`): the one calibration file every stage reads.
 use crate::error::{Error, Result};
+use nalgebra::{Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -75,6 +76,44 @@ pub struct Extrinsics {
     pub t_camera_dvl: [f64; 16],
     #[serde(default)]
     pub time_offset_camera_imu_s: f64,
+}
+
+/// The 4×4 row-major matrix (as `calib.json` and `truth.json` store poses) of a rigid transform.
+pub fn row_major_from_rigid(t: &Isometry3<f64>) -> [f64; 16] {
+    let m = t.to_homogeneous();
+    std::array::from_fn(|i| m[(i / 4, i % 4)])
+}
+
+/// The rigid transform a 4×4 row-major matrix holds; None when it holds none (non-finite
+/// entries, a rotation block off orthonormal by more than 1e-6, or a last row other than
+/// [0 0 0 1]).
+pub fn rigid_from_row_major(m: &[f64; 16]) -> Option<Isometry3<f64>> {
+    if !m.iter().all(|v| v.is_finite()) || m[12..] != [0.0, 0.0, 0.0, 1.0] {
+        return None;
+    }
+    let mat = Matrix4::from_row_slice(m);
+    let r = mat.fixed_view::<3, 3>(0, 0).into_owned();
+    if (r.transpose() * r - Matrix3::identity()).norm() > 1e-6
+        || (r.determinant() - 1.0).abs() > 1e-6
+    {
+        return None;
+    }
+    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
+    Some(Isometry3::from_parts(
+        Translation3::new(mat[(0, 3)], mat[(1, 3)], mat[(2, 3)]),
+        rot,
+    ))
+}
+
+impl Extrinsics {
+    /// Pose of the camera on the vehicle; `validate` has checked it is rigid.
+    pub fn imu_camera(&self) -> Option<Isometry3<f64>> {
+        rigid_from_row_major(&self.t_imu_camera)
+    }
+    /// Pose of the DVL in the camera frame; `validate` has checked it is rigid.
+    pub fn camera_dvl(&self) -> Option<Isometry3<f64>> {
+        rigid_from_row_major(&self.t_camera_dvl)
+    }
 }
 
 impl CalibrationFile {

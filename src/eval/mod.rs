@@ -98,8 +98,9 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
         .par_iter()
         .map(|c| {
             let p = t_sim_world * Point3::new(c.p[0] as f64, c.p[1] as f64, c.p[2] as f64);
-            let d_all = scene.surface_distance(p);
+            // The same minimum `surface_distance` takes, without evaluating the pipe twice.
             let d_pipe = scene.pipe_surface_distance(p);
+            let d_all = d_pipe.min(scene.seabed_distance(p));
             (
                 d_all * 1e3,
                 (d_pipe <= d_all + 1e-12).then_some(d_pipe * 1e3),

@@ -10,6 +10,16 @@ pub enum MotionSource {
     Dvl,
 }
 
+impl MotionSource {
+    /// The name `trajectory.csv` and `report.json` use.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            MotionSource::UniformSpeed => "speed",
+            MotionSource::Dvl => "dvl",
+        }
+    }
+}
+
 /// DVL samples further apart than this are a gap in the stream (5 Hz nominal: 0.2 s).
 const DVL_GAP_S: f64 = 1.0;
 
@@ -89,8 +99,7 @@ impl MotionModel {
                 before - samples.len()
             ));
         }
-        let t0 = samples[0].0;
-        let t: Vec<f64> = samples.iter().map(|s| (s.0 - t0) as f64 * 1e-9).collect();
+        let t: Vec<f64> = samples.iter().map(|s| s.0 as f64 * 1e-9).collect();
         let v: Vec<Vector3<f64>> = samples.iter().map(|s| s.1).collect();
         let mut cumulative = vec![Vector3::zeros(); t.len()];
         let mut outage_s = 0.0;
@@ -109,7 +118,7 @@ impl MotionModel {
         }
         Ok((
             MotionModel::Dvl {
-                t: t.into_iter().map(|x| x + t0 as f64 * 1e-9).collect(),
+                t,
                 v,
                 cumulative,
                 outage_s,

@@ -357,8 +357,8 @@ pub fn true_calibration(plan: &Plan) -> CalibrationFile {
             angle_offset_rad: 0.0,
         }),
         extrinsics: Some(Extrinsics {
-            t_imu_camera: truth::iso_to_rowmajor(&t_bc),
-            t_camera_dvl: truth::iso_to_rowmajor(&t_cd),
+            t_imu_camera: crate::calib::row_major_from_rigid(&t_bc),
+            t_camera_dvl: crate::calib::row_major_from_rigid(&t_cd),
             time_offset_camera_imu_s: plan.cfg.camera.time_offset_camera_imu_s,
         }),
     }
@@ -614,7 +614,7 @@ fn build_truth(
             trajectory: plan.traj.clone(),
         },
         world: truth::WorldTruth {
-            t_sim_world: truth::iso_to_rowmajor(&t_sim_world),
+            t_sim_world: crate::calib::row_major_from_rigid(&t_sim_world),
         },
         camera_height_m: cam_pos.z,
         scene: spec.clone(),

@@ -1,6 +1,6 @@
 //! `truth.json` (`"format": "uwsld-truth/1"`): what the simulated log really shows. Field names
 //! match report.json wherever both hold the same quantity (`pipe.diameter_mm`, `length_mm`, …).
-use nalgebra::{Isometry3, Matrix4, Point3};
+use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -110,26 +110,6 @@ pub struct SensorTruth {
     pub dvl: DvlTruth,
 }
 
-pub fn iso_to_rowmajor(t: &Isometry3<f64>) -> [f64; 16] {
-    let m = t.to_homogeneous();
-    let mut out = [0.0; 16];
-    for r in 0..4 {
-        for c in 0..4 {
-            out[r * 4 + c] = m[(r, c)];
-        }
-    }
-    out
-}
-
-pub fn rowmajor_to_iso(a: &[f64; 16]) -> Isometry3<f64> {
-    let m = Matrix4::from_row_slice(a);
-    let rot = nalgebra::Rotation3::from_matrix(&m.fixed_view::<3, 3>(0, 0).into_owned());
-    Isometry3::from_parts(
-        nalgebra::Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
-        nalgebra::UnitQuaternion::from_rotation_matrix(&rot),
-    )
-}
-
 impl Truth {
     pub fn load(path: &Path) -> Result<Truth> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
@@ -144,6 +124,12 @@ impl Truth {
                 ),
             ));
         }
+        if crate::calib::rigid_from_row_major(&t.world.t_sim_world).is_none() {
+            return Err(Error::input(
+                path,
+                "field `world.T_sim_world`: not a rigid transform",
+            ));
+        }
         Ok(t)
     }
 
@@ -154,7 +140,10 @@ impl Truth {
     }
 
     pub fn t_sim_world(&self) -> Isometry3<f64> {
-        rowmajor_to_iso(&self.world.t_sim_world)
+        // `load` has checked the pose is rigid; a Truth built in memory comes from the
+        // simulator, which writes only rigid poses.
+        crate::calib::rigid_from_row_major(&self.world.t_sim_world)
+            .unwrap_or_else(Isometry3::identity)
     }
 
     pub fn scene(&self) -> Scene {
