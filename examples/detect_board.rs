@@ -33,6 +33,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 det.cell_px,
                 elapsed.as_secs_f64() * 1e3
             );
+            for r in &raw {
+                if !det.corners.iter().any(|c| c.col == r.col && c.row == r.row) {
+                    let params = uwsld::calib::subpix::RefineParams {
+                        half_window: cfg.refine_window_fraction * det.cell_px,
+                        max_iterations: cfg.refine_max_iterations,
+                        epsilon_px: cfg.refine_epsilon_px,
+                        max_shift_px: cfg.refine_max_shift_fraction * det.cell_px,
+                        min_eigen_ratio: cfg.refine_min_eigen_ratio,
+                        gradient_sigma: cfg.refine_gradient_sigma,
+                    };
+                    let why = uwsld::calib::subpix::refine_corner(
+                        &img,
+                        r.px,
+                        &params,
+                        &mut Default::default(),
+                    );
+                    println!("not refined: {} {} at {:?}: {why:?}", r.col, r.row, r.px);
+                }
+            }
             for c in &det.corners {
                 let r = raw.iter().find(|r| r.col == c.col && r.row == c.row);
                 match r {

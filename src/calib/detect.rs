@@ -420,10 +420,13 @@ fn find_grid(
     spec: &BoardSpec,
     cfg: &DetectConfig,
 ) -> Result<(RawGrid, Labelling), Option<GridExtent>> {
+    // Reported from the first attempt that labels any grid: later attempts (upscaled, looser)
+    // are likelier to attach the board's outer L-corners and overstate its size.
     let mut largest: Option<GridExtent> = None;
+    let mut largest_from: Option<usize> = None;
     let mut corners_factor: Option<(u32, Vec<ChessCorner>)> = None;
     let total = (spec.cols * spec.rows) as f64;
-    for (factor, params) in attempts(cfg) {
+    for (attempt, (factor, params)) in attempts(cfg).into_iter().enumerate() {
         if corners_factor.as_ref().is_none_or(|(f, _)| *f != factor) {
             corners_factor = Some((factor, chess_corners_for(img, cfg, factor)));
         }
@@ -445,8 +448,10 @@ fn find_grid(
                     return Ok((grid, lab));
                 }
             }
-            if largest.is_none_or(|(_, _, n)| grid.count > n) {
+            let same_attempt = largest_from.is_none_or(|a| a == attempt);
+            if same_attempt && largest.is_none_or(|(_, _, n)| grid.count > n) {
                 largest = Some((grid.width, grid.height, grid.count));
+                largest_from = Some(attempt);
             }
         }
     }
@@ -503,4 +508,80 @@ pub fn detect_board_unrefined(
     }
     out.sort_by_key(|c| (c.row, c.col));
     Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use image::{GrayImage, Luma};
+
+    fn spec(cols: usize, rows: usize) -> BoardSpec {
+        BoardSpec {
+            cols,
+            rows,
+            square_m: 0.02,
+        }
+    }
+
+    #[test]
+    fn object_points_lie_on_the_board_plane_at_square_spacing() {
+        assert_eq!(spec(9, 6).object_point(3, 2), [0.06, 0.04, 0.0]);
+    }
+
+    #[test]
+    fn no_board_in_blank_noise_or_tiny_images_and_no_panic() {
+        let cfg = DetectConfig::default();
+        let blank = GrayImage::from_pixel(320, 240, Luma([128]));
+        // Deterministic pseudo-random texture (xorshift), no board structure.
+        let mut state = 0x2545_f491_u32;
+        let noise = GrayImage::from_fn(320, 240, |_, _| {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            Luma([(state >> 24) as u8])
+        });
+        for img in [&blank, &noise] {
+            assert!(matches!(
+                detect_board(img, &spec(9, 6), &cfg),
+                DetectOutcome::NotFound { .. }
+            ));
+        }
+        for (w, h) in [(0, 0), (1, 1), (5, 5), (12, 12), (40, 3)] {
+            let tiny = GrayImage::from_pixel(w, h, Luma([77]));
+            assert!(matches!(
+                detect_board(&tiny, &spec(9, 6), &cfg),
+                DetectOutcome::NotFound { seen_grid: None }
+            ));
+        }
+        // Degenerate specs are refused rather than searched for.
+        assert!(matches!(
+            detect_board(&blank, &spec(1, 6), &cfg),
+            DetectOutcome::NotFound { seen_grid: None }
+        ));
+    }
+
+    #[test]
+    fn labelling_is_right_handed_and_starts_nearest_the_top_left() {
+        // A 3x2 grid seen rotated by half a turn: u runs right-to-left, v bottom-to-top.
+        let mut cells = vec![None; 6];
+        for v in 0..2 {
+            for u in 0..3 {
+                cells[v * 3 + u] = Some([100.0 - 10.0 * u as f64, 50.0 - 10.0 * v as f64]);
+            }
+        }
+        let grid = RawGrid {
+            width: 3,
+            height: 2,
+            cells,
+            count: 6,
+        };
+        let lab = choose_labelling(&grid, 3, 2).unwrap();
+        // (u, v) = (2, 1) is the image point (80, 40), nearest the top-left: it must be (0, 0).
+        assert_eq!(lab.apply(2, 1, 3, 2), (0, 0));
+        assert_eq!(lab.apply(0, 0, 3, 2), (2, 1));
+        // The same grid cannot be a 2x3 board along these axes without swapping them.
+        let swapped = choose_labelling(&grid, 2, 3).unwrap();
+        assert!(swapped.swap);
+        assert!(choose_labelling(&grid, 4, 2).is_none());
+    }
 }

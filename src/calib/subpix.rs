@@ -167,18 +167,20 @@ pub fn refine_corner(
     let mut q = start;
     let mut window_origin: Option<(i64, i64)> = None;
     for _ in 0..params.max_iterations {
-        let origin = (q[0].round() as i64 - radius, q[1].round() as i64 - radius);
-        if window_origin != Some(origin) {
-            window_gradients(
-                img,
-                origin.0,
-                origin.1,
-                size,
-                params.gradient_sigma,
-                scratch,
-            );
-            window_origin = Some(origin);
+        // The pixel square moves only when q is more than a pixel off its centre (the one-pixel
+        // margin beyond 3 sigmas covers that): re-centring at every half-pixel crossing would
+        // make a corner sitting on a x.5 boundary flip between two windows forever.
+        let off_centre = window_origin.is_none_or(|(ox, oy)| {
+            (q[0] - (ox + radius) as f64).abs() > 1.0 || (q[1] - (oy + radius) as f64).abs() > 1.0
+        });
+        if off_centre {
+            let fresh = (q[0].round() as i64 - radius, q[1].round() as i64 - radius);
+            window_gradients(img, fresh.0, fresh.1, size, params.gradient_sigma, scratch);
+            window_origin = Some(fresh);
         }
+        let Some(origin) = window_origin else {
+            return Err(RefineFailure::NotACorner);
+        };
         // Uneven light adds a smooth gradient field `R·∇L` that is not orthogonal to the lines
         // through the corner and, on an edge, shifts its estimated line sideways. Around an
         // X-junction the board's own gradients cancel in the weighted mean (opposite rays have
