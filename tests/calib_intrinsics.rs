@@ -220,14 +220,16 @@ fn gross_outliers_are_dropped_and_counted() {
     assert!(res.reliable, "{:?}", res.warnings);
 }
 
-#[test]
-fn parallel_boards_are_reported_unreliable() {
-    let cam = truth();
-    let mut rng = Rng(4);
-    let base_r = Rotation3::new(Vector3::new(0.05, -0.04, 0.1));
-    let base_t = Vector3::new(-0.16, -0.1, 0.8);
-    let object = board();
-    let views: Vec<ViewObservations> = (0..15)
+/// `n` views of one board pose jittered by ±0.3° and ±5 mm, with 0.05 px corner noise.
+fn jittered_views(
+    cam: &PinholeBrown,
+    object: &[[f64; 3]],
+    base: BoardPose,
+    n: usize,
+    seed: u64,
+) -> Vec<ViewObservations> {
+    let mut rng = Rng(seed);
+    (0..n)
         .map(|i| {
             let jitter = Rotation3::new(
                 Vector3::new(
@@ -236,8 +238,8 @@ fn parallel_boards_are_reported_unreliable() {
                     rng.uniform(-1.0, 1.0),
                 ) * 0.3f64.to_radians(),
             );
-            let r = jitter * base_r;
-            let t = base_t
+            let r = jitter * base.0;
+            let t = base.1
                 + Vector3::new(
                     rng.uniform(-0.005, 0.005),
                     rng.uniform(-0.005, 0.005),
@@ -254,22 +256,59 @@ fn parallel_boards_are_reported_unreliable() {
                 .collect();
             ViewObservations {
                 name: format!("same{i}"),
-                object: object.clone(),
+                object: object.to_vec(),
                 image,
             }
         })
-        .collect();
-    let res = calibrate_intrinsics(&views, W, H, &Pinhole, &IntrinsicsConfig::default()).unwrap();
+        .collect()
+}
+
+fn assert_flagged_degenerate(views: &[ViewObservations], w: u32, h: u32) {
+    let res = calibrate_intrinsics(views, w, h, &Pinhole, &IntrinsicsConfig::default()).unwrap();
     eprintln!(
-        "degenerate: K {:?}, rms {:.4}, diagnostics {:?}",
+        "degenerate {w}x{h}: K {:?}, rms {:.4}, diagnostics {:?}",
         res.k, res.rms_px, res.diagnostics
     );
-    for w in &res.warnings {
-        eprintln!("  {w}");
+    for warning in &res.warnings {
+        eprintln!("  {warning}");
     }
     assert!(!res.reliable);
     assert!(res.warnings.iter().any(|w| w.contains("nearly parallel")));
     assert!(res.warnings.iter().any(|w| w.contains("poorly determined")));
+}
+
+#[test]
+fn parallel_boards_are_reported_unreliable() {
+    let base = (
+        Rotation3::new(Vector3::new(0.05, -0.04, 0.1)),
+        Vector3::new(-0.16, -0.1, 0.8),
+    );
+    assert_flagged_degenerate(&jittered_views(&truth(), &board(), base, 15, 4), W, H);
+}
+
+#[test]
+fn parallel_boards_on_a_small_camera_are_reported_unreliable() {
+    // Shaped like the real dreameer data1 set: 320×240, an 8×5 board, 14 near-identical views.
+    let cam = PinholeBrown {
+        fx: 196.0,
+        fy: 252.0,
+        cx: 160.0,
+        cy: 119.0,
+        skew: 0.0,
+        k1: -0.05,
+        k2: 0.02,
+        p1: 0.0,
+        p2: 0.0,
+        k3: 0.0,
+    };
+    let object: Vec<[f64; 3]> = (0..5)
+        .flat_map(|r| (0..8).map(move |c| [0.025 * c as f64, 0.025 * r as f64, 0.0]))
+        .collect();
+    let base = (
+        Rotation3::new(Vector3::new(0.1, 0.05, 0.02)),
+        Vector3::new(-0.09, -0.05, 0.45),
+    );
+    assert_flagged_degenerate(&jittered_views(&cam, &object, base, 14, 11), 320, 240);
 }
 
 /// A flat interface at z = d between air (camera side) and water of index n, no glass: the
@@ -461,4 +500,45 @@ fn meaningless_corners_do_not_panic_and_are_not_called_reliable() {
             assert!(matches!(e, Error::Input { .. }), "{e}")
         }
     }
+}
+
+#[test]
+fn standard_deviations_match_the_scatter_over_many_noise_draws() {
+    // Over independent noise draws, (error / σ)² averages 1 when the standard deviations are
+    // right; 24 draws × 4 parameters put the mean within about ±0.3 of it.
+    let cam = truth();
+    let mut sum = 0.0;
+    let mut n = 0;
+    for seed in 100..124 {
+        let (views, _) = pinhole_views(seed, 10, 0.1);
+        let res =
+            calibrate_intrinsics(&views, W, H, &Pinhole, &IntrinsicsConfig::default()).unwrap();
+        for (i, t) in k_truth(&cam).iter().enumerate() {
+            sum += ((res.k[i] - t) / res.std_dev_k[i]).powi(2);
+            n += 1;
+        }
+    }
+    let mean = sum / n as f64;
+    eprintln!("mean (error/σ)² over {n}: {mean:.3}");
+    assert!((0.6..1.5).contains(&mean), "{mean}");
+}
+
+#[test]
+fn a_modest_but_sound_set_is_not_called_unreliable() {
+    // 10 views tilted by at most 25°, 0.1 px noise: a plain hand-held session. The checks must
+    // not cry wolf on it.
+    let cam = truth();
+    let (views, _) = views_with(12, 10, 25.0, 0.1, &|p| {
+        cam.project(&nalgebra::Point3::from(*p))
+    });
+    let res = calibrate_intrinsics(&views, W, H, &Pinhole, &IntrinsicsConfig::default()).unwrap();
+    eprintln!(
+        "modest: K {:?} ± {:?}, rel err {:.3e}, {:?}",
+        res.k,
+        res.std_dev_k,
+        max_rel_err(&res.k, &cam),
+        res.diagnostics
+    );
+    assert!(res.reliable, "{:?}", res.warnings);
+    assert!(max_rel_err(&res.k, &cam) < 5e-3);
 }

@@ -116,7 +116,8 @@ pub struct IntrinsicsConfig {
     /// Plausible horizontal field of view (degrees), from 2·atan(width / 2fx).
     /// Default 1° to 140° (a pinhole–Brown model beyond that is not a credible lens model).
     pub plausible_fov_deg: (f64, f64),
-    /// Plausible fx/fy. Default 0.8 to 1.25.
+    /// Plausible fx/fy. Default 0.5 to 2.0: wide enough for images resized to another aspect
+    /// (the real dreameer data2 set gives fy/fx ≈ 1.29), narrow enough to catch a collapse.
     pub plausible_aspect_ratio: (f64, f64),
     /// Unreliable when the ratio of the two smallest singular values of Zhang's B system is
     /// below this: B (hence K) is then not singled out by the homographies at all. Default
@@ -141,7 +142,7 @@ impl Default for IntrinsicsConfig {
             max_relative_std: 0.05,
             reliability_noise_floor_px: 0.1,
             plausible_fov_deg: (1.0, 140.0),
-            plausible_aspect_ratio: (0.8, 1.25),
+            plausible_aspect_ratio: (0.5, 2.0),
             min_zhang_null_space_ratio: 1.5,
         }
     }
@@ -150,7 +151,7 @@ impl Default for IntrinsicsConfig {
 #[derive(Debug, Clone)]
 pub struct ViewResult {
     pub name: String,
-    /// RMS over this view's inlier corners (pixels).
+    /// As `IntrinsicsResult::rms_px`, over this view's inlier corners.
     pub rms_px: f64,
     /// Board → camera.
     pub rotation: Rotation3<f64>,
@@ -185,7 +186,8 @@ pub struct IntrinsicsResult {
     pub k: [f64; 5],
     /// k1 k2 p1 p2 k3 (OpenCV order).
     pub dist: [f64; 5],
-    /// RMS over all inlier corners (pixels).
+    /// sqrt(mean over inlier corners of |predicted − observed|²), pixels: OpenCV's figure
+    /// (√2 σ for isotropic corner noise σ per axis).
     pub rms_px: f64,
     /// One per view that was used (views skipped as unusable are named in `warnings`).
     pub views: Vec<ViewResult>,
