@@ -9,6 +9,9 @@
 use crate::calib::{CameraCalib, FlatPort};
 use nalgebra::{Point3, Vector2, Vector3};
 
+pub mod port;
+pub mod undistort;
+
 /// A ray in the camera frame; `dir` is a unit vector.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ray {
@@ -59,7 +62,7 @@ impl PinholeBrown {
     }
 
     /// Jacobian of `distort` at `p`, row-major [[dxd/dx, dxd/dy], [dyd/dx, dyd/dy]].
-    fn distort_jacobian(&self, p: Vector2<f64>) -> [[f64; 2]; 2] {
+    pub fn distort_jacobian(&self, p: Vector2<f64>) -> [[f64; 2]; 2] {
         let (x, y) = (p.x, p.y);
         let r2 = x * x + y * y;
         let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
@@ -77,25 +80,10 @@ impl PinholeBrown {
         ]
     }
 
-    /// Inverse of `distort` by Newton's method, started at the distorted point. Converges to
-    /// ~1e-12 in a few steps wherever the model is invertible (everywhere inside the image for
-    /// real lenses); returns the last iterate otherwise.
+    /// Inverse of `distort` (Newton, [`undistort::NewtonConfig`] defaults: round trip below
+    /// 1e-9 px wherever the model is invertible); returns the last iterate where it is not.
     pub fn undistort(&self, pd: Vector2<f64>) -> Vector2<f64> {
-        let mut p = pd;
-        for _ in 0..20 {
-            let r = self.distort(p) - pd;
-            if r.norm_squared() < 1e-26 {
-                break;
-            }
-            let j = self.distort_jacobian(p);
-            let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
-            if det.abs() < 1e-12 {
-                break;
-            }
-            p.x -= (j[1][1] * r.x - j[0][1] * r.y) / det;
-            p.y -= (-j[1][0] * r.x + j[0][0] * r.y) / det;
-        }
-        p
+        undistort::undistort_newton(self, pd, &undistort::NewtonConfig::default()).point
     }
 
     /// Pixel → distorted normalised coordinates (inverse of K, including skew).
