@@ -4,8 +4,8 @@
 //! image position for the simulator's pipeline-a camera. Prints markdown tables.
 use uwsld::calib::FlatPort;
 use uwsld::camera::port::{
-    fit_svp_pinhole, optimal_d0, optimal_d0_for_image, svp_error, svp_worst_error, PortSpec,
-    SpreadCriterion, SvpConfig,
+    fit_svp_pinhole, optimal_d0, optimal_d0_for_image, refraction_offset, svp_error,
+    svp_worst_error, PortSpec, SpreadCriterion, SvpConfig,
 };
 use uwsld::camera::{CameraModel, PinholeBrown};
 use uwsld::sim::ScenarioConfig;
@@ -82,6 +82,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         img.d0_m * 1e3,
         img.delta_d_min_m * 1e6,
         img.delta_d_max_m * 1e6
+    );
+
+    // The spread the simulator's own d0 (the paper's 0.545 mm) leaves over the same pixels.
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in (0..sim.height).step_by(8).chain([sim.height - 1]) {
+        for u in (0..sim.width).step_by(8).chain([sim.width - 1]) {
+            let alpha = lens.pixel_to_normalized(u as f64, v as f64).norm().atan();
+            let dd = refraction_offset(&spec, sim.port.d0, alpha)?.delta_d_m;
+            lo = lo.min(dd);
+            hi = hi.max(dd);
+        }
+    }
+    println!(
+        "At the simulator's d0 = {:.3} mm the same pixels see Δd {:.1}..{:.1} µm.",
+        sim.port.d0 * 1e3,
+        lo * 1e6,
+        hi * 1e6
     );
 
     let exact = CameraModel {
