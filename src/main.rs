@@ -28,7 +28,11 @@ enum Command {
     /// Reconstruct a log: stripe → 3D → world frame → pipe model; writes cloud.ply,
     /// report.json and trajectory.csv into --out.
     Reconstruct(ReconstructArgs),
-    /// Simulate an inspection: writes DIR/log.mcap, DIR/truth.json and DIR/truth_calib.json.
+    /// Calibrate the camera (and the laser plane) from checkerboard views: a folder of images
+    /// or a log; writes calib.json plus ROS camera_info and OpenCV YAML beside it.
+    Calibrate(CalibrateArgs),
+    /// Simulate an inspection: writes DIR/log.mcap, DIR/truth.json, DIR/truth_calib.json and
+    /// the calibration views in DIR/calib/.
     Simulate(SimulateArgs),
     /// Compare a reconstruction (its --out directory) with the simulator's truth.json.
     Evaluate(EvaluateArgs),
@@ -64,6 +68,119 @@ struct ReconstructArgs {
     /// Print the report as JSON on stdout.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Args)]
+#[command(
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true,
+    long_about = "Calibrate the camera from views of a checkerboard.\n\n\
+        INPUT is a folder of images (png, jpg, bmp, tif; gray or colour, all the same size) or \
+        an MCAP log / rosbag2 folder with an image topic. Views without a board are skipped and \
+        listed. The board is --board COLSxROWS --square METRES (inner corners, as OpenCV counts \
+        them), or board.json ({\"cols\", \"rows\", \"square_m\"}) in the folder.\n\n\
+        In air the model is pinhole-brown. Under water, give the flat port's geometry (--port \
+        port.json, or port.json in the folder: normal, d0_m, glass_thickness_m, n_glass, \
+        n_water) and the lens is estimated behind an exact refraction model (flat-port).\n\n\
+        Files named laser_NN.png show the laser stripe on the board (laser_NN_board.png: the \
+        same pose, laser off); with two or more poses the light plane is fitted too.\n\n\
+        `uwsld calibrate port` computes the lens-to-glass distance d0 of the single-viewpoint \
+        approximation (paper section 4.1)."
+)]
+struct CalibrateArgs {
+    #[command(subcommand)]
+    sub: Option<CalibrateSub>,
+    /// Folder of checkerboard images, or an MCAP log / rosbag2 folder.
+    #[arg(required = true)]
+    input: Option<PathBuf>,
+    /// Board size in inner corners, COLSxROWS (e.g. 9x6); needs --square.
+    #[arg(long, value_name = "COLSxROWS", value_parser = parse_board, requires = "square")]
+    board: Option<(usize, usize)>,
+    /// Square size in metres; needs --board.
+    #[arg(long, value_name = "METRES", requires = "board")]
+    square: Option<f64>,
+    /// Output calibration file; the YAML exports are written beside it.
+    #[arg(long, default_value = "calib.json")]
+    out: PathBuf,
+    /// Flat-port geometry (port.json); default: port.json in the input folder if present.
+    #[arg(long, value_name = "FILE", conflicts_with = "in_air")]
+    port: Option<PathBuf>,
+    /// Ignore any port.json: a camera in air (model pinhole-brown).
+    #[arg(long)]
+    in_air: bool,
+    /// For a log: use every N-th camera frame.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    every: usize,
+    /// For a log: the camera topic when there are several.
+    #[arg(long, value_name = "TOPIC")]
+    topic_camera: Option<String>,
+    /// Copy the extrinsics (not estimated here) from this file: the vehicle's mounting
+    /// drawing or an earlier calib.json. Default: mounting.json in the input folder, if any.
+    #[arg(long, value_name = "FILE")]
+    extrinsics: Option<PathBuf>,
+    /// Write each view with detected corners and residual arrows into this folder.
+    #[arg(long, value_name = "DIR")]
+    debug_dir: Option<PathBuf>,
+    /// Keep fx/fy at the initial estimate's ratio.
+    #[arg(long)]
+    fix_aspect_ratio: bool,
+    /// Estimate the skew term (default: zero skew, as in every modern sensor).
+    #[arg(long)]
+    estimate_skew: bool,
+    /// Keep k3 at zero (advisable with few views or a narrow lens).
+    #[arg(long)]
+    fix_k3: bool,
+    /// Keep p1, p2 at zero.
+    #[arg(long)]
+    fix_tangential: bool,
+    /// Print every figure as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Subcommand)]
+enum CalibrateSub {
+    /// The single-viewpoint approximation of a flat port: the lens-to-glass distance d0 that
+    /// makes the refraction error vary least over the image (paper section 4.1).
+    Port(PortArgs),
+}
+
+#[derive(Args)]
+struct PortArgs {
+    /// Glass thickness in metres (the paper: 5 mm JGS-2 quartz).
+    #[arg(long, value_name = "METRES", default_value_t = 0.005)]
+    glass_thickness: f64,
+    /// Refractive index of the glass (JGS-2 quartz: 1.458).
+    #[arg(long, default_value_t = 1.458)]
+    n_glass: f64,
+    /// Refractive index of the water (sea water about 1.34, fresh 1.333).
+    #[arg(long, default_value_t = 1.333)]
+    n_water: f64,
+    /// Half the field of view the fit covers, degrees (in air, at the image corner).
+    #[arg(long, value_name = "DEGREES", conflicts_with = "calib")]
+    half_fov_deg: Option<f64>,
+    /// Take the field of view from this calibration's lens and image size instead.
+    #[arg(long, value_name = "FILE")]
+    calib: Option<PathBuf>,
+    /// Minimise the range (max − min) of the refraction error instead of its least-squares
+    /// spread.
+    #[arg(long)]
+    range: bool,
+    /// Print the result as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+fn parse_board(s: &str) -> Result<(usize, usize), String> {
+    let (c, r) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("'{s}' is not COLSxROWS (e.g. 9x6)"))?;
+    let c: usize = c.trim().parse().map_err(|_| format!("'{c}' is not a number of columns"))?;
+    let r: usize = r.trim().parse().map_err(|_| format!("'{r}' is not a number of rows"))?;
+    if c < 2 || r < 2 {
+        return Err(format!("{c}x{r}: a board has at least 2x2 inner corners"));
+    }
+    Ok((c, r))
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -146,6 +263,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Reconstruct(a) => run_reconstruct(a),
+        Command::Calibrate(a) => run_calibrate(a),
         Command::Simulate(a) => run_simulate(a),
         Command::Evaluate(a) => run_evaluate(a),
         Command::Info(a) => run_info(a),
@@ -339,11 +457,13 @@ fn run_info(a: InfoArgs) -> Result<(), Error> {
 }
 
 fn run_demo(a: DemoArgs) -> Result<(), Error> {
+    use uwsld::calib::run::{self as calrun, CalibrateConfig};
     let started = std::time::Instant::now();
     let sim_dir = a.out.join("sim");
     let rec_dir = a.out.join("reconstruction");
+    let calib_path = a.out.join("calib.json");
     eprintln!(
-        "1/3 simulating the built-in `demo` scenario into {}",
+        "1/4 simulating the built-in `demo` scenario into {}",
         sim_dir.display()
     );
     let opts = sim::SimOptions {
@@ -355,14 +475,56 @@ fn run_demo(a: DemoArgs) -> Result<(), Error> {
         speed_m_s: None,
     };
     simulate_with_progress(&opts, &sim_dir)?;
+    let views = sim_dir.join("calib");
+    eprintln!(
+        "2/4 calibrating the camera and laser from the simulated views in {}",
+        views.display()
+    );
+    let pb = bar(0, "views");
+    let outcome = calrun::calibrate(&views, &CalibrateConfig::default(), &mut |p| {
+        if let calrun::Progress::Views { done, total } = p {
+            pb.set_length(total as u64);
+            pb.set_position(done as u64);
+        }
+    });
+    pb.finish_and_clear();
+    let outcome = outcome?;
+    calrun::write_calibration(&outcome.calibration, &calib_path)?;
+    let r = &outcome.report;
+    eprintln!(
+        "    {} of {} views, reprojection RMS {:.3} px, {}",
+        r.views_used,
+        r.views_total,
+        r.rms_px,
+        if r.reliable { "reliable" } else { "UNRELIABLE" }
+    );
+    let truth_calib = uwsld::calib::CalibrationFile::load(&sim_dir.join("truth_calib.json"))?;
+    let ce = eval::calib::compare(&outcome.calibration, &truth_calib);
+    eprintln!(
+        "    against the simulator's truth: fx {:+.3} %, fy {:+.3} %, cx {:+.3} %, cy {:+.3} %, \
+         lens up to {:.3} px{}",
+        ce.fx_pct,
+        ce.fy_pct,
+        ce.cx_pct,
+        ce.cy_pct,
+        ce.max_lens_displacement_px,
+        match (ce.plane_normal_deg, ce.plane_offset_mm) {
+            (Some(a), Some(d)) => format!(", light plane {a:.3}° / {d:.3} mm"),
+            _ => String::new(),
+        }
+    );
+    for w in &r.warnings {
+        eprintln!("    warning: {w}");
+    }
     let truth = sim::Truth::load(&sim_dir.join("truth.json"))?;
     eprintln!(
-        "2/3 reconstructing {} (uniform speed {:.4} m/s)",
+        "3/4 reconstructing {} with {} (uniform speed {:.4} m/s)",
         sim_dir.join("log.mcap").display(),
+        calib_path.display(),
         truth.motion.speed_m_s
     );
     let cfg = ReconstructConfig {
-        calib: Some(sim_dir.join("truth_calib.json")),
+        calib: Some(calib_path.clone()),
         out_dir: rec_dir.clone(),
         speed_m_s: Some(truth.motion.speed_m_s),
         ..ReconstructConfig::default()
@@ -370,7 +532,7 @@ fn run_demo(a: DemoArgs) -> Result<(), Error> {
     let out = reconstruct_with_progress(&sim_dir.join("log.mcap"), &cfg)?;
     print_reconstruction(&out);
     eprintln!(
-        "3/3 evaluating against {}",
+        "4/4 evaluating against {}",
         sim_dir.join("truth.json").display()
     );
     let e = eval::evaluate(&rec_dir, &sim_dir.join("truth.json"))?;
@@ -380,5 +542,186 @@ fn run_demo(a: DemoArgs) -> Result<(), Error> {
         started.elapsed().as_secs_f64(),
         a.out.display()
     );
+    Ok(())
+}
+
+fn run_calibrate(a: CalibrateArgs) -> Result<(), Error> {
+    use uwsld::calib::run::{self as calrun, CalibrateConfig, PortSource};
+    if let Some(CalibrateSub::Port(p)) = a.sub {
+        return run_calibrate_port(p);
+    }
+    let input = a
+        .input
+        .ok_or_else(|| Error::Usage("give the folder of checkerboard images or a log".into()))?;
+    let mut cfg = CalibrateConfig {
+        board: match (a.board, a.square) {
+            (Some((cols, rows)), Some(square_m)) => Some(uwsld::calib::BoardSpec {
+                cols,
+                rows,
+                square_m,
+            }),
+            _ => None,
+        },
+        port: match (a.port, a.in_air) {
+            (Some(p), _) => PortSource::File(p),
+            (None, true) => PortSource::None,
+            (None, false) => PortSource::Auto,
+        },
+        extrinsics_from: a.extrinsics,
+        debug_dir: a.debug_dir,
+        ..CalibrateConfig::default()
+    };
+    cfg.log.every = a.every;
+    cfg.log.topic_camera = a.topic_camera;
+    cfg.intrinsics.fix_aspect_ratio = a.fix_aspect_ratio;
+    cfg.intrinsics.fix_skew = !a.estimate_skew;
+    cfg.intrinsics.fix_k3 = a.fix_k3;
+    cfg.intrinsics.fix_tangential = a.fix_tangential;
+
+    let pb = bar(0, "views");
+    let outcome = calrun::calibrate(&input, &cfg, &mut |p| match p {
+        calrun::Progress::Views { done, total } => {
+            pb.set_length(total as u64);
+            pb.set_position(done as u64);
+        }
+        calrun::Progress::Stage(s) => pb.set_message(s),
+    });
+    pb.finish_and_clear();
+    let outcome = outcome?;
+    let written = calrun::write_calibration(&outcome.calibration, &a.out)?;
+    print_calibration(&outcome.report);
+    for p in &written {
+        eprintln!("wrote {}", p.display());
+    }
+    if a.json {
+        print_json(&outcome.report)?;
+    }
+    Ok(())
+}
+
+fn print_calibration(r: &uwsld::calib::run::CalibrationReport) {
+    eprintln!(
+        "{:<28} {:>8} {:>8} {:>9} {:>8} {:>9}",
+        "view", "status", "corners", "rms px", "outliers", "detect ms"
+    );
+    for v in &r.views {
+        let rms = v
+            .rms_px
+            .map(|x| format!("{x:.4}"))
+            .unwrap_or_else(|| "-".into());
+        let status = if v.status == "used" && !v.complete {
+            "partial".to_string()
+        } else {
+            v.status.clone()
+        };
+        eprintln!(
+            "{:<28} {:>8} {:>8} {:>9} {:>8} {:>9.1}",
+            v.name, status, v.corners, rms, v.outliers, v.detect_ms
+        );
+    }
+    for s in &r.skipped {
+        eprintln!("skipped {}: {}", s.name, s.reason);
+    }
+    let [fx, fy, cx, cy, skew] = r.k;
+    let [sfx, sfy, scx, scy, _] = r.std_dev_k;
+    eprintln!(
+        "{} board {}x{} ({} m squares): {} of {} views used, {} corner outliers dropped",
+        r.model,
+        r.board.cols,
+        r.board.rows,
+        r.board.square_m,
+        r.views_used,
+        r.views_total,
+        r.outliers_dropped
+    );
+    eprintln!(
+        "fx {fx:.3} ± {sfx:.3}  fy {fy:.3} ± {sfy:.3}  cx {cx:.3} ± {scx:.3}  cy {cy:.3} ± {scy:.3}  skew {skew:.4}"
+    );
+    let d = r.dist;
+    let s = r.std_dev_dist;
+    eprintln!(
+        "k1 {:.5} ± {:.5}  k2 {:.5} ± {:.5}  p1 {:.6} ± {:.6}  p2 {:.6} ± {:.6}  k3 {:.5} ± {:.5}",
+        d[0], s[0], d[1], s[1], d[2], s[2], d[3], s[3], d[4], s[4]
+    );
+    eprintln!(
+        "reprojection RMS {:.4} px ({} LM iterations{})",
+        r.rms_px,
+        r.iterations,
+        if r.converged { "" } else { ", NOT converged" }
+    );
+    if let Some(l) = &r.laser {
+        eprintln!(
+            "light plane [{:.6}, {:.6}, {:.6}, {:.6}] from {} points, RMS {:.3} mm",
+            l.plane[0], l.plane[1], l.plane[2], l.plane[3], l.points, l.rms_mm
+        );
+    }
+    if !r.reliable {
+        eprintln!("WARNING: this calibration is UNRELIABLE");
+    }
+    for w in &r.warnings {
+        eprintln!("warning: {w}");
+    }
+}
+
+fn run_calibrate_port(a: PortArgs) -> Result<(), Error> {
+    use uwsld::camera::port::{optimal_d0, optimal_d0_for_image, PortSpec, SpreadCriterion, SvpConfig};
+    let spec = PortSpec {
+        glass_thickness_m: a.glass_thickness,
+        n_glass: a.n_glass,
+        n_water: a.n_water,
+    };
+    let cfg = SvpConfig {
+        criterion: if a.range {
+            SpreadCriterion::Range
+        } else {
+            SpreadCriterion::LeastSquares
+        },
+        ..SvpConfig::default()
+    };
+    let fit = match (&a.calib, a.half_fov_deg) {
+        (Some(path), _) => {
+            let c = uwsld::calib::CalibrationFile::load(path)?;
+            let lens = uwsld::camera::PinholeBrown::from_calib(&c.camera);
+            optimal_d0_for_image(&spec, &lens, c.camera.width, c.camera.height, &cfg)?
+        }
+        (None, Some(deg)) => optimal_d0(&spec, deg.to_radians(), &cfg)?,
+        (None, None) => {
+            return Err(Error::Usage(
+                "give the field of view: --half-fov-deg DEGREES, or --calib calib.json for a \
+                 calibrated lens"
+                    .into(),
+            ))
+        }
+    };
+    eprintln!(
+        "glass {:.4} m, n_glass {}, n_water {}, half field of view {:.2}°",
+        spec.glass_thickness_m,
+        spec.n_glass,
+        spec.n_water,
+        fit.max_air_angle_rad.to_degrees()
+    );
+    eprintln!(
+        "optimal lens-to-glass distance d0 = {:.4} mm; refraction error Δd then spans {:.4} .. \
+         {:.4} mm (mean {:.4}, sd {:.5} mm)",
+        fit.d0_m * 1e3,
+        fit.delta_d_min_m * 1e3,
+        fit.delta_d_max_m * 1e3,
+        fit.delta_d_mean_m * 1e3,
+        fit.delta_d_std_m * 1e3
+    );
+    if a.json {
+        print_json(&serde_json::json!({
+            "glass_thickness_m": spec.glass_thickness_m,
+            "n_glass": spec.n_glass,
+            "n_water": spec.n_water,
+            "half_fov_rad": fit.max_air_angle_rad,
+            "criterion": if a.range { "range" } else { "least-squares" },
+            "d0_m": fit.d0_m,
+            "delta_d_min_m": fit.delta_d_min_m,
+            "delta_d_max_m": fit.delta_d_max_m,
+            "delta_d_mean_m": fit.delta_d_mean_m,
+            "delta_d_std_m": fit.delta_d_std_m,
+        }))?;
+    }
     Ok(())
 }

@@ -1,5 +1,6 @@
 //! `uwsld evaluate`: a reconstruction against the simulator's ground truth. Distances are to
 //! the analytic true surface, never to another reconstruction.
+pub mod calib;
 use crate::error::{Error, Result};
 use crate::report::{read_ply, PipeReport};
 use crate::sim::Truth;

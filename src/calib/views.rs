@@ -1,0 +1,279 @@
+//! The images a calibration runs on: a folder of photographs or the camera topic of a log.
+//! Unreadable images are skipped and named; images of different sizes are refused, because
+//! one set of intrinsics cannot describe them all.
+use crate::error::{Error, Result};
+use crate::log::{decode_gray, LogReader};
+use image::GrayImage;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// File extensions read as images (case-insensitive).
+pub const IMAGE_EXTENSIONS: [&str; 6] = ["png", "jpg", "jpeg", "bmp", "tif", "tiff"];
+
+/// Files whose name starts with this prefix hold the laser stripe on the board (laser-plane
+/// views); they are kept out of the intrinsics, whose corner detection the stripe would spoil.
+pub const LASER_VIEW_PREFIX: &str = "laser_";
+
+/// One calibration image, decoded to 8-bit gray.
+#[derive(Debug, Clone)]
+pub struct View {
+    /// File name, or `topic#index` for a frame of a log.
+    pub name: String,
+    pub image: GrayImage,
+}
+
+/// An input that was passed over, and why.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Skipped {
+    pub name: String,
+    pub reason: String,
+}
+
+/// What a calibration input held.
+#[derive(Debug, Clone, Default)]
+pub struct ViewSet {
+    /// Board views for the intrinsics, in name order.
+    pub views: Vec<View>,
+    /// Laser-stripe views (`laser_NN.png`), each with its laser-off twin `laser_NN_board.png`
+    /// when the folder has one.
+    pub laser: Vec<LaserView>,
+    pub skipped: Vec<Skipped>,
+    /// Where the images came from: the folder, or the log.
+    pub source: PathBuf,
+    /// The folder holding `board.json` / `port.json`, when the input is a folder.
+    pub folder: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone)]
+pub struct LaserView {
+    pub stripe: View,
+    /// The same pose with the laser off, for finding the board without the stripe across it.
+    pub board: Option<View>,
+}
+
+fn is_image(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .map(|e| IMAGE_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+        .unwrap_or(false)
+}
+
+fn image_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let mut files: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && is_image(p))
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
+fn file_name(p: &Path) -> String {
+    p.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| p.display().to_string())
+}
+
+/// Options for reading views out of a log.
+#[derive(Debug, Clone)]
+pub struct LogViewOptions {
+    /// Camera topic when the log has several image topics.
+    pub topic_camera: Option<String>,
+    /// Keep every N-th camera frame (1 = all). Consecutive frames of a slow scan are nearly the
+    /// same view and add cost, not information.
+    pub every: usize,
+}
+
+impl Default for LogViewOptions {
+    fn default() -> Self {
+        LogViewOptions {
+            topic_camera: None,
+            every: 1,
+        }
+    }
+}
+
+/// Read the views of `input`: a folder of images, or an MCAP log / rosbag2 directory.
+pub fn load_views(input: &Path, log_opts: &LogViewOptions) -> Result<ViewSet> {
+    if !input.exists() {
+        return Err(Error::input(
+            input,
+            "no such file or folder (give a folder of checkerboard images or an MCAP log)",
+        ));
+    }
+    if input.is_dir() {
+        let files = image_files(input)?;
+        if !files.is_empty() {
+            return load_folder(input, &files);
+        }
+        let holds_log = std::fs::read_dir(input)
+            .map_err(|e| Error::io(input, e))?
+            .filter_map(|e| e.ok())
+            .any(|e| {
+                let p = e.path();
+                p.extension().is_some_and(|x| x == "mcap")
+                    || p.file_name().is_some_and(|n| n == "metadata.yaml")
+            });
+        if !holds_log {
+            return Err(Error::input(
+                input,
+                format!(
+                    "the folder holds no images ({}) and no log",
+                    IMAGE_EXTENSIONS.join(", ")
+                ),
+            ));
+        }
+    }
+    load_log(input, log_opts)
+}
+
+fn decode_file(path: &Path) -> std::result::Result<GrayImage, String> {
+    let reader = image::ImageReader::open(path).map_err(|e| e.to_string())?;
+    let reader = reader.with_guessed_format().map_err(|e| e.to_string())?;
+    let img = reader.decode().map_err(|e| e.to_string())?;
+    Ok(img.to_luma8())
+}
+
+fn load_folder(dir: &Path, files: &[PathBuf]) -> Result<ViewSet> {
+    let decoded: Vec<(String, std::result::Result<GrayImage, String>)> = files
+        .par_iter()
+        .map(|p| (file_name(p), decode_file(p)))
+        .collect();
+    let mut set = ViewSet {
+        source: dir.to_path_buf(),
+        folder: Some(dir.to_path_buf()),
+        ..ViewSet::default()
+    };
+    let mut stripes = Vec::new();
+    let mut boards: BTreeMap<String, View> = BTreeMap::new();
+    for (name, result) in decoded {
+        let image = match result {
+            Ok(img) => img,
+            Err(reason) => {
+                set.skipped.push(Skipped {
+                    name,
+                    reason: format!("unreadable image: {reason}"),
+                });
+                continue;
+            }
+        };
+        let view = View { name, image };
+        if !view.name.starts_with(LASER_VIEW_PREFIX) {
+            set.views.push(view);
+        } else if let Some(stem) = laser_board_stem(&view.name) {
+            boards.insert(stem, view);
+        } else {
+            stripes.push(view);
+        }
+    }
+    for stripe in stripes {
+        let board = boards.remove(&stem_of(&stripe.name));
+        set.laser.push(LaserView { stripe, board });
+    }
+    check_sizes(&set)?;
+    Ok(set)
+}
+
+fn stem_of(name: &str) -> String {
+    Path::new(name)
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// `laser_03_board.png` → `laser_03`.
+fn laser_board_stem(name: &str) -> Option<String> {
+    stem_of(name).strip_suffix("_board").map(str::to_string)
+}
+
+fn check_sizes(set: &ViewSet) -> Result<()> {
+    let all = set
+        .views
+        .iter()
+        .chain(set.laser.iter().flat_map(|l| std::iter::once(&l.stripe).chain(&l.board)));
+    let mut sizes: BTreeMap<(u32, u32), Vec<&str>> = BTreeMap::new();
+    for v in all {
+        sizes
+            .entry(v.image.dimensions())
+            .or_default()
+            .push(v.name.as_str());
+    }
+    if sizes.len() <= 1 {
+        return Ok(());
+    }
+    let list: Vec<String> = sizes
+        .iter()
+        .map(|((w, h), names)| {
+            let shown: Vec<&str> = names.iter().take(3).copied().collect();
+            let more = if names.len() > 3 { ", ..." } else { "" };
+            format!(
+                "{w}x{h}: {} image(s) ({}{more})",
+                names.len(),
+                shown.join(", ")
+            )
+        })
+        .collect();
+    Err(Error::input(
+        &set.source,
+        format!(
+            "the images have different sizes, and one calibration describes one camera at one \
+             resolution; calibrate each size separately: {}",
+            list.join("; ")
+        ),
+    ))
+}
+
+fn load_log(path: &Path, opts: &LogViewOptions) -> Result<ViewSet> {
+    if opts.every == 0 {
+        return Err(Error::Usage("--every must be at least 1".into()));
+    }
+    let reader = LogReader::open(path)?;
+    let topic = reader.camera_topic(opts.topic_camera.as_deref())?;
+    let mut set = ViewSet {
+        source: path.to_path_buf(),
+        ..ViewSet::default()
+    };
+    for (index, item) in reader.messages(&[topic.as_str()]).enumerate() {
+        if index % opts.every != 0 {
+            continue;
+        }
+        let name = format!("{topic}#{index}");
+        let item = match item {
+            Ok(item) => item,
+            Err(e) => {
+                // A damaged tail ends the readable part of the log; the frames before it count.
+                set.skipped.push(Skipped {
+                    name,
+                    reason: e.to_string(),
+                });
+                break;
+            }
+        };
+        match decode_gray(&item.msg).and_then(|f| to_gray_image(&f)) {
+            Ok(image) => set.views.push(View { name, image }),
+            Err(e) => set.skipped.push(Skipped {
+                name,
+                reason: e.to_string(),
+            }),
+        }
+    }
+    if set.views.is_empty() && set.skipped.is_empty() {
+        return Err(Error::input(
+            path,
+            format!("camera topic {topic} has no messages"),
+        ));
+    }
+    check_sizes(&set)?;
+    Ok(set)
+}
+
+fn to_gray_image(f: &crate::log::GrayFrame) -> Result<GrayImage> {
+    let bytes: Vec<u8> = f
+        .pixels
+        .iter()
+        .map(|&v| v.round().clamp(0.0, 255.0) as u8)
+        .collect();
+    GrayImage::from_raw(f.width, f.height, bytes)
+        .ok_or_else(|| Error::input("camera image", "pixel count does not match width x height"))
+}
