@@ -54,8 +54,9 @@ pub enum FdcDirection {
 /// The paper's fast distortion correction (Algorithm 1) settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FdcConfig {
-    /// Iteration cap (the paper's N, which it leaves open). Default 200: enough for the slow
-    /// contraction near Camera_D's corners (~60 steps to 1e-10 where the slope is 0.75).
+    /// Iteration cap (the paper's N, which it leaves open). Default 200: the per-step variant
+    /// needs ≤ 9 on the mild lens; on Camera_D the points just inside the corners, where the
+    /// contraction is slowest, use all 200, and beyond r ≈ 774 px it diverges whatever the cap.
     pub max_iterations: u32,
     /// The paper's ε on `|p'_m − p'_N|` (normalised). Default 1e-10 (~1e-7 px at f = 1000 px),
     /// three decades below the 1e-4 px target so the stopping rule is not what limits it.
@@ -77,9 +78,8 @@ impl Default for FdcConfig {
 /// FDC steps before Newton finishes in [`undistort_hybrid`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HybridConfig {
-    /// Default 2: each FDC step costs one forward evaluation (about half a Newton step) and
-    /// takes most of the error out near the centre; more steps stop paying off where FDC
-    /// contracts slowly.
+    /// Default 2: each FDC step costs one forward evaluation (about half a Newton step). Measured
+    /// no faster than plain Newton (0.88–1.03×, docs/BENCHMARKS.md); kept for comparison.
     pub fdc_steps: u32,
     pub newton: NewtonConfig,
 }
@@ -243,7 +243,8 @@ pub enum UndistortMethod {
 }
 
 impl Default for UndistortMethod {
-    /// Newton: fastest at the target accuracy on both lenses measured (docs/BENCHMARKS.md).
+    /// Newton at full precision: the fastest of the three at 1e-9 px on both lenses measured
+    /// (docs/BENCHMARKS.md); a looser Newton tolerance (1e-8) is faster still at 1e-4 px.
     fn default() -> Self {
         UndistortMethod::Newton(NewtonConfig::default())
     }
