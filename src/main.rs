@@ -28,7 +28,8 @@ enum Command {
     /// Reconstruct a log: stripe → 3D → world frame → pipe model; writes cloud.ply,
     /// report.json and trajectory.csv into --out.
     Reconstruct(ReconstructArgs),
-    /// Simulate an inspection: writes DIR/log.mcap, DIR/truth.json and DIR/truth_calib.json.
+    /// Simulate an inspection: writes DIR/log.mcap, DIR/truth.json, DIR/truth_calib.json and the
+    /// calibration views in DIR/calib/.
     Simulate(SimulateArgs),
     /// Compare a reconstruction (its --out directory) with the simulator's truth.json.
     Evaluate(EvaluateArgs),
@@ -88,7 +89,8 @@ impl From<ModeArg> for Mode {
 #[derive(Args)]
 struct SimulateArgs {
     /// Scenario: `pipeline-a` (the paper's Pipeline A: 1280x960, 30 fps, 3 mm/s, about 5700
-    /// frames), `demo` (480x360, 10 fps, 15 mm/s) or `tiny` (160x120, 5 fps, 20 mm/s).
+    /// frames), `demo` (480x360, 10 fps, 15 mm/s), `tiny` (160x120, 5 fps, 20 mm/s), or
+    /// `checkerboard-water` (only the calibration views, with pipeline A's camera).
     #[arg(long, default_value = "pipeline-a")]
     scenario: String,
     /// Output directory.
@@ -261,12 +263,20 @@ fn run_simulate(a: SimulateArgs) -> Result<(), Error> {
     };
     let summary = simulate_with_progress(&opts, &a.out)?;
     eprintln!(
-        "simulated {} frames ({:.1} s of log) into {}",
+        "simulated {} frames ({:.1} s of log), {} calibration views and {} laser views into {}",
         summary.frames,
         summary.duration_s,
+        summary.calib_views,
+        summary.laser_views,
         a.out.display()
     );
-    for p in [&summary.log_path, &summary.truth_path, &summary.calib_path] {
+    for p in [&summary.log_path, &summary.truth_path]
+        .into_iter()
+        .flatten()
+    {
+        eprintln!("  {}", p.display());
+    }
+    for p in [&summary.calib_path, &summary.calib_dir] {
         eprintln!("  {}", p.display());
     }
     if a.json {
@@ -276,6 +286,7 @@ fn run_simulate(a: SimulateArgs) -> Result<(), Error> {
             "log": summary.log_path,
             "truth": summary.truth_path,
             "calibration": summary.calib_path,
+            "calibration_views": summary.calib_dir,
         }))?;
     }
     Ok(())

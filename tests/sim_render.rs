@@ -215,9 +215,11 @@ fn same_seed_same_bytes_and_a_readable_log() {
     o.speed_m_s = Some(0.05);
     let a = simulate(&o, &dir.path().join("a"), &mut |_, _| {}).unwrap();
     let b = simulate(&o, &dir.path().join("b"), &mut |_, _| {}).unwrap();
+    let (a_log, a_truth) = (a.log_path.clone().unwrap(), a.truth_path.clone().unwrap());
+    let (b_log, b_truth) = (b.log_path.clone().unwrap(), b.truth_path.clone().unwrap());
     for (x, y) in [
-        (&a.log_path, &b.log_path),
-        (&a.truth_path, &b.truth_path),
+        (&a_log, &b_log),
+        (&a_truth, &b_truth),
         (&a.calib_path, &b.calib_path),
     ] {
         assert_eq!(
@@ -230,11 +232,11 @@ fn same_seed_same_bytes_and_a_readable_log() {
     o.seed += 1;
     let c = simulate(&o, &dir.path().join("c"), &mut |_, _| {}).unwrap();
     assert_ne!(
-        std::fs::read(&a.log_path).unwrap(),
-        std::fs::read(&c.log_path).unwrap()
+        std::fs::read(&a_log).unwrap(),
+        std::fs::read(c.log_path.unwrap()).unwrap()
     );
 
-    let reader = LogReader::open(&a.log_path).unwrap();
+    let reader = LogReader::open(&a_log).unwrap();
     let names: Vec<&str> = reader.topics().iter().map(|t| t.topic.as_str()).collect();
     for t in [
         "/camera/image_raw",
@@ -262,7 +264,7 @@ fn same_seed_same_bytes_and_a_readable_log() {
         }
     }
     assert_eq!(images, a.frames);
-    let truth = Truth::load(&a.truth_path).unwrap();
+    let truth = Truth::load(&a_truth).unwrap();
     assert_eq!(truth.pipe.length_mm, 500.0);
     assert_eq!(truth.pipe.segments.len(), 5);
     assert!((truth.pipe.segments.iter().map(|s| s.length_mm).sum::<f64>() - 500.0).abs() < 1e-9);

@@ -18,6 +18,7 @@ pub struct ScenarioConfig {
     pub dvl: DvlConfig,
     pub servo: ServoConfig,
     pub render: RenderConfig,
+    pub calib: CalibViewsConfig,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -167,7 +168,62 @@ pub struct RenderConfig {
     pub ambient_dn: f64,
 }
 
-pub const SCENARIOS: &[&str] = &["pipeline-a", "demo", "tiny"];
+/// The calibration session `simulate` writes into `DIR/calib/`: checkerboard views in water
+/// through the exact port, and board views lit by the laser sheet. Ranges `[lo, hi]` are drawn
+/// uniformly per view from the calibration streams of the seed.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct CalibViewsConfig {
+    /// The scenario is a calibration session only: no log, no truth.json.
+    pub calibration_only: bool,
+    /// Inner corners along the board's x axis and y axis (OpenCV's pattern size).
+    pub board_cols: u32,
+    pub board_rows: u32,
+    pub square_m: f64,
+    /// White border around the outer squares, in squares.
+    pub border_squares: f64,
+    /// Checkerboard views in all, including the partial and the empty ones.
+    pub views: usize,
+    /// Views where part of the board is outside the frame.
+    pub partial_views: usize,
+    /// Views of open water with no board.
+    pub empty_views: usize,
+    /// Whole-board views turned by about 90° and 180° about the board normal (the rest stay
+    /// within ±`max_roll_deg`).
+    pub turned_views: usize,
+    /// Board poses with the laser sheet on (each also rendered with the laser off).
+    pub laser_views: usize,
+    /// Board tilt (angle between its normal and the optical axis) of the whole-board views.
+    pub max_tilt_deg: f64,
+    pub max_roll_deg: f64,
+    pub laser_tilt_deg: [f64; 2],
+    /// Board size in the image: max(bbox width / W, bbox height / H) of the squares.
+    pub fill: [f64; 2],
+    /// No two neighbouring inner corners closer than this in the image.
+    pub min_corner_spacing_px: f64,
+    /// Whole-board views keep the squares this far inside the image.
+    pub edge_margin_px: f64,
+    /// N×N stratified subsamples in pixels crossed by a square edge or near the laser sheet.
+    pub supersample: u32,
+    /// Defocus plus forward scatter, Gaussian σ in pixels.
+    pub blur_px: [f64; 2],
+    /// Exposure: a white square at the board centre reads this (before vignetting), DN.
+    pub white_dn: [f64; 2],
+    pub black_albedo: [f64; 2],
+    pub white_albedo: [f64; 2],
+    /// The diver's lamp, camera frame, m; aimed at the board centre give or take the jitter.
+    pub lamp_camera_m: [f64; 3],
+    pub lamp_aim_jitter_deg: f64,
+    /// Gaussian angular σ of the lamp's beam, degrees.
+    pub lamp_width_deg: [f64; 2],
+    /// Share of the light that is diffuse (tank light) rather than from the lamp.
+    pub diffuse_fraction: [f64; 2],
+    /// Backscatter veil at infinite range relative to `water.backscatter_dn`.
+    pub backscatter_scale: [f64; 2],
+    /// Laser views: the ambient light is dimmed so that white reads this, DN.
+    pub laser_ambient_white_dn: f64,
+}
+
+pub const SCENARIOS: &[&str] = &["pipeline-a", "demo", "tiny", "checkerboard-water"];
 
 impl ScenarioConfig {
     /// Paper-faithful pipeline A (paper section 7): shallow tank, 3 mm/s, 30 fps.
@@ -284,7 +340,47 @@ impl ScenarioConfig {
                 edge_supersample: 2,
                 ambient_dn: 190.0,
             },
+            calib: CalibViewsConfig {
+                calibration_only: false,
+                // 10×7 squares of 10 mm: a 9×6 board fills 35–65 % of the view at 0.25–0.45 m,
+                // around the scan's working range. Odd×even squares are not 180°-symmetric.
+                board_cols: 9,
+                board_rows: 6,
+                square_m: 0.010,
+                border_squares: 1.0,
+                views: 20,
+                partial_views: 2,
+                empty_views: 1,
+                turned_views: 2,
+                laser_views: 6,
+                max_tilt_deg: 50.0,
+                max_roll_deg: 30.0,
+                laser_tilt_deg: [10.0, 40.0],
+                fill: [0.35, 0.65],
+                min_corner_spacing_px: 8.0,
+                edge_margin_px: 3.0,
+                supersample: 16,
+                blur_px: [0.5, 1.0],
+                white_dn: [150.0, 215.0],
+                black_albedo: [0.05, 0.12],
+                white_albedo: [0.75, 0.9],
+                lamp_camera_m: [0.06, -0.05, 0.0],
+                lamp_aim_jitter_deg: 8.0,
+                lamp_width_deg: [15.0, 25.0],
+                diffuse_fraction: [0.25, 0.5],
+                backscatter_scale: [0.6, 1.2],
+                laser_ambient_white_dn: 50.0,
+            },
         }
+    }
+
+    /// Calibration session in water with pipeline A's camera, port and lens: only `DIR/calib/`
+    /// and `truth_calib.json`.
+    pub fn checkerboard_water() -> Self {
+        let mut c = Self::pipeline_a();
+        c.name = "checkerboard-water".into();
+        c.calib.calibration_only = true;
+        c
     }
 
     /// Quick look for `uwsld demo`: smaller images and faster motion (1.5 mm between
@@ -310,6 +406,14 @@ impl ScenarioConfig {
         c.camera.fps = 5.0;
         c.motion.speed_m_s = 0.020;
         c.water.particles_per_frame = 2;
+        // At 160×120 a 9×6 board would put corners 5 px apart: 6×5 squares of 15 mm, shown
+        // larger and tilted less, keep them ≥ 8 px apart.
+        c.calib.board_cols = 5;
+        c.calib.board_rows = 4;
+        c.calib.square_m = 0.015;
+        c.calib.fill = [0.45, 0.7];
+        c.calib.max_tilt_deg = 45.0;
+        c.calib.laser_tilt_deg = [10.0, 35.0];
         c
     }
 
@@ -318,6 +422,7 @@ impl ScenarioConfig {
             "pipeline-a" => Some(Self::pipeline_a()),
             "demo" => Some(Self::demo()),
             "tiny" => Some(Self::tiny()),
+            "checkerboard-water" => Some(Self::checkerboard_water()),
             _ => None,
         }
     }

@@ -15,8 +15,10 @@
 //! Scenarios and all their defaults: [`config::ScenarioConfig::pipeline_a`].
 //!
 //! Outputs of [`simulate`]: `log.mcap` (topics in [`TOPICS`], log time = header stamp),
-//! `truth.json` ([`Truth`]) and `truth_calib.json` (the true calibration). Calibration image
-//! sets (checkerboards) are not produced yet.
+//! `truth.json` ([`Truth`]), `truth_calib.json` (the true calibration) and `calib/`, the
+//! calibration session at the scenario's camera ([`board`]). A calibration-only scenario
+//! (`checkerboard-water`) writes only `calib/` and `truth_calib.json`.
+pub mod board;
 pub mod config;
 pub mod motion;
 pub mod noise;
@@ -70,11 +72,18 @@ impl Default for SimOptions {
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimSummary {
+    /// 0 for a calibration-only scenario.
     pub frames: usize,
     pub duration_s: f64,
-    pub log_path: PathBuf,
-    pub truth_path: PathBuf,
+    /// `None` for a calibration-only scenario.
+    pub log_path: Option<PathBuf>,
+    pub truth_path: Option<PathBuf>,
+    /// truth_calib.json.
     pub calib_path: PathBuf,
+    /// The calibration views (`DIR/calib/`).
+    pub calib_dir: PathBuf,
+    pub calib_views: usize,
+    pub laser_views: usize,
 }
 
 pub fn scenario_names() -> &'static [&'static str] {
@@ -324,11 +333,15 @@ fn scene_top_above_axis(spec: &SceneSpec) -> f64 {
 
 /// The true calibration in calib.json form.
 pub fn true_calibration(plan: &Plan) -> CalibrationFile {
-    let cam = &plan.cam;
-    let sheet = render::LaserSheet::from_config(&plan.cfg, 0.0);
-    let t_bc = render::t_base_camera(&plan.cfg);
-    let t_cd = t_bc.inverse() * plan.t_base_dvl;
-    let axis_p = sheet.emitter + Vector3::from(plan.cfg.laser.servo_axis_offset_m);
+    calibration_of(&plan.cfg, &plan.cam)
+}
+
+/// The true calibration of a scenario's camera, laser and vehicle.
+pub fn calibration_of(cfg: &ScenarioConfig, cam: &CameraModel) -> CalibrationFile {
+    let sheet = render::LaserSheet::from_config(cfg, 0.0);
+    let t_bc = render::t_base_camera(cfg);
+    let t_cd = t_bc.inverse() * t_base_dvl(cfg);
+    let axis_p = sheet.emitter + Vector3::from(cfg.laser.servo_axis_offset_m);
     CalibrationFile {
         format: CALIBRATION_FORMAT.into(),
         camera: CameraCalib {
@@ -359,7 +372,7 @@ pub fn true_calibration(plan: &Plan) -> CalibrationFile {
         extrinsics: Some(Extrinsics {
             t_imu_camera: crate::calib::row_major_from_rigid(&t_bc),
             t_camera_dvl: crate::calib::row_major_from_rigid(&t_cd),
-            time_offset_camera_imu_s: plan.cfg.camera.time_offset_camera_imu_s,
+            time_offset_camera_imu_s: cfg.camera.time_offset_camera_imu_s,
         }),
     }
 }
@@ -628,18 +641,38 @@ fn build_truth(
     }
 }
 
-/// Simulate a scenario into `out_dir`: log.mcap, truth.json, truth_calib.json (each written
-/// under a temporary name and renamed). `progress(done, total)` counts frames.
+/// Simulate a scenario into `out_dir`: log.mcap, truth.json, truth_calib.json and calib/
+/// (each file written under a temporary name and renamed); a calibration-only scenario writes
+/// truth_calib.json and calib/ alone. `progress(done, total)` counts frames, then calibration
+/// images.
 pub fn simulate(
     opts: &SimOptions,
     out_dir: &Path,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<SimSummary> {
+    let calib_path = out_dir.join("truth_calib.json");
+    let calib_dir = out_dir.join("calib");
+    let cfg = scenario_config(opts)?;
+    if cfg.calib.calibration_only {
+        let cam = camera_model(&cfg);
+        std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
+        let set = board::write_calibration_set(&cfg, &cam, opts.seed, &calib_dir, progress)?;
+        calibration_of(&cfg, &cam).save(&calib_path)?;
+        return Ok(SimSummary {
+            frames: 0,
+            duration_s: 0.0,
+            log_path: None,
+            truth_path: None,
+            calib_path,
+            calib_dir,
+            calib_views: set.views,
+            laser_views: set.laser_views,
+        });
+    }
     let plan = plan(opts)?;
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
     let log_path = out_dir.join("log.mcap");
     let truth_path = out_dir.join("truth.json");
-    let calib_path = out_dir.join("truth_calib.json");
     // The writer renames its temporary file into place only on finish.
     let mut sink = McapSink {
         writer: LogWriter::create(&log_path, WriterOptions { big_endian: false })?,
@@ -649,12 +682,16 @@ pub fn simulate(
     sink.writer.finish()?;
     truth.save(&truth_path)?;
     truth.calibration.save(&calib_path)?;
+    let set = board::write_calibration_set(&plan.cfg, &plan.cam, opts.seed, &calib_dir, progress)?;
     Ok(SimSummary {
         frames: truth.frames,
         duration_s: truth.duration_s,
-        log_path,
-        truth_path,
+        log_path: Some(log_path),
+        truth_path: Some(truth_path),
         calib_path,
+        calib_dir,
+        calib_views: set.views,
+        laser_views: set.laser_views,
     })
 }
 

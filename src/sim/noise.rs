@@ -12,6 +12,10 @@ pub mod stream {
     pub const FRAME: u64 = 5;
     pub const SCENE: u64 = 6;
     pub const MOTION: u64 = 7;
+    /// Calibration views: board poses and lighting, sensor noise, subsample jitter.
+    pub const CALIB_POSE: u64 = 8;
+    pub const CALIB_NOISE: u64 = 9;
+    pub const CALIB_JITTER: u64 = 10;
 }
 
 pub fn splitmix64(mut z: u64) -> u64 {
