@@ -1282,17 +1282,32 @@ pub fn write_calibration_set(
     let total = plan.views.len() + 2 * plan.laser_views.len();
     let mut done = 0;
     let (w, h) = (cam.width, cam.height);
-    let mut write_image = |name: &str, scene: &ViewScene, noise_seed: u64| -> Result<()> {
-        let path = dir.join(name);
-        let img = renderer.render(scene, noise_seed);
-        crate::fsutil::write_atomic(&path, &png_bytes(&path, &img, w, h)?)?;
-        done += 1;
+    // Images in parallel batches (each also parallel inside): PNG encoding and the file writes
+    // would otherwise take longer than the rendering.
+    let mut jobs: Vec<(&str, &ViewScene, u64)> = Vec::with_capacity(total);
+    for v in &plan.views {
+        jobs.push((&v.name, &v.scene, v.noise_seed));
+    }
+    for l in &plan.laser_views {
+        jobs.push((&l.name, &l.laser_on, l.noise_seed_on));
+        jobs.push((&l.board_image, &l.laser_off, l.noise_seed_off));
+    }
+    let batch = (rayon::current_num_threads() * 2).max(2);
+    for chunk in jobs.chunks(batch) {
+        use rayon::prelude::*;
+        chunk
+            .par_iter()
+            .map(|&(name, scene, noise_seed)| {
+                let path = dir.join(name);
+                let img = renderer.render(scene, noise_seed);
+                crate::fsutil::write_atomic(&path, &png_bytes(&path, &img, w, h)?)
+            })
+            .collect::<Result<Vec<()>>>()?;
+        done += chunk.len();
         progress(done, total);
-        Ok(())
-    };
+    }
     let mut views = Vec::with_capacity(plan.views.len());
     for v in &plan.views {
-        write_image(&v.name, &v.scene, v.noise_seed)?;
         let corners = v
             .scene
             .pose
@@ -1312,8 +1327,6 @@ pub fn write_calibration_set(
     let plane = LaserSheet::from_config(cfg, 0.0).plane();
     let mut laser_views = Vec::with_capacity(plan.laser_views.len());
     for l in &plan.laser_views {
-        write_image(&l.name, &l.laser_on, l.noise_seed_on)?;
-        write_image(&l.board_image, &l.laser_off, l.noise_seed_off)?;
         let Some(pose) = l.laser_on.pose else {
             return Err(Error::Internal(format!("{} has no board pose", l.name)));
         };
