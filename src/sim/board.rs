@@ -702,16 +702,17 @@ struct PoseSearch<'a> {
     board: BoardSpec,
     cfg: &'a CalibViewsConfig,
     outline: Vec<[f64; 3]>,
-    /// The configured spacing, or less where the image is too small for the board to reach
-    /// it (a user's `--width 64`), so such a camera still gets its views.
+    /// The configured spacing and margin, scaled down where the image is too small for the
+    /// board to meet them (a user's `--width 64`), so such a camera still gets its views.
     min_spacing_px: f64,
+    margin_px: f64,
 }
 
 /// Pixel extents of a placed board [u_min, u_max, v_min, v_max].
 type Extent = [f64; 4];
 
 impl<'a> PoseSearch<'a> {
-    fn new(cam: &'a CameraModel, cfg: &'a CalibViewsConfig) -> PoseSearch<'a> {
+    fn new(cam: &'a CameraModel, cfg: &'a CalibViewsConfig, relax: f64) -> PoseSearch<'a> {
         let board = BoardSpec::from_config(cfg);
         let [x0, x1, y0, y1] = board.squares_rect();
         let k = 16;
@@ -723,15 +724,13 @@ impl<'a> PoseSearch<'a> {
             outline.push([x1 - f * (x1 - x0), y1, 0.0]);
             outline.push([x0, y1 - f * (y1 - y0), 0.0]);
         }
-        let largest = cfg.fill[1]
-            * (cam.width as f64 / (board.cols + 1) as f64)
-                .min(cam.height as f64 / (board.rows + 1) as f64);
         PoseSearch {
             cam,
             board,
             cfg,
             outline,
-            min_spacing_px: cfg.min_corner_spacing_px.min(0.7 * largest),
+            min_spacing_px: cfg.min_corner_spacing_px * relax,
+            margin_px: cfg.edge_margin_px * relax,
         }
     }
 
@@ -838,7 +837,7 @@ impl<'a> PoseSearch<'a> {
         }
         let e = self.extent(&pose)?;
         let (bw, bh) = (e[1] - e[0], e[3] - e[2]);
-        let m = self.cfg.edge_margin_px;
+        let m = self.margin_px;
         let u_lo = m + (uc - e[0]);
         let u_hi = w - 1.0 - m - (e[1] - uc);
         let v_lo = m + (vc - e[2]);
@@ -848,7 +847,12 @@ impl<'a> PoseSearch<'a> {
             Placement::Whole => {
                 let u = pick(u_lo, u_hi, u01)?;
                 let v = match v_target {
-                    Some(t) => t.clamp(v_lo, v_hi.max(v_lo)),
+                    // A little inside the range: the re-placed board is not exactly a shift.
+                    Some(t) if v_lo <= v_hi => {
+                        let inset = 0.05 * (v_hi - v_lo);
+                        t.clamp(v_lo + inset, v_hi - inset)
+                    }
+                    Some(_) => return None,
                     None => pick(v_lo, v_hi, v01)?,
                 };
                 (u, v)
@@ -882,7 +886,7 @@ impl<'a> PoseSearch<'a> {
         let fill = self.fill(&e);
         match placement {
             Placement::Whole => {
-                let m = self.cfg.edge_margin_px;
+                let m = self.margin_px;
                 e[0] >= m
                     && e[1] <= w - 1.0 - m
                     && e[2] >= m
@@ -1010,9 +1014,22 @@ fn stripe_segment(board: &BoardSpec, abc: [f64; 3]) -> Option<[[f64; 2]; 2]> {
 
 /// Poses and lighting of every image, drawn from the seed's calibration streams (independent of
 /// the log's streams, so adding views never changes a log).
+/// A camera too small for the board at the configured corner spacing and margin gets them
+/// halved, then quartered, then dropped; the scenarios' own cameras meet them in full.
 pub fn plan_calibration(cfg: &ScenarioConfig, cam: &CameraModel, seed: u64) -> Result<CalibPlan> {
+    let mut last = None;
+    for relax in [1.0, 0.5, 0.25, 0.0] {
+        match plan_with(cfg, cam, seed, relax) {
+            Ok(p) => return Ok(p),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.unwrap_or_else(|| Error::Internal("no calibration plan".into())))
+}
+
+fn plan_with(cfg: &ScenarioConfig, cam: &CameraModel, seed: u64, relax: f64) -> Result<CalibPlan> {
     let c = &cfg.calib;
-    let search = PoseSearch::new(cam, c);
+    let search = PoseSearch::new(cam, c, relax);
     let board = search.board;
     if board.cols < 2 || board.rows < 2 || board.square_m.is_nan() || board.square_m <= 0.0 {
         return Err(Error::Usage(format!(
