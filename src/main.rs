@@ -205,7 +205,8 @@ impl From<ModeArg> for Mode {
 #[derive(Args)]
 struct SimulateArgs {
     /// Scenario: `pipeline-a` (the paper's Pipeline A: 1280x960, 30 fps, 3 mm/s, about 5700
-    /// frames), `demo` (480x360, 10 fps, 15 mm/s) or `tiny` (160x120, 5 fps, 20 mm/s).
+    /// frames), `demo` (480x360, 10 fps, 15 mm/s), `tiny` (160x120, 5 fps, 20 mm/s), or
+    /// `checkerboard-water` (only the calibration views, with pipeline A's camera).
     #[arg(long, default_value = "pipeline-a")]
     scenario: String,
     /// Output directory.
@@ -379,12 +380,20 @@ fn run_simulate(a: SimulateArgs) -> Result<(), Error> {
     };
     let summary = simulate_with_progress(&opts, &a.out)?;
     eprintln!(
-        "simulated {} frames ({:.1} s of log) into {}",
+        "simulated {} frames ({:.1} s of log), {} calibration views and {} laser views into {}",
         summary.frames,
         summary.duration_s,
+        summary.calib_views,
+        summary.laser_views,
         a.out.display()
     );
-    for p in [&summary.log_path, &summary.truth_path, &summary.calib_path] {
+    for p in [&summary.log_path, &summary.truth_path]
+        .into_iter()
+        .flatten()
+    {
+        eprintln!("  {}", p.display());
+    }
+    for p in [&summary.calib_path, &summary.calib_dir] {
         eprintln!("  {}", p.display());
     }
     if a.json {
@@ -394,6 +403,7 @@ fn run_simulate(a: SimulateArgs) -> Result<(), Error> {
             "log": summary.log_path,
             "truth": summary.truth_path,
             "calibration": summary.calib_path,
+            "calibration_views": summary.calib_dir,
         }))?;
     }
     Ok(())
