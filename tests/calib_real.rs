@@ -36,10 +36,11 @@ fn run(dir: &PathBuf, cols: usize, rows: usize) -> CalibrateOutcome {
 fn summary(name: &str, o: &CalibrateOutcome) {
     let r = &o.report;
     eprintln!(
-        "{name}: {} of {} views, RMS {:.4} px, fx {:.2} fy {:.2} cx {:.2} cy {:.2}, reliable {}, \
+        "{name}: board in {} of {} views, {} used, RMS {:.4} px, fx {:.2} fy {:.2} cx {:.2} cy {:.2}, reliable {}, \
          outliers {}",
-        r.views_used,
+        r.views_found,
         r.views_total,
+        r.views_used,
         r.rms_px,
         r.k[0],
         r.k[1],
@@ -122,7 +123,7 @@ fn dreameer_symmetric_boards_are_found_in_nine_views_of_ten() {
             summary(&format!("{set}/{side}"), &o);
             // View 01 of each side shows no board (the data set's README).
             let with_board = o.report.views_total - 1;
-            let found = o.report.views_used;
+            let found = o.report.views_found;
             assert!(
                 found as f64 >= 0.9 * with_board as f64,
                 "{set}/{side}: board found in {found} of {with_board} views"

@@ -86,6 +86,9 @@ pub struct CalibrationReport {
     pub std_dev_dist: [f64; 5],
     pub rms_px: f64,
     pub reliable: bool,
+    /// Views in which the board was found.
+    pub views_found: usize,
+    /// Views the intrinsics were estimated from (found, and not mostly outliers).
     pub views_used: usize,
     pub views_total: usize,
     pub outliers_dropped: usize,
@@ -495,6 +498,7 @@ pub fn calibrate(
         std_dev_dist: intr.std_dev_dist,
         rms_px: intr.rms_px,
         reliable: intr.reliable,
+        views_found: observations.len(),
         views_used: intr.views.iter().filter(|v| v.corners_used > 0).count(),
         views_total: set.views.len(),
         outliers_dropped: intr.outliers_dropped,
