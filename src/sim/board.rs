@@ -1296,6 +1296,13 @@ pub fn write_calibration_set(
         n_water: cam.port.n_water,
     };
     write_json(&dir.join("port.json"), &port)?;
+    write_json(
+        &dir.join("mounting.json"),
+        &serde_json::json!({
+            "note": "extrinsics from the vehicle's mounting drawing (nominal, not calibrated)",
+            "extrinsics": crate::sim::mounting_drawing(cfg),
+        }),
+    )?;
     let total = plan.views.len() + 2 * plan.laser_views.len();
     let mut done = 0;
     let (w, h) = (cam.width, cam.height);

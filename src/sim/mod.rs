@@ -258,6 +258,24 @@ pub fn t_base_dvl(cfg: &ScenarioConfig) -> Isometry3<f64> {
     )
 }
 
+/// The extrinsics as the vehicle's mounting drawing states them, which is what a user has
+/// before any extrinsic calibration: lever arms as designed, orientations at their nominal
+/// right angles (the simulated DVL is mounted a fraction of a degree off its drawing), and no
+/// knowledge of the camera–IMU time offset.
+pub fn mounting_drawing(cfg: &ScenarioConfig) -> Extrinsics {
+    let mut nominal = cfg.clone();
+    for a in nominal.dvl.rpy_base_dvl_deg.iter_mut() {
+        *a = (*a / 90.0).round() * 90.0;
+    }
+    let t_bc = render::t_base_camera(&nominal);
+    let t_cd = t_bc.inverse() * t_base_dvl(&nominal);
+    Extrinsics {
+        t_imu_camera: crate::calib::row_major_from_rigid(&t_bc),
+        t_camera_dvl: crate::calib::row_major_from_rigid(&t_cd),
+        time_offset_camera_imu_s: 0.0,
+    }
+}
+
 pub fn plan(opts: &SimOptions) -> Result<Plan> {
     use rand::RngExt;
     let cfg = scenario_config(opts)?;
