@@ -1,10 +1,13 @@
 //! Accuracy of translation-mode reconstruction on simulated Pipeline A (paper section 7.4,
 //! table 10), judged against the simulator's analytic surface and true dimensions.
 //!
-//! Until camera calibration lands (next issue) the reconstruction is fed the simulator's
-//! `truth_calib.json`; the simulator itself renders with exact refraction and distortion.
+//! The reconstruction is fed the calibration `uwsld calibrate` estimates from the simulated
+//! checkerboard and stripe-on-board views in `DIR/calib/` (lens behind the flat port, light
+//! plane; extrinsics from the mounting drawing). `truth_calib.json` only measures its error.
 use std::path::Path;
 use std::sync::OnceLock;
+use uwsld::calib::run::{calibrate, write_calibration, CalibrateConfig};
+use uwsld::calib::CalibrationFile;
 use uwsld::eval::{evaluate, Evaluation};
 use uwsld::pipeline::{reconstruct, ReconstructConfig};
 use uwsld::sim::{simulate, SimOptions, Truth};
@@ -29,13 +32,23 @@ fn shared_log() -> &'static (tempfile::TempDir, Truth) {
     LOG.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
         let truth = simulate_pipeline_a(dir.path(), 11);
+        let outcome = calibrate(&dir.path().join("calib"), &CalibrateConfig::default(), &mut |_| {})
+            .expect("calibrate from the simulated views");
+        write_calibration(&outcome.calibration, &dir.path().join("calib.json")).unwrap();
+        let true_calib = CalibrationFile::load(&dir.path().join("truth_calib.json")).unwrap();
+        eprintln!(
+            "estimated calibration: {} views, RMS {:.4} px; against truth {:?}",
+            outcome.report.views_used,
+            outcome.report.rms_px,
+            uwsld::eval::calib::compare(&outcome.calibration, &true_calib)
+        );
         (dir, truth)
     })
 }
 
 fn run(dir: &Path, speed: Option<f64>, out: &str) -> Evaluation {
     let cfg = ReconstructConfig {
-        calib: Some(dir.join("truth_calib.json")),
+        calib: Some(dir.join("calib.json")),
         out_dir: dir.join(out),
         speed_m_s: speed,
         ..ReconstructConfig::default()
