@@ -175,8 +175,14 @@ fn parse_board(s: &str) -> Result<(usize, usize), String> {
     let (c, r) = s
         .split_once(['x', 'X'])
         .ok_or_else(|| format!("'{s}' is not COLSxROWS (e.g. 9x6)"))?;
-    let c: usize = c.trim().parse().map_err(|_| format!("'{c}' is not a number of columns"))?;
-    let r: usize = r.trim().parse().map_err(|_| format!("'{r}' is not a number of rows"))?;
+    let c: usize = c
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{c}' is not a number of columns"))?;
+    let r: usize = r
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{r}' is not a number of rows"))?;
     if c < 2 || r < 2 {
         return Err(format!("{c}x{r}: a board has at least 2x2 inner corners"));
     }
@@ -674,7 +680,9 @@ fn print_calibration(r: &uwsld::calib::run::CalibrationReport) {
 }
 
 fn run_calibrate_port(a: PortArgs) -> Result<(), Error> {
-    use uwsld::camera::port::{optimal_d0, optimal_d0_for_image, PortSpec, SpreadCriterion, SvpConfig};
+    use uwsld::camera::port::{
+        optimal_d0, optimal_d0_for_image, PortSpec, SpreadCriterion, SvpConfig,
+    };
     let spec = PortSpec {
         glass_thickness_m: a.glass_thickness,
         n_glass: a.n_glass,

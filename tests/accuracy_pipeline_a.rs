@@ -32,8 +32,12 @@ fn shared_log() -> &'static (tempfile::TempDir, Truth) {
     LOG.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
         let truth = simulate_pipeline_a(dir.path(), 11);
-        let outcome = calibrate(&dir.path().join("calib"), &CalibrateConfig::default(), &mut |_| {})
-            .expect("calibrate from the simulated views");
+        let outcome = calibrate(
+            &dir.path().join("calib"),
+            &CalibrateConfig::default(),
+            &mut |_| {},
+        )
+        .expect("calibrate from the simulated views");
         write_calibration(&outcome.calibration, &dir.path().join("calib.json")).unwrap();
         let true_calib = CalibrationFile::load(&dir.path().join("truth_calib.json")).unwrap();
         eprintln!(

@@ -104,11 +104,7 @@ fn dreameer_data1_is_flagged_degenerate() {
             !o.report.reliable,
             "{side}: almost one pose repeated cannot constrain the intrinsics"
         );
-        assert!(o
-            .report
-            .warnings
-            .iter()
-            .any(|w| w.contains("UNRELIABLE")));
+        assert!(o.report.warnings.iter().any(|w| w.contains("UNRELIABLE")));
     }
 }
 

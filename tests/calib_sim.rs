@@ -46,7 +46,12 @@ fn water_views_give_corners_and_intrinsics_within_the_targets() {
             eprintln!("{}: {:?}, no board found", v.name, v.kind);
             continue;
         };
-        assert_ne!(v.kind, ViewKind::Empty, "{}: a board found in empty water", v.name);
+        assert_ne!(
+            v.kind,
+            ViewKind::Empty,
+            "{}: a board found in empty water",
+            v.name
+        );
         if v.kind == ViewKind::Board {
             whole_found += 1;
         }
@@ -88,8 +93,13 @@ fn water_views_give_corners_and_intrinsics_within_the_targets() {
         n += k;
     }
     let corner_rms = (sum_sq / n as f64).sqrt();
-    eprintln!("corner RMS over {n} corners: {corner_rms:.4} px; whole boards found {whole_found}/{whole}");
-    assert_eq!(whole_found, whole, "a board is found in every view that shows it whole");
+    eprintln!(
+        "corner RMS over {n} corners: {corner_rms:.4} px; whole boards found {whole_found}/{whole}"
+    );
+    assert_eq!(
+        whole_found, whole,
+        "a board is found in every view that shows it whole"
+    );
     assert!(corner_rms <= 0.05, "corner RMS {corner_rms:.4} px");
 
     // Intrinsics behind the flat port (port.json in the folder) against the truth.
@@ -119,5 +129,8 @@ fn water_views_give_corners_and_intrinsics_within_the_targets() {
     let angle = errors.plane_normal_deg.expect("a light plane");
     let offset = errors.plane_offset_mm.expect("a light plane");
     eprintln!("light plane: normal {angle:.4}°, offset {offset:.4} mm from truth");
-    assert!(angle <= 0.1 && offset <= 0.2, "light plane {angle}° / {offset} mm");
+    assert!(
+        angle <= 0.1 && offset <= 0.2,
+        "light plane {angle}° / {offset} mm"
+    );
 }

@@ -88,7 +88,14 @@ fn recovers_known_pinhole_intrinsics_and_writes_all_formats() {
 fn missing_or_empty_folder() {
     let tmp = tempfile::tempdir().unwrap();
     let missing = tmp.path().join("nope");
-    let (code, _, err) = uwsld(&["calibrate", s(&missing), "--board", "9x6", "--square", "0.02"]);
+    let (code, _, err) = uwsld(&[
+        "calibrate",
+        s(&missing),
+        "--board",
+        "9x6",
+        "--square",
+        "0.02",
+    ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("nope") && err.contains("no such"), "{err}");
     let empty = tmp.path().join("empty");
@@ -104,13 +111,22 @@ fn images_without_a_board_or_too_few_views() {
     let blank = tmp.path().join("blank");
     std::fs::create_dir_all(&blank).unwrap();
     for i in 0..3 {
-        image::GrayImage::from_fn(W, H, |x, y| image::Luma([((x * 7 + y * 3 + i) % 50 + 80) as u8]))
-            .save(blank.join(format!("b{i}.png")))
-            .unwrap();
+        image::GrayImage::from_fn(W, H, |x, y| {
+            image::Luma([((x * 7 + y * 3 + i) % 50 + 80) as u8])
+        })
+        .save(blank.join(format!("b{i}.png")))
+        .unwrap();
     }
     let out = tmp.path().join("calib.json");
     let (code, _, err) = uwsld(&[
-        "calibrate", s(&blank), "--board", "9x6", "--square", "0.02", "--out", s(&out),
+        "calibrate",
+        s(&blank),
+        "--board",
+        "9x6",
+        "--square",
+        "0.02",
+        "--out",
+        s(&out),
     ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("no 9x6 board was found"), "{err}");
@@ -119,10 +135,20 @@ fn images_without_a_board_or_too_few_views() {
     let two = tmp.path().join("two");
     write_boards(&two, 2, W, H);
     let (code, _, err) = uwsld(&[
-        "calibrate", s(&two), "--board", "9x6", "--square", "0.02", "--out", s(&out),
+        "calibrate",
+        s(&two),
+        "--board",
+        "9x6",
+        "--square",
+        "0.02",
+        "--out",
+        s(&out),
     ]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("only 2 of 2") && err.contains("at least 3"), "{err}");
+    assert!(
+        err.contains("only 2 of 2") && err.contains("at least 3"),
+        "{err}"
+    );
     assert!(!out.exists());
 }
 
@@ -134,7 +160,10 @@ fn wrong_board_size_says_what_was_seen() {
     let (code, _, err) = uwsld(&["calibrate", s(&views), "--board", "7x5", "--square", "0.02"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("no 7x5 board"), "{err}");
-    assert!(err.contains("9x6"), "the grid actually seen is named: {err}");
+    assert!(
+        err.contains("9x6"),
+        "the grid actually seen is named: {err}"
+    );
 }
 
 #[test]
@@ -147,7 +176,10 @@ fn mixed_image_sizes_are_refused_and_listed() {
         .unwrap();
     let (code, _, err) = uwsld(&["calibrate", s(&views), "--board", "9x6", "--square", "0.02"]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("640x480") && err.contains("320x240") && err.contains("small.png"), "{err}");
+    assert!(
+        err.contains("640x480") && err.contains("320x240") && err.contains("small.png"),
+        "{err}"
+    );
 }
 
 #[test]

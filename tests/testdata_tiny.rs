@@ -19,8 +19,22 @@ fn uwsld(args: &[&str]) -> (i32, String, String) {
     )
 }
 
-fn reconstruct(log: &Path, out: &Path) -> (i32, String, String) {
-    let calib = testdata().join("truth_calib.json");
+/// The calibration `uwsld calibrate` estimates from the committed views in `tiny/calib/`
+/// (flat port, light plane, mounting drawing), written into `dir`.
+fn estimated_calibration(dir: &Path) -> PathBuf {
+    let calib = dir.join("calib.json");
+    let views = testdata().join("calib");
+    let (code, _, err) = uwsld(&[
+        "calibrate",
+        views.to_str().unwrap(),
+        "--out",
+        calib.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    calib
+}
+
+fn reconstruct_with(log: &Path, calib: &Path, out: &Path) -> (i32, String, String) {
     uwsld(&[
         "reconstruct",
         log.to_str().unwrap(),
@@ -34,12 +48,12 @@ fn reconstruct(log: &Path, out: &Path) -> (i32, String, String) {
     ])
 }
 
-#[test]
-fn committed_log_reconstructs_within_its_resolution() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("out");
-    let (code, _, err) = reconstruct(&testdata().join("log.mcap"), &out);
-    assert_eq!(code, 0, "{err}");
+fn reconstruct(log: &Path, out: &Path) -> (i32, String, String) {
+    let calib = estimated_calibration(out.parent().unwrap());
+    reconstruct_with(log, &calib, out)
+}
+
+fn evaluate(out: &Path) -> serde_json::Value {
     let truth = testdata().join("truth.json");
     let (code, json, err) = uwsld(&[
         "evaluate",
@@ -49,19 +63,49 @@ fn committed_log_reconstructs_within_its_resolution() {
         "--json",
     ]);
     assert_eq!(code, 0, "{err}");
-    let e: serde_json::Value = serde_json::from_str(&json).unwrap();
     eprintln!("{err}");
-    // At 160×120 a pixel spans ~1.4 mm on the pipe and stripes are 4 mm apart, so the bounds
-    // are those of that resolution (the full-resolution targets are in accuracy_pipeline_a).
+    serde_json::from_str(&json).unwrap()
+}
+
+/// At 160×120 a pixel spans ~1.6 mm at the working range (0.3 m) and stripes are 4 mm apart,
+/// so the bounds are those of that resolution (the full-resolution targets are in
+/// accuracy_pipeline_a). Run twice: with the calibration estimated from the committed views
+/// (what a user gets), and with the true one, which isolates the reconstruction's own error
+/// from the calibration's.
+#[test]
+fn committed_log_reconstructs_within_its_resolution() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let (code, _, err) = reconstruct(&testdata().join("log.mcap"), &out);
+    assert_eq!(code, 0, "{err}");
+    let e = evaluate(&out);
     let diameter_pct = e["diameter"]["relative_error_pct"].as_f64().unwrap();
     let length_pct = e["length"]["relative_error_pct"].as_f64().unwrap();
     let rmse = e["surface_all"]["rmse_mm"].as_f64().unwrap();
+    eprintln!("estimated calibration: RMSE {rmse:.3} mm, diameter {diameter_pct:+.3} %, length {length_pct:+.3} %");
     assert!(diameter_pct.abs() <= 1.5, "diameter error {diameter_pct} %");
     assert!(length_pct.abs() <= 0.3, "length error {length_pct} %");
-    assert!(rmse <= 1.5, "surface RMSE {rmse} mm");
+    // The light plane estimated at this resolution is off by ~0.05° and ~0.1 mm, which the
+    // shallow triangulation angle (17°) turns into ~1 px of range error: 2 px is the bound.
+    assert!(rmse <= 3.1, "surface RMSE {rmse} mm");
     for f in ["cloud.ply", "report.json", "trajectory.csv"] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+
+    let out_true = dir.path().join("out_true_calib");
+    let (code, _, err) = reconstruct_with(
+        &testdata().join("log.mcap"),
+        &testdata().join("truth_calib.json"),
+        &out_true,
+    );
+    assert_eq!(code, 0, "{err}");
+    let e = evaluate(&out_true);
+    let rmse = e["surface_all"]["rmse_mm"].as_f64().unwrap();
+    eprintln!("true calibration: RMSE {rmse:.3} mm");
+    assert!(
+        rmse <= 1.5,
+        "surface RMSE with the true calibration {rmse} mm"
+    );
 }
 
 #[test]

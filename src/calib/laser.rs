@@ -6,7 +6,7 @@
 //! error shows here exactly as it will in the cloud.
 use super::detect::{detect_board, BoardSpec, DetectConfig, DetectOutcome};
 use super::intrinsics::{estimate_board_pose, RayModel, ViewObservations};
-use super::views::{LaserView, View};
+use super::views::LaserView;
 use crate::camera::{intersect_plane, CameraModel};
 use crate::error::{Error, Result};
 use crate::log::GrayFrame;
@@ -16,7 +16,10 @@ use nalgebra::{Matrix3, Point2, Point3, Vector3};
 /// Every default of the light-plane fit in one place.
 #[derive(Debug, Clone)]
 pub struct LaserPlaneConfig {
-    /// Stripe extraction, as in the reconstruction (the same sub-pixel centre).
+    /// Stripe extraction, as in the reconstruction (the same sub-pixel centre), on the
+    /// laser-on minus laser-off difference. Its peak threshold is lower than the
+    /// reconstruction's (10 against 25 DN): the difference holds no ambient texture, and on the
+    /// board's black squares the stripe is a tenth as bright.
     pub stripe: StripeConfig,
     /// Stripe points farther than this (in cells) outside the detected corner grid are dropped:
     /// the board's outer squares are often cut by the frame or by shadow. Default 0.5 cell.
@@ -31,7 +34,10 @@ pub struct LaserPlaneConfig {
 impl Default for LaserPlaneConfig {
     fn default() -> Self {
         LaserPlaneConfig {
-            stripe: StripeConfig::default(),
+            stripe: StripeConfig {
+                min_peak_dn: 10.0,
+                ..StripeConfig::default()
+            },
             grid_margin_cells: 0.5,
             outlier_sigma: 4.0,
             min_points_per_view: 10,
@@ -66,12 +72,44 @@ pub struct LaserPlaneFit {
     pub warnings: Vec<String>,
 }
 
-fn to_frame(view: &View) -> GrayFrame {
+/// The stripe alone: the laser-on image minus its laser-off twin, scaled to the laser-on
+/// image's ambient level. Without the twin the board's square edges, which run parallel to a
+/// stripe laid across the board, bend the extractor's local background.
+fn stripe_frame(view: &LaserView) -> GrayFrame {
+    let on = &view.stripe.image;
+    let pixels: Vec<f32> = match view
+        .board
+        .as_ref()
+        .filter(|b| b.image.dimensions() == on.dimensions())
+    {
+        Some(off) => {
+            let mut ratios: Vec<f32> = on
+                .as_raw()
+                .iter()
+                .zip(off.image.as_raw())
+                .filter(|(_, &b)| b > 30)
+                .map(|(&a, &b)| a as f32 / b as f32)
+                .collect();
+            // The stripe covers a few rows; the median ratio is the ambient scale.
+            let scale = if ratios.is_empty() {
+                1.0
+            } else {
+                let mid = ratios.len() / 2;
+                *ratios.select_nth_unstable_by(mid, f32::total_cmp).1
+            };
+            on.as_raw()
+                .iter()
+                .zip(off.image.as_raw())
+                .map(|(&a, &b)| (a as f32 - scale * b as f32).max(0.0))
+                .collect()
+        }
+        None => on.as_raw().iter().map(|&v| v as f32).collect(),
+    };
     GrayFrame {
         stamp_ns: 0,
-        width: view.image.width(),
-        height: view.image.height(),
-        pixels: view.image.as_raw().iter().map(|&v| v as f32).collect(),
+        width: on.width(),
+        height: on.height(),
+        pixels,
         saturation: 255.0,
     }
 }
@@ -96,7 +134,10 @@ fn inside_grid(p: Point2<f64>, quad: &[Point2<f64>; 4], margin_px: f64) -> bool 
 
 fn plane_through(points: &[Point3<f64>]) -> Option<([f64; 4], [f64; 3])> {
     let n = points.len() as f64;
-    let centroid = points.iter().fold(Vector3::zeros(), |acc, p| acc + p.coords) / n;
+    let centroid = points
+        .iter()
+        .fold(Vector3::zeros(), |acc, p| acc + p.coords)
+        / n;
     let mut cov = Matrix3::zeros();
     for p in points {
         let d = p.coords - centroid;
@@ -116,10 +157,10 @@ fn plane_through(points: &[Point3<f64>]) -> Option<([f64; 4], [f64; 3])> {
         eig.eigenvalues[order[1]].max(0.0) / n,
         eig.eigenvalues[order[2]].max(0.0) / n,
     ];
-    normal.iter().all(|v| v.is_finite()).then_some((
-        [normal.x, normal.y, normal.z, d],
-        spread.map(f64::sqrt),
-    ))
+    normal
+        .iter()
+        .all(|v| v.is_finite())
+        .then_some(([normal.x, normal.y, normal.z, d], spread.map(f64::sqrt)))
 }
 
 /// Stripe points of one view on its board, in the camera frame.
@@ -164,14 +205,9 @@ fn view_points(
         _ => return Err("the board's outer corners were not all found".into()),
     };
     let normal = rotation * Vector3::z();
-    let plane = [
-        normal.x,
-        normal.y,
-        normal.z,
-        -normal.dot(&translation),
-    ];
+    let plane = [normal.x, normal.y, normal.z, -normal.dot(&translation)];
     let margin_px = cfg.grid_margin_cells * detection.cell_px;
-    let (stripe, _) = extract_stripe(&to_frame(&view.stripe), &cfg.stripe);
+    let (stripe, _) = extract_stripe(&stripe_frame(view), &cfg.stripe);
     let points: Vec<Point3<f64>> = stripe
         .iter()
         .filter(|s| inside_grid(Point2::new(s.u, s.v), &quad, margin_px))
@@ -246,14 +282,17 @@ pub fn fit_laser_plane(
     let mut outliers = 0;
     let mut inliers = all.clone();
     for _ in 0..3 {
-        let dist_of = |p: &Point3<f64>| {
-            (plane[0] * p.x + plane[1] * p.y + plane[2] * p.z + plane[3]).abs()
-        };
+        let dist_of =
+            |p: &Point3<f64>| (plane[0] * p.x + plane[1] * p.y + plane[2] * p.z + plane[3]).abs();
         let mut d: Vec<f64> = all.iter().map(dist_of).collect();
         d.sort_by(f64::total_cmp);
         let sigma = 1.4826 * d[d.len() / 2];
         let limit = (cfg.outlier_sigma * sigma).max(1e-7);
-        inliers = all.iter().copied().filter(|p| dist_of(p) <= limit).collect();
+        inliers = all
+            .iter()
+            .copied()
+            .filter(|p| dist_of(p) <= limit)
+            .collect();
         outliers = all.len() - inliers.len();
         match plane_through(&inliers) {
             Some((p, _)) => plane = p,

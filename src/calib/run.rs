@@ -127,8 +127,7 @@ impl RayModel for FlatPortRays {
 
 fn read_json<T: serde::de::DeserializeOwned>(path: &Path, what: &str) -> Result<T> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    serde_json::from_str(&text)
-        .map_err(|e| Error::input(path, format!("not a valid {what}: {e}")))
+    serde_json::from_str(&text).map_err(|e| Error::input(path, format!("not a valid {what}: {e}")))
 }
 
 /// The `extrinsics` section of any JSON file that has one (a calib.json, or a mounting file
@@ -143,13 +142,22 @@ fn load_extrinsics(path: &Path) -> Result<Extrinsics> {
         .extrinsics
         .ok_or_else(|| Error::input(path, "has no extrinsics section to copy"))?;
     if e.imu_camera().is_none() {
-        return Err(Error::input(path, "extrinsics.T_imu_camera is not a rigid transform"));
+        return Err(Error::input(
+            path,
+            "extrinsics.T_imu_camera is not a rigid transform",
+        ));
     }
     if e.camera_dvl().is_none() {
-        return Err(Error::input(path, "extrinsics.T_camera_dvl is not a rigid transform"));
+        return Err(Error::input(
+            path,
+            "extrinsics.T_camera_dvl is not a rigid transform",
+        ));
     }
     if !e.time_offset_camera_imu_s.is_finite() {
-        return Err(Error::input(path, "extrinsics.time_offset_camera_imu_s is not a number"));
+        return Err(Error::input(
+            path,
+            "extrinsics.time_offset_camera_imu_s is not a number",
+        ));
     }
     Ok(e)
 }
@@ -194,12 +202,27 @@ fn resolve_board(cfg: &CalibrateConfig, folder: Option<&Path>, input: &Path) -> 
 fn validate_port(p: &FlatPort, path: &Path) -> Result<()> {
     let n = Vector3::from(p.normal);
     let checks = [
-        (n.iter().all(|v| v.is_finite()) && (n.norm() - 1.0).abs() < 1e-3, "normal must be a unit vector"),
+        (
+            n.iter().all(|v| v.is_finite()) && (n.norm() - 1.0).abs() < 1e-3,
+            "normal must be a unit vector",
+        ),
         (p.d0_m.is_finite() && p.d0_m >= 0.0, "d0_m must be >= 0"),
-        (p.glass_thickness_m.is_finite() && p.glass_thickness_m >= 0.0, "glass_thickness_m must be >= 0"),
-        (p.n_glass.is_finite() && p.n_glass >= 1.0, "n_glass must be >= 1"),
-        (p.n_water.is_finite() && p.n_water >= 1.0, "n_water must be >= 1"),
-        (n.z > 0.5, "normal must point roughly along the optical axis (+z)"),
+        (
+            p.glass_thickness_m.is_finite() && p.glass_thickness_m >= 0.0,
+            "glass_thickness_m must be >= 0",
+        ),
+        (
+            p.n_glass.is_finite() && p.n_glass >= 1.0,
+            "n_glass must be >= 1",
+        ),
+        (
+            p.n_water.is_finite() && p.n_water >= 1.0,
+            "n_water must be >= 1",
+        ),
+        (
+            n.z > 0.5,
+            "normal must point roughly along the optical axis (+z)",
+        ),
     ];
     match checks.iter().find(|(ok, _)| !ok) {
         Some((_, why)) => Err(Error::input(path, format!("port: {why}"))),
@@ -373,7 +396,11 @@ pub fn calibrate(
     timings.insert("intrinsics".to_string(), t.elapsed().as_secs_f64());
 
     let mut warnings = intr.warnings.clone();
-    let model = if port.is_some() { "flat-port" } else { "pinhole-brown" };
+    let model = if port.is_some() {
+        "flat-port"
+    } else {
+        "pinhole-brown"
+    };
     let mut camera = CameraCalib {
         model: model.to_string(),
         width,
@@ -551,10 +578,16 @@ fn write_debug_views(
         };
         let img = super::debug::draw_view(&view.image, &corners, &residuals, &inlier, gain);
         let stem = view.name.replace(['/', '#'], "_");
-        let path = dir.join(format!("{}.debug.png", Path::new(&stem).with_extension("").display()));
+        let path = dir.join(format!(
+            "{}.debug.png",
+            Path::new(&stem).with_extension("").display()
+        ));
         let mut bytes = Vec::new();
-        img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-            .map_err(|e| Error::Internal(format!("encoding {}: {e}", path.display())))?;
+        img.write_to(
+            &mut std::io::Cursor::new(&mut bytes),
+            image::ImageFormat::Png,
+        )
+        .map_err(|e| Error::Internal(format!("encoding {}: {e}", path.display())))?;
         write_atomic(&path, &bytes)?;
     }
     Ok(())
@@ -576,6 +609,9 @@ pub fn write_calibration(calibration: &CalibrationFile, path: &Path) -> Result<V
         &info,
         super::export::camera_info_yaml(&calibration.camera, "uwsld").as_bytes(),
     )?;
-    write_atomic(&ocv, super::export::opencv_yaml(&calibration.camera).as_bytes())?;
+    write_atomic(
+        &ocv,
+        super::export::opencv_yaml(&calibration.camera).as_bytes(),
+    )?;
     Ok(vec![path.to_path_buf(), info, ocv])
 }

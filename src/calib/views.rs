@@ -188,10 +188,11 @@ fn laser_board_stem(name: &str) -> Option<String> {
 }
 
 fn check_sizes(set: &ViewSet) -> Result<()> {
-    let all = set
-        .views
-        .iter()
-        .chain(set.laser.iter().flat_map(|l| std::iter::once(&l.stripe).chain(&l.board)));
+    let all = set.views.iter().chain(
+        set.laser
+            .iter()
+            .flat_map(|l| std::iter::once(&l.stripe).chain(&l.board)),
+    );
     let mut sizes: BTreeMap<(u32, u32), Vec<&str>> = BTreeMap::new();
     for v in all {
         sizes

@@ -50,7 +50,8 @@ pub fn render_board(
                         // inner corners at 0..cols-1; one more square of white margin.
                         let i = (x / square).floor() as i64;
                         let j = (y / square).floor() as i64;
-                        let in_board = i >= -1 && i <= cols as i64 - 1 && j >= -1 && j <= rows as i64 - 1;
+                        let in_board =
+                            i >= -1 && i <= cols as i64 - 1 && j >= -1 && j <= rows as i64 - 1;
                         let in_margin = i >= -2 && i <= cols as i64 && j >= -2 && j <= rows as i64;
                         if in_board {
                             if (i + j).rem_euclid(2) == 0 {
@@ -72,8 +73,17 @@ pub fn render_board(
 }
 
 /// `n` varied poses of a board about 0.5 m away, tilted up to ~35° about varied axes.
-pub fn varied_poses(n: usize, cols: usize, rows: usize, square: f64) -> Vec<(Rotation3<f64>, Vector3<f64>)> {
-    let centre = Vector3::new((cols - 1) as f64 * square / 2.0, (rows - 1) as f64 * square / 2.0, 0.0);
+pub fn varied_poses(
+    n: usize,
+    cols: usize,
+    rows: usize,
+    square: f64,
+) -> Vec<(Rotation3<f64>, Vector3<f64>)> {
+    let centre = Vector3::new(
+        (cols - 1) as f64 * square / 2.0,
+        (rows - 1) as f64 * square / 2.0,
+        0.0,
+    );
     (0..n)
         .map(|i| {
             let a = i as f64 * 2.399_963; // golden angle: axes spread round the circle
