@@ -121,7 +121,7 @@ struct CalibrateArgs {
     /// Write each view with detected corners and residual arrows into this folder.
     #[arg(long, value_name = "DIR")]
     debug_dir: Option<PathBuf>,
-    /// Keep fx/fy at the initial estimate's ratio.
+    /// Constrain fy = fx (square pixels).
     #[arg(long)]
     fix_aspect_ratio: bool,
     /// Estimate the skew term (default: zero skew, as in every modern sensor).

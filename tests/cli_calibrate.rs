@@ -57,9 +57,13 @@ fn recovers_known_pinhole_intrinsics_and_writes_all_formats() {
         "--out",
         s(&out),
         "--json",
+        "--debug-dir",
+        s(&tmp.path().join("debug")),
     ]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stderr.contains("broken.png"), "{stderr}");
+    let debug = image::open(tmp.path().join("debug/view_00.debug.png")).unwrap();
+    assert_eq!((debug.width(), debug.height()), (W, H));
     let report: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(report["views_used"], 8, "{stderr}");
     let calib = uwsld::calib::CalibrationFile::load(&out).unwrap();
@@ -197,4 +201,74 @@ fn board_flag_needs_square_and_board_json_is_read() {
     let (code, _, err) = uwsld(&["calibrate", s(&views)]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("board.json"), "{err}");
+}
+
+#[test]
+fn calibrates_from_the_image_topic_of_a_log() {
+    use uwsld::log::{Header, ImageMsg, LogWriter, Message, MessageKind, WriterOptions};
+    let tmp = tempfile::tempdir().unwrap();
+    let log = tmp.path().join("boards.mcap");
+    let mut w = LogWriter::create(&log, WriterOptions::default()).unwrap();
+    let topic = w
+        .add_topic("/camera/image_raw", MessageKind::Image)
+        .unwrap();
+    // Each pose twice in a row, as a slow camera would record it; --every 2 keeps one of each.
+    for (i, (rot, t)) in varied_poses(6, 9, 6, 0.02).iter().enumerate() {
+        let img = render_board(W, H, &TRUTH, 9, 6, 0.02, rot, t);
+        for k in 0..2 {
+            let stamp = 1_000_000_000 + (2 * i + k) as i64 * 100_000_000;
+            let msg = Message::Image(ImageMsg {
+                header: Header {
+                    stamp_ns: stamp,
+                    frame_id: "camera".into(),
+                },
+                height: H,
+                width: W,
+                encoding: "mono8".into(),
+                is_bigendian: false,
+                step: W,
+                data: img.as_raw().clone(),
+            });
+            w.write(topic, stamp, &msg).unwrap();
+        }
+    }
+    w.finish().unwrap();
+    let out = tmp.path().join("calib.json");
+    let (code, stdout, err) = uwsld(&[
+        "calibrate",
+        s(&log),
+        "--every",
+        "2",
+        "--board",
+        "9x6",
+        "--square",
+        "0.02",
+        "--out",
+        s(&out),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let report: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(report["views_total"], 6, "{err}");
+    assert_eq!(report["views_used"], 6, "{err}");
+    let k = uwsld::calib::CalibrationFile::load(&out).unwrap().camera.k;
+    assert!((k[0] - TRUTH.fx).abs() / TRUTH.fx < 0.002, "fx {}", k[0]);
+}
+
+#[test]
+fn a_bad_port_file_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let views = tmp.path().join("views");
+    write_boards(&views, 3, W, H);
+    std::fs::write(
+        views.join("port.json"),
+        r#"{"normal": [0, 0, 1], "d0_m": 0.0005, "glass_thickness_m": 0.005, "n_glass": 0.5, "n_water": 1.333}"#,
+    )
+    .unwrap();
+    let (code, _, err) = uwsld(&["calibrate", s(&views), "--board", "9x6", "--square", "0.02"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("port.json") && err.contains("n_glass"),
+        "{err}"
+    );
 }
