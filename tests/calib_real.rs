@@ -19,7 +19,7 @@ fn data(dir: &str) -> Option<PathBuf> {
     }
 }
 
-fn run(dir: &PathBuf, cols: usize, rows: usize) -> CalibrateOutcome {
+fn run(dir: &std::path::Path, cols: usize, rows: usize) -> CalibrateOutcome {
     let cfg = CalibrateConfig {
         // The squares' size is not known; it scales only the poses, never the intrinsics.
         board: Some(BoardSpec {

@@ -163,15 +163,21 @@ fn plane_through(points: &[Point3<f64>]) -> Option<([f64; 4], [f64; 3])> {
         .then_some(([normal.x, normal.y, normal.z, d], spread.map(f64::sqrt)))
 }
 
+/// The camera as this calibration estimated it: the model the reconstruction will use, and
+/// the lens parameters and ray model the board poses are solved with.
+pub struct EstimatedCamera<'a> {
+    pub model: &'a CameraModel,
+    pub k: [f64; 5],
+    pub dist: [f64; 5],
+    pub rays: &'a dyn RayModel,
+}
+
 /// Stripe points of one view on its board, in the camera frame.
 fn view_points(
     view: &LaserView,
-    camera: &CameraModel,
+    cam: &EstimatedCamera,
     spec: &BoardSpec,
     detect_cfg: &DetectConfig,
-    k: &[f64; 5],
-    dist: &[f64; 5],
-    model: &dyn RayModel,
     cfg: &LaserPlaneConfig,
 ) -> std::result::Result<(Vec<Point3<f64>>, f64), String> {
     let board_image = view.board.as_ref().unwrap_or(&view.stripe);
@@ -191,7 +197,7 @@ fn view_points(
         image: detection.corners.iter().map(|c| c.px).collect(),
     };
     let (rotation, translation, rms) =
-        estimate_board_pose(k, dist, model, &obs).map_err(|e| e.to_string())?;
+        estimate_board_pose(&cam.k, &cam.dist, cam.rays, &obs).map_err(|e| e.to_string())?;
     let corner = |col: usize, row: usize| {
         detection
             .corners
@@ -211,7 +217,7 @@ fn view_points(
     let points: Vec<Point3<f64>> = stripe
         .iter()
         .filter(|s| inside_grid(Point2::new(s.u, s.v), &quad, margin_px))
-        .filter_map(|s| camera.back_project(s.u, s.v))
+        .filter_map(|s| cam.model.back_project(s.u, s.v))
         .filter_map(|ray| intersect_plane(&ray, &plane, 0.05))
         .collect();
     Ok((points, rms))
@@ -219,22 +225,18 @@ fn view_points(
 
 /// Fit the light plane to the stripe views. Needs at least two board poses that are not
 /// parallel, or the stripe points are one line and the plane is not determined.
-#[allow(clippy::too_many_arguments)]
 pub fn fit_laser_plane(
     views: &[LaserView],
-    camera: &CameraModel,
+    cam: &EstimatedCamera,
     spec: &BoardSpec,
     detect_cfg: &DetectConfig,
-    k: &[f64; 5],
-    dist: &[f64; 5],
-    model: &dyn RayModel,
     cfg: &LaserPlaneConfig,
 ) -> Result<LaserPlaneFit> {
     let mut all = Vec::new();
     let mut fits = Vec::new();
     for view in views {
         let name = view.stripe.name.clone();
-        match view_points(view, camera, spec, detect_cfg, k, dist, model, cfg) {
+        match view_points(view, cam, spec, detect_cfg, cfg) {
             Ok((pts, rms)) if pts.len() >= cfg.min_points_per_view => {
                 fits.push(LaserViewFit {
                     name,

@@ -5,7 +5,7 @@ use super::detect::{detect_board, BoardSpec, DetectConfig, DetectOutcome};
 use super::intrinsics::{
     calibrate_intrinsics, IntrinsicsConfig, IntrinsicsResult, Pinhole, RayModel, ViewObservations,
 };
-use super::laser::{fit_laser_plane, LaserPlaneConfig, LaserPlaneFit};
+use super::laser::{fit_laser_plane, EstimatedCamera, LaserPlaneConfig, LaserPlaneFit};
 use super::views::{load_views, LogViewOptions, Skipped, View};
 use super::{CalibrationFile, CameraCalib, Extrinsics, FlatPort, LaserCalib, CALIBRATION_FORMAT};
 use crate::camera::CameraModel;
@@ -433,16 +433,13 @@ pub fn calibrate(
         progress(Progress::Stage("light plane".into()));
         let t = Instant::now();
         let model = CameraModel::from_calib(&camera);
-        let fit = fit_laser_plane(
-            &set.laser,
-            &model,
-            &board,
-            &cfg.detect,
-            &intr.k,
-            &intr.dist,
-            rays.as_ref(),
-            &cfg.laser,
-        )?;
+        let cam = EstimatedCamera {
+            model: &model,
+            k: intr.k,
+            dist: intr.dist,
+            rays: rays.as_ref(),
+        };
+        let fit = fit_laser_plane(&set.laser, &cam, &board, &cfg.detect, &cfg.laser)?;
         timings.insert("laser".to_string(), t.elapsed().as_secs_f64());
         warnings.extend(fit.warnings.iter().cloned());
         laser = Some(LaserCalib {

@@ -14,6 +14,7 @@ pub struct PinholeTruth {
 
 /// A board of `cols` x `rows` inner corners (so cols+1 x rows+1 squares) with a white margin
 /// of one square, seen from pose (R, t) board→camera.
+#[allow(clippy::too_many_arguments)]
 pub fn render_board(
     w: u32,
     h: u32,
@@ -50,8 +51,7 @@ pub fn render_board(
                         // inner corners at 0..cols-1; one more square of white margin.
                         let i = (x / square).floor() as i64;
                         let j = (y / square).floor() as i64;
-                        let in_board =
-                            i >= -1 && i <= cols as i64 - 1 && j >= -1 && j <= rows as i64 - 1;
+                        let in_board = i >= -1 && i < cols as i64 && j >= -1 && j < rows as i64;
                         let in_margin = i >= -2 && i <= cols as i64 && j >= -2 && j <= rows as i64;
                         if in_board {
                             if (i + j).rem_euclid(2) == 0 {
