@@ -1,10 +1,12 @@
 //! `uwsld calibrate` end to end on boards rendered by an ideal pinhole camera of known
 //! intrinsics, and its answers to bad input: a clear message, exit code 2, no output file.
+#[path = "support/cli.rs"]
+mod cli;
+use cli::uwsld;
 #[path = "support/board_images.rs"]
 mod board_images;
 use board_images::{render_board, varied_poses, PinholeTruth};
 use std::path::Path;
-use std::process::Command;
 
 const W: u32 = 640;
 const H: u32 = 480;
@@ -14,18 +16,6 @@ const TRUTH: PinholeTruth = PinholeTruth {
     cx: 322.5,
     cy: 237.0,
 };
-
-fn uwsld(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_uwsld"))
-        .args(args)
-        .output()
-        .expect("run uwsld");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 fn write_boards(dir: &Path, n: usize, w: u32, h: u32) {
     std::fs::create_dir_all(dir).unwrap();

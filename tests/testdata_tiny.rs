@@ -1,22 +1,12 @@
 //! The committed sample log (`testdata/tiny`, 160×120 at 5 fps, 4 mm between stripes): the
 //! reconstruction of a log nobody regenerates per run, truncated-log handling and `info`.
+#[path = "support/cli.rs"]
+mod cli;
+use cli::uwsld;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 fn testdata() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("testdata/tiny")
-}
-
-fn uwsld(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_uwsld"))
-        .args(args)
-        .output()
-        .expect("run uwsld");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 /// The calibration `uwsld calibrate` estimates from the committed views in `tiny/calib/`

@@ -84,6 +84,11 @@ pub struct PipeFitConfig {
     pub edge_margin_mm: f64,
     /// Plateau length used to measure the point density beside a pipe end. Default 10 mm.
     pub density_span_mm: f64,
+    /// At a pipe end, points up to this far outward beyond the surface band still count as the
+    /// end section's surface. Where the end lies in the laser's shadow the sheet straddles the
+    /// rim and the rim's stripe fragment, a truncated Gaussian, triangulates ~0.6 mm above the
+    /// surface; left out, it moved that end ~0.5 mm inward on simulated Pipeline A. Default 1 mm.
+    pub end_rim_mm: f64,
     /// A profile bin counts as pipe when it holds at least this share of the median bin count;
     /// the pipe starts at the first run of such bins. Default 0.2.
     pub end_min_density_fraction: f64,
@@ -116,6 +121,7 @@ impl Default for PipeFitConfig {
             edge_window_mm: 2.5,
             edge_margin_mm: 1.5,
             density_span_mm: 10.0,
+            end_rim_mm: 1.0,
             end_min_density_fraction: 0.2,
             end_min_run_bins: 4,
         }
@@ -350,6 +356,7 @@ fn check_config(cfg: &PipeFitConfig) -> Result<()> {
         ("flange_min_excess_mm", cfg.flange_min_excess_mm),
         ("flange_min_length_mm", cfg.flange_min_length_mm),
         ("edge_margin_mm", cfg.edge_margin_mm),
+        ("end_rim_mm", cfg.end_rim_mm),
         ("shell_min_factor", cfg.shell_min_factor),
         ("min_inlier_fraction", cfg.min_inlier_fraction),
         ("end_min_density_fraction", cfg.end_min_density_fraction),

@@ -62,12 +62,13 @@ impl Shell {
         let n = self.r[rg].iter().filter(|r| **r >= lo && **r < hi).count();
         n as f64 * band / depth
     }
-    /// Points in `[t0, t1)` whose radius is within `band` of `rc`.
-    fn count_band(&self, t0: f64, t1: f64, rc: f64, band: f64) -> usize {
+    /// Points in `[t0, t1)` whose radius is within `band` of `rc`, or up to `rim` beyond it
+    /// outward.
+    fn count_band(&self, t0: f64, t1: f64, rc: f64, band: f64, rim: f64) -> usize {
         let rg = self.range(t0, t1);
         self.r[rg]
             .iter()
-            .filter(|r| (**r - rc).abs() < band)
+            .filter(|r| in_band(**r, rc, band, rim))
             .count()
     }
 }
@@ -200,12 +201,12 @@ pub(crate) fn segment_pipe(
     // The window around a coarse edge must contain the true edge; a coarse edge off by more
     // than the window (sparse, shadowed bins flagged as flange) shows as an estimate pinned
     // to the window's end, so the window is re-centred on the estimate and the edge redone.
-    let refine = |rc: f64, coarse: f64, dir: f64, limit: f64, depth: f64| -> f64 {
+    let refine = |rc: f64, coarse: f64, dir: f64, limit: f64, depth: f64, rim: f64| -> f64 {
         let mut c = coarse;
         let mut e = c;
         for _ in 0..4 {
             let period = stripe_period(&shell, c, dir, cfg);
-            e = refine_edge(&shell, rc, band, depth, c, dir, limit, period, cfg);
+            e = refine_edge(&shell, rc, band, rim, depth, c, dir, limit, period, cfg);
             let inside_ref = dir * (c + dir * m - e);
             let inside_outer = dir * (e - (c - dir * w));
             if (inside_ref > 0.5 && inside_outer > 0.5) || (e - c).abs() < 0.05 {
@@ -239,8 +240,8 @@ pub(crate) fn segment_pipe(
         let rf = median_mut(&mut rs);
         let depth = (0.5 * (rf - radius) - band).min(5.0);
         flanges.push(Fl {
-            a: refine(rf, a, 1.0, b, depth),
-            b: refine(rf, b, -1.0, a, depth),
+            a: refine(rf, a, 1.0, b, depth, 0.0),
+            b: refine(rf, b, -1.0, a, depth, 0.0),
             radius: rf,
         });
     }
@@ -253,13 +254,13 @@ pub(crate) fn segment_pipe(
         flanges[0].a
     } else {
         let limit = runs.first().map_or(coarse_end, |r| bin_lo(r.0));
-        refine(radius, coarse_start, 1.0, limit, depth)
+        refine(radius, coarse_start, 1.0, limit, depth, cfg.end_rim_mm)
     };
     let end = if ends_with_flange {
         flanges[flanges.len() - 1].b
     } else {
         let limit = runs.last().map_or(coarse_start, |r| bin_lo(r.1 + 1));
-        refine(radius, coarse_end, -1.0, limit, depth)
+        refine(radius, coarse_end, -1.0, limit, depth, cfg.end_rim_mm)
     };
 
     // Edges in order; a refinement that breaks the order falls back to the coarse edges.
@@ -390,10 +391,20 @@ pub(crate) fn segment_pipe(
 /// removes that: the density between edge and m repeats one whole number of periods inside
 /// the plateau, so the edge is where the same count N is reached there, shifted back.
 #[allow(clippy::too_many_arguments)]
+/// Is radius `r` a point of the surface of radius `rc`? Within `band` of it, or up to `rim`
+/// more outward: at a pipe end in the laser's shadow the sheet straddles the rim, and the rim
+/// fragment, a truncated Gaussian, triangulates above the surface.
+fn in_band(r: f64, rc: f64, band: f64, rim: f64) -> bool {
+    let d = r - rc;
+    d > -band && d < band + rim
+}
+
+#[allow(clippy::too_many_arguments)]
 fn refine_edge(
     shell: &Shell,
     rc: f64,
     band: f64,
+    rim: f64,
     depth: f64,
     coarse: f64,
     dir: f64,
@@ -409,7 +420,7 @@ fn refine_edge(
         return coarse;
     }
     let (lo, hi) = if dir > 0.0 { (outer, m) } else { (m, outer) };
-    let n = shell.count_band(lo, hi, rc, band) as f64
+    let n = shell.count_band(lo, hi, rc, band, rim) as f64
         - shell.face_points(coarse - w, coarse + w, rc, band, depth);
     let n = n.max(0.0);
 
@@ -434,7 +445,7 @@ fn refine_edge(
             let ts: Vec<f64> = shell.t[rg.clone()]
                 .iter()
                 .zip(&shell.r[rg])
-                .filter(|(_, r)| (**r - rc).abs() < band)
+                .filter(|(_, r)| in_band(**r, rc, band, rim))
                 .map(|(t, _)| *t)
                 .collect();
             if need >= 1 && need < ts.len() {
@@ -460,7 +471,7 @@ fn refine_edge(
     } else {
         (m - span, m)
     };
-    let rho = shell.count_band(p0, p1, rc, band) as f64 / span;
+    let rho = shell.count_band(p0, p1, rc, band, rim) as f64 / span;
     if rho <= 0.0 {
         return coarse;
     }

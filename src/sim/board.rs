@@ -236,43 +236,6 @@ fn lamp_beam(v: &ViewScene, cos_angle: f64) -> f64 {
     (-(1.0 - cos_angle) / (v.lamp_width_rad * v.lamp_width_rad)).exp()
 }
 
-/// Separable Gaussian blur with clamped borders, rows in parallel.
-fn blur_parallel(img: &mut [f32], w: usize, h: usize, sigma: f64) {
-    use rayon::prelude::*;
-    if sigma <= 0.0 || w == 0 || h == 0 {
-        return;
-    }
-    let r = (3.0 * sigma).ceil() as i64;
-    let mut k: Vec<f32> = (-r..=r)
-        .map(|i| (-0.5 * (i as f64 / sigma).powi(2)).exp() as f32)
-        .collect();
-    let sum: f32 = k.iter().sum();
-    k.iter_mut().for_each(|x| *x /= sum);
-    let mut tmp = vec![0.0f32; w * h];
-    tmp.par_chunks_mut(w)
-        .zip(img.par_chunks(w))
-        .for_each(|(out, row)| {
-            for (x, o) in out.iter_mut().enumerate() {
-                let mut acc = 0.0;
-                for (j, kv) in k.iter().enumerate() {
-                    let xx = (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize;
-                    acc += kv * row[xx];
-                }
-                *o = acc;
-            }
-        });
-    img.par_chunks_mut(w).enumerate().for_each(|(y, out)| {
-        for (x, o) in out.iter_mut().enumerate() {
-            let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
-                acc += kv * tmp[yy * w + x];
-            }
-            *o = acc;
-        }
-    });
-}
-
 /// Renders calibration images of one camera.
 pub struct ViewRenderer {
     cam: CameraModel,
@@ -525,7 +488,7 @@ impl ViewRenderer {
                 }
             }
         });
-        blur_parallel(&mut img, w, h, v.blur_px);
+        super::render::blur(&mut img, w, h, v.blur_px);
         img
     }
 

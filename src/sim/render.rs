@@ -743,8 +743,10 @@ impl<'a> Renderer<'a> {
     }
 }
 
-/// Separable Gaussian blur with clamped borders.
+/// Separable Gaussian blur with clamped borders, rows in parallel (each output pixel sums
+/// in the same order as a serial pass, so results do not depend on the thread count).
 pub fn blur(img: &mut [f32], w: usize, h: usize, sigma: f64) {
+    use rayon::prelude::*;
     if sigma <= 0.0 || w == 0 || h == 0 {
         return;
     }
@@ -752,28 +754,29 @@ pub fn blur(img: &mut [f32], w: usize, h: usize, sigma: f64) {
     let mut k: Vec<f32> = (-r..=r)
         .map(|i| (-0.5 * (i as f64 / sigma).powi(2)).exp() as f32)
         .collect();
-    let s: f32 = k.iter().sum();
-    k.iter_mut().for_each(|v| *v /= s);
+    let sum: f32 = k.iter().sum();
+    k.iter_mut().for_each(|x| *x /= sum);
     let mut tmp = vec![0.0f32; w * h];
-    for y in 0..h {
-        let row = &img[y * w..(y + 1) * w];
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let xx = (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize;
-                acc += kv * row[xx];
+    tmp.par_chunks_mut(w)
+        .zip(img.par_chunks(w))
+        .for_each(|(out, row)| {
+            for (x, o) in out.iter_mut().enumerate() {
+                let mut acc = 0.0;
+                for (j, kv) in k.iter().enumerate() {
+                    let xx = (x as i64 + j as i64 - r).clamp(0, w as i64 - 1) as usize;
+                    acc += kv * row[xx];
+                }
+                *o = acc;
             }
-            tmp[y * w + x] = acc;
-        }
-    }
-    for y in 0..h {
-        for x in 0..w {
+        });
+    img.par_chunks_mut(w).enumerate().for_each(|(y, out)| {
+        for (x, o) in out.iter_mut().enumerate() {
             let mut acc = 0.0;
             for (j, kv) in k.iter().enumerate() {
                 let yy = (y as i64 + j as i64 - r).clamp(0, h as i64 - 1) as usize;
                 acc += kv * tmp[yy * w + x];
             }
-            img[y * w + x] = acc;
+            *o = acc;
         }
-    }
+    });
 }
