@@ -458,7 +458,8 @@ fn same_seed_same_bytes() {
         .map(|e| e.unwrap().file_name())
         .collect();
     names.sort();
-    assert_eq!(names.len(), 3 + 20 + 12, "{names:?}");
+    // board.json, port.json, mounting.json, corners_truth.json; 20 views; 6 laser pairs.
+    assert_eq!(names.len(), 4 + 20 + 12, "{names:?}");
     for n in &names {
         assert_eq!(
             std::fs::read(a.join(n)).unwrap(),
