@@ -262,3 +262,38 @@ fn a_bad_port_file_is_named() {
         "{err}"
     );
 }
+
+/// The paper's figure (5 mm JGS-2 quartz, n 1.458: d0 = 0.545 mm) comes out for a lens of
+/// about 92° field in air (docs/REFRACTION.md); the field must be given.
+#[test]
+fn calibrate_port_reproduces_the_papers_d0() {
+    let (code, stdout, err) = uwsld(&[
+        "calibrate",
+        "port",
+        "--glass-thickness",
+        "0.005",
+        "--n-glass",
+        "1.458",
+        "--half-fov-deg",
+        "46.26",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let d0_mm = v["d0_m"].as_f64().unwrap() * 1e3;
+    eprintln!("d0 = {d0_mm:.4} mm");
+    assert!((d0_mm - 0.545).abs() < 0.001, "d0 {d0_mm} mm");
+    let (code, _, err) = uwsld(&["calibrate", "port", "--glass-thickness", "0.005"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--half-fov-deg"), "{err}");
+    let (code, _, err) = uwsld(&[
+        "calibrate",
+        "port",
+        "--n-glass",
+        "0.9",
+        "--half-fov-deg",
+        "30",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("n_glass"), "{err}");
+}
