@@ -93,14 +93,7 @@ fn main() {
     };
     bench("ximea left (real)", &images(&real), &spec);
     let tmp = std::env::temp_dir().join(format!("uwsld-bench-calib-{}", std::process::id()));
-    let opts = uwsld::sim::SimOptions {
-        scenario: "checkerboard-water".into(),
-        seed: 3,
-        width: None,
-        height: None,
-        fps: None,
-        speed_m_s: None,
-    };
+    let opts = uwsld::sim::SimOptions::named("checkerboard-water", 3);
     if uwsld::sim::simulate(&opts, &tmp, &mut |_, _| {}).is_ok() {
         let views: Vec<_> = images(&tmp.join("calib"))
             .into_iter()

@@ -482,14 +482,7 @@ fn run_demo(a: DemoArgs) -> Result<(), Error> {
         "1/4 simulating the built-in `demo` scenario into {}",
         sim_dir.display()
     );
-    let opts = sim::SimOptions {
-        scenario: "demo".into(),
-        seed: 1,
-        width: None,
-        height: None,
-        fps: None,
-        speed_m_s: None,
-    };
+    let opts = sim::SimOptions::named("demo", 1);
     simulate_with_progress(&opts, &sim_dir)?;
     let views = sim_dir.join("calib");
     eprintln!(

@@ -8,14 +8,7 @@ use uwsld::sim::board::{CalibTruth, ViewKind};
 use uwsld::sim::{simulate, SimOptions};
 
 fn simulate_views(dir: &Path) {
-    let opts = SimOptions {
-        scenario: "checkerboard-water".into(),
-        seed: 3,
-        width: None,
-        height: None,
-        fps: None,
-        speed_m_s: None,
-    };
+    let opts = SimOptions::named("checkerboard-water", 3);
     simulate(&opts, dir, &mut |_, _| {}).expect("simulate checkerboard-water");
 }
 

@@ -57,6 +57,17 @@ pub struct SimOptions {
     pub speed_m_s: Option<f64>,
 }
 
+impl SimOptions {
+    /// A named scenario at its own settings.
+    pub fn named(scenario: &str, seed: u64) -> Self {
+        SimOptions {
+            scenario: scenario.into(),
+            seed,
+            ..SimOptions::default()
+        }
+    }
+}
+
 impl Default for SimOptions {
     fn default() -> Self {
         SimOptions {
