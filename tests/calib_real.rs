@@ -119,10 +119,16 @@ fn dreameer_symmetric_boards_are_found_in_nine_views_of_ten() {
             summary(&format!("{set}/{side}"), &o);
             // View 01 of each side shows no board (the data set's README).
             let with_board = o.report.views_total - 1;
-            let found = o.report.views_found;
+            // Counted as found only when the solve kept the view: a wrongly labelled grid is
+            // found by nobody's standard, even if the detector returned it.
+            let found = o.report.views_used;
             assert!(
                 found as f64 >= 0.9 * with_board as f64,
                 "{set}/{side}: board found in {found} of {with_board} views"
+            );
+            assert_eq!(
+                o.report.views_found, found,
+                "{set}/{side}: a detection the solve dropped"
             );
         }
     }

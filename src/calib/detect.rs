@@ -68,6 +68,11 @@ pub struct DetectConfig {
     pub refine_min_eigen_ratio: f64,
     /// Gaussian smoothing (sigma, pixels) before the refinement's gradients.
     pub refine_gradient_sigma: f64,
+    /// A labelled grid is accepted only if a homography from its grid coordinates to its
+    /// corners leaves no corner farther off than this fraction of the median square side; a
+    /// corner labelled one square off is a whole square off. Lens distortion bends a real grid
+    /// by well under this (≤ 0.1 square on the real sets). Default 0.3.
+    pub max_grid_residual_fraction: f64,
 }
 
 impl Default for DetectConfig {
@@ -95,6 +100,7 @@ impl Default for DetectConfig {
             // sub-pixel phase and halves the noise; measured best among 0.5-1.5 px on rendered
             // boards, and small against the smallest useful square (~8 px).
             refine_gradient_sigma: 1.0,
+            max_grid_residual_fraction: 0.3,
         }
     }
 }
@@ -415,6 +421,33 @@ type GridExtent = (usize, usize, usize);
 
 /// Search every attempt for a labelled grid spanning the board. Returns the matching grid with
 /// its labelling, or the extent of the largest grid seen.
+/// Does one plane's perspective explain the grid? A homography from grid coordinates to the
+/// raw corners must leave every corner within `max_fraction` of a square of where it predicts.
+fn grid_is_projective(grid: &RawGrid, max_fraction: f64) -> bool {
+    let mut from = Vec::with_capacity(grid.count);
+    let mut to = Vec::with_capacity(grid.count);
+    let mut cells = Vec::with_capacity(grid.count);
+    for v in 0..grid.height {
+        for u in 0..grid.width {
+            if let Some(p) = grid.at(u, v) {
+                from.push([u as f64, v as f64]);
+                to.push(p);
+                if let Some(c) = local_cell(grid, u, v, p) {
+                    cells.push(c);
+                }
+            }
+        }
+    }
+    let (Some(h), Some(cell)) = (super::zhang::homography_dlt(&from, &to), median(&mut cells))
+    else {
+        return false;
+    };
+    from.iter().zip(&to).all(|(f, t)| {
+        let q = h * nalgebra::Vector3::new(f[0], f[1], 1.0);
+        q.z.abs() > 1e-12 && (q.x / q.z - t[0]).hypot(q.y / q.z - t[1]) <= max_fraction * cell
+    })
+}
+
 fn find_grid(
     img: &GrayImage,
     spec: &BoardSpec,
@@ -443,7 +476,9 @@ fn find_grid(
             let Some(grid) = RawGrid::from_detection(&component.corners) else {
                 continue;
             };
-            if (grid.count as f64) >= cfg.min_corner_fraction * total {
+            if (grid.count as f64) >= cfg.min_corner_fraction * total
+                && grid_is_projective(&grid, cfg.max_grid_residual_fraction)
+            {
                 if let Some(lab) = choose_labelling(&grid, spec.cols, spec.rows) {
                     return Ok((grid, lab));
                 }
