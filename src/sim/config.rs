@@ -394,6 +394,9 @@ impl ScenarioConfig {
         c.camera.fps = 10.0;
         c.motion.speed_m_s = 0.015;
         c.water.particles_per_frame = 6;
+        // At 480×360 a corner's 0.02 px spans 2.7 times the angle it does at 1280×960: with 20
+        // views the estimated camera cost the demo's cloud 0.13 mm RMSE, with 40 it costs 0.01.
+        c.calib.views = 40;
         c
     }
 
