@@ -664,6 +664,13 @@ fn print_calibration(r: &uwsld::calib::run::CalibrationReport) {
             l.plane[0], l.plane[1], l.plane[2], l.plane[3], l.points, l.rms_mm
         );
     }
+    let g = &r.diagnostics;
+    eprintln!(
+        "view spread: board normals up to {:.1}° apart, {:.0} % of the image covered, field of view {:.1}°",
+        g.tilt_spread_deg,
+        100.0 * g.coverage,
+        g.fov_deg
+    );
     if !r.reliable {
         eprintln!("WARNING: this calibration is UNRELIABLE");
     }

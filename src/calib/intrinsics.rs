@@ -164,7 +164,7 @@ pub struct ViewResult {
 }
 
 /// Figures behind the reliability verdict.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize)]
 pub struct IntrinsicsDiagnostics {
     /// Largest angle between two board normals (degrees).
     pub tilt_spread_deg: f64,

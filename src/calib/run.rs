@@ -94,6 +94,8 @@ pub struct CalibrationReport {
     pub outliers_dropped: usize,
     pub iterations: usize,
     pub converged: bool,
+    /// The figures behind `reliable` (tilt spread, image coverage, conditioning).
+    pub diagnostics: super::intrinsics::IntrinsicsDiagnostics,
     pub views: Vec<ViewRow>,
     pub skipped: Vec<Skipped>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -528,6 +530,7 @@ pub fn calibrate(
         outliers_dropped: intr.outliers_dropped,
         iterations: intr.iterations,
         converged: intr.converged,
+        diagnostics: intr.diagnostics.clone(),
         views: rows,
         skipped: set.skipped.clone(),
         laser: laser_fit,
