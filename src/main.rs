@@ -108,9 +108,10 @@ struct CalibrateArgs {
     /// Ignore any port.json: a camera in air (model pinhole-brown).
     #[arg(long)]
     in_air: bool,
-    /// For a log: use every N-th camera frame.
-    #[arg(long, value_name = "N", default_value_t = 1)]
-    every: usize,
+    /// For a log: use every N-th camera frame (default: all, or every N-th so that at most 200
+    /// frames are used).
+    #[arg(long, value_name = "N")]
+    every: Option<usize>,
     /// For a log: the camera topic when there are several.
     #[arg(long, value_name = "TOPIC")]
     topic_camera: Option<String>,

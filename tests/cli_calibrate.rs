@@ -243,6 +243,14 @@ fn calibrates_from_the_image_topic_of_a_log() {
     assert_eq!(report["views_used"], 6, "{err}");
     let k = uwsld::calib::CalibrationFile::load(&out).unwrap().camera.k;
     assert!((k[0] - TRUTH.fx).abs() / TRUTH.fx < 0.002, "fx {}", k[0]);
+
+    // Without --every, a long log is thinned to at most `max_views` frames.
+    let opts = uwsld::calib::views::LogViewOptions {
+        max_views: 6,
+        ..Default::default()
+    };
+    let set = uwsld::calib::views::load_views(&log, &opts).unwrap();
+    assert_eq!((set.every, set.views.len()), (2, 6));
 }
 
 #[test]

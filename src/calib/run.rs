@@ -365,6 +365,15 @@ pub fn calibrate(
         ));
     }
     let (width, height) = set.views[0].image.dimensions();
+    let mut early_warnings = Vec::new();
+    if set.folder.is_none() && set.every > 1 && cfg.log.every.is_none() {
+        early_warnings.push(format!(
+            "used every {}th camera frame ({} views) to stay within {} views; pass --every to choose",
+            set.every,
+            set.views.len(),
+            cfg.log.max_views
+        ));
+    }
     timings.insert("read".to_string(), started.elapsed().as_secs_f64());
 
     progress(Progress::Stage("detecting".into()));
@@ -397,7 +406,8 @@ pub fn calibrate(
     let intr = calibrate_intrinsics(&observations, width, height, rays.as_ref(), &cfg.intrinsics)?;
     timings.insert("intrinsics".to_string(), t.elapsed().as_secs_f64());
 
-    let mut warnings = intr.warnings.clone();
+    let mut warnings = early_warnings;
+    warnings.extend(intr.warnings.iter().cloned());
     let model = if port.is_some() {
         "flat-port"
     } else {

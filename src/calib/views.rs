@@ -43,6 +43,8 @@ pub struct ViewSet {
     pub source: PathBuf,
     /// The folder holding `board.json` / `port.json`, when the input is a folder.
     pub folder: Option<PathBuf>,
+    /// For a log: the frame step used (every N-th camera frame).
+    pub every: usize,
 }
 
 #[derive(Debug, Clone)]
@@ -80,16 +82,20 @@ fn file_name(p: &Path) -> String {
 pub struct LogViewOptions {
     /// Camera topic when the log has several image topics.
     pub topic_camera: Option<String>,
-    /// Keep every N-th camera frame (1 = all). Consecutive frames of a slow scan are nearly the
-    /// same view and add cost, not information.
-    pub every: usize,
+    /// Keep every N-th camera frame. None: every frame, or as few as keep at most
+    /// `max_views` of them. Consecutive frames of a slow sweep are nearly the same view and add
+    /// cost (and memory: each view is held decoded), not information.
+    pub every: Option<usize>,
+    /// With `every` unset, at most this many frames are used. Default 200.
+    pub max_views: usize,
 }
 
 impl Default for LogViewOptions {
     fn default() -> Self {
         LogViewOptions {
             topic_camera: None,
-            every: 1,
+            every: None,
+            max_views: 200,
         }
     }
 }
@@ -226,17 +232,26 @@ fn check_sizes(set: &ViewSet) -> Result<()> {
 }
 
 fn load_log(path: &Path, opts: &LogViewOptions) -> Result<ViewSet> {
-    if opts.every == 0 {
+    if opts.every == Some(0) {
         return Err(Error::Usage("--every must be at least 1".into()));
     }
     let reader = LogReader::open(path)?;
     let topic = reader.camera_topic(opts.topic_camera.as_deref())?;
+    let frames = reader
+        .topics()
+        .iter()
+        .find(|t| t.topic == topic)
+        .map_or(0, |t| t.message_count as usize);
+    let every = opts
+        .every
+        .unwrap_or_else(|| frames.div_ceil(opts.max_views.max(1)).max(1));
     let mut set = ViewSet {
         source: path.to_path_buf(),
+        every,
         ..ViewSet::default()
     };
     for (index, item) in reader.messages(&[topic.as_str()]).enumerate() {
-        if index % opts.every != 0 {
+        if index % every != 0 {
             continue;
         }
         let name = format!("{topic}#{index}");
