@@ -105,7 +105,44 @@ pub fn rigid_from_row_major(m: &[f64; 16]) -> Option<Isometry3<f64>> {
     ))
 }
 
+impl FlatPort {
+    /// What makes this port unusable, naming the field; None when it is usable.
+    pub fn problem(&self) -> Option<&'static str> {
+        let [x, y, z] = self.normal;
+        let n = (x * x + y * y + z * z).sqrt();
+        if !(n.is_finite() && (n - 1.0).abs() < 1e-3) {
+            Some("normal must be a unit vector")
+        } else if z <= 0.5 {
+            Some("normal must point roughly along the optical axis (+z)")
+        } else if !(self.d0_m.is_finite() && self.d0_m >= 0.0) {
+            Some("d0_m must be >= 0")
+        } else if !(self.glass_thickness_m.is_finite() && self.glass_thickness_m >= 0.0) {
+            Some("glass_thickness_m must be >= 0")
+        } else if !(self.n_glass.is_finite() && self.n_glass >= 1.0) {
+            Some("n_glass must be >= 1")
+        } else if !(self.n_water.is_finite() && self.n_water >= 1.0) {
+            Some("n_water must be >= 1")
+        } else {
+            None
+        }
+    }
+}
+
 impl Extrinsics {
+    /// What makes these extrinsics unusable, naming the field; None when both poses are rigid
+    /// and the time offset is a number.
+    pub fn problem(&self) -> Option<&'static str> {
+        if self.imu_camera().is_none() {
+            Some("T_imu_camera is not a rigid transform")
+        } else if self.camera_dvl().is_none() {
+            Some("T_camera_dvl is not a rigid transform")
+        } else if !self.time_offset_camera_imu_s.is_finite() {
+            Some("time_offset_camera_imu_s is not a number")
+        } else {
+            None
+        }
+    }
+
     /// Pose of the camera on the vehicle; `validate` has checked it is rigid.
     pub fn imu_camera(&self) -> Option<Isometry3<f64>> {
         rigid_from_row_major(&self.t_imu_camera)
@@ -161,23 +198,8 @@ impl CalibrationFile {
             match &c.port {
                 None => return bad("camera.port", "required for model flat-port"),
                 Some(p) => {
-                    let n =
-                        (p.normal[0].powi(2) + p.normal[1].powi(2) + p.normal[2].powi(2)).sqrt();
-                    if !(0.5..=1.5).contains(&n) || p.normal[2] <= 0.0 {
-                        return bad(
-                            "camera.port.normal",
-                            "must be a unit vector pointing forward (+z)",
-                        );
-                    }
-                    if !(p.d0_m >= 0.0
-                        && p.glass_thickness_m >= 0.0
-                        && p.n_glass >= 1.0
-                        && p.n_water >= 1.0)
-                    {
-                        return bad(
-                            "camera.port",
-                            "d0_m and glass_thickness_m must be ≥ 0, indices ≥ 1",
-                        );
+                    if let Some(why) = p.problem() {
+                        return bad("camera.port", why);
                     }
                 }
             }
@@ -191,14 +213,8 @@ impl CalibrationFile {
                 );
             }
         }
-        if let Some(x) = &self.extrinsics {
-            if x.t_imu_camera
-                .iter()
-                .chain(x.t_camera_dvl.iter())
-                .any(|v| !v.is_finite())
-            {
-                return bad("extrinsics", "contains a non-finite number");
-            }
+        if let Some(why) = self.extrinsics.as_ref().and_then(Extrinsics::problem) {
+            return bad("extrinsics", why);
         }
         Ok(())
     }

@@ -76,6 +76,25 @@ pub struct ViewObservations {
     pub image: Vec<[f64; 2]>,
 }
 
+impl ViewObservations {
+    /// The corners a board detection found, with their points on the board.
+    pub fn from_detection(
+        name: &str,
+        detection: &super::detect::BoardDetection,
+        spec: &super::detect::BoardSpec,
+    ) -> Self {
+        ViewObservations {
+            name: name.to_string(),
+            object: detection
+                .corners
+                .iter()
+                .map(|c| spec.object_point(c.col, c.row))
+                .collect(),
+            image: detection.corners.iter().map(|c| c.px).collect(),
+        }
+    }
+}
+
 /// Settings of the intrinsics calibration. Every default is in `Default` below.
 #[derive(Debug, Clone)]
 pub struct IntrinsicsConfig {

@@ -187,15 +187,7 @@ fn view_points(
             return Err(format!("no {}x{} board found", spec.cols, spec.rows))
         }
     };
-    let obs = ViewObservations {
-        name: board_image.name.clone(),
-        object: detection
-            .corners
-            .iter()
-            .map(|c| spec.object_point(c.col, c.row))
-            .collect(),
-        image: detection.corners.iter().map(|c| c.px).collect(),
-    };
+    let obs = ViewObservations::from_detection(&board_image.name, &detection, spec);
     let (rotation, translation, rms) =
         estimate_board_pose(&cam.k, &cam.dist, cam.rays, &obs).map_err(|e| e.to_string())?;
     let corner = |col: usize, row: usize| {

@@ -143,23 +143,8 @@ fn load_extrinsics(path: &Path) -> Result<Extrinsics> {
     let e = file
         .extrinsics
         .ok_or_else(|| Error::input(path, "has no extrinsics section to copy"))?;
-    if e.imu_camera().is_none() {
-        return Err(Error::input(
-            path,
-            "extrinsics.T_imu_camera is not a rigid transform",
-        ));
-    }
-    if e.camera_dvl().is_none() {
-        return Err(Error::input(
-            path,
-            "extrinsics.T_camera_dvl is not a rigid transform",
-        ));
-    }
-    if !e.time_offset_camera_imu_s.is_finite() {
-        return Err(Error::input(
-            path,
-            "extrinsics.time_offset_camera_imu_s is not a number",
-        ));
+    if let Some(why) = e.problem() {
+        return Err(Error::input(path, format!("extrinsics.{why}")));
     }
     Ok(e)
 }
@@ -201,37 +186,6 @@ fn resolve_board(cfg: &CalibrateConfig, folder: Option<&Path>, input: &Path) -> 
     Ok(b)
 }
 
-fn validate_port(p: &FlatPort, path: &Path) -> Result<()> {
-    let n = Vector3::from(p.normal);
-    let checks = [
-        (
-            n.iter().all(|v| v.is_finite()) && (n.norm() - 1.0).abs() < 1e-3,
-            "normal must be a unit vector",
-        ),
-        (p.d0_m.is_finite() && p.d0_m >= 0.0, "d0_m must be >= 0"),
-        (
-            p.glass_thickness_m.is_finite() && p.glass_thickness_m >= 0.0,
-            "glass_thickness_m must be >= 0",
-        ),
-        (
-            p.n_glass.is_finite() && p.n_glass >= 1.0,
-            "n_glass must be >= 1",
-        ),
-        (
-            p.n_water.is_finite() && p.n_water >= 1.0,
-            "n_water must be >= 1",
-        ),
-        (
-            n.z > 0.5,
-            "normal must point roughly along the optical axis (+z)",
-        ),
-    ];
-    match checks.iter().find(|(ok, _)| !ok) {
-        Some((_, why)) => Err(Error::input(path, format!("port: {why}"))),
-        None => Ok(()),
-    }
-}
-
 fn resolve_port(cfg: &CalibrateConfig, folder: Option<&Path>) -> Result<Option<FlatPort>> {
     let path = match &cfg.port {
         PortSource::None => return Ok(None),
@@ -245,7 +199,9 @@ fn resolve_port(cfg: &CalibrateConfig, folder: Option<&Path>) -> Result<Option<F
         &path,
         "port.json ({\"normal\", \"d0_m\", \"glass_thickness_m\", \"n_glass\", \"n_water\"})",
     )?;
-    validate_port(&port, &path)?;
+    if let Some(why) = port.problem() {
+        return Err(Error::input(&path, format!("port: {why}")));
+    }
     Ok(Some(port))
 }
 
@@ -278,15 +234,7 @@ fn detect_all(
                 let ms = started.elapsed().as_secs_f64() * 1e3;
                 match outcome {
                     DetectOutcome::Found(d) => Detected {
-                        obs: Some(ViewObservations {
-                            name: v.name.clone(),
-                            object: d
-                                .corners
-                                .iter()
-                                .map(|c| board.object_point(c.col, c.row))
-                                .collect(),
-                            image: d.corners.iter().map(|c| c.px).collect(),
-                        }),
+                        obs: Some(ViewObservations::from_detection(&v.name, &d, board)),
                         complete: d.complete,
                         seen_grid: None,
                         ms,
@@ -413,7 +361,7 @@ pub fn calibrate(
     } else {
         "pinhole-brown"
     };
-    let mut camera = CameraCalib {
+    let camera = CameraCalib {
         model: model.to_string(),
         width,
         height,
@@ -520,7 +468,6 @@ pub fn calibrate(
         progress(Progress::Stage("debug images".into()));
         write_debug_views(dir, &set.views, &detected, &intr)?;
     }
-    camera.per_view_rms_px = intr.views.iter().map(|v| v.rms_px).collect();
     timings.insert("total".to_string(), started.elapsed().as_secs_f64());
     let report = CalibrationReport {
         input: set.source.clone(),
@@ -606,15 +553,13 @@ fn write_debug_views(
 /// `calib.json` plus the camera part as ROS `camera_info` YAML and OpenCV YAML beside it;
 /// returns the paths written. Each file is written atomically.
 pub fn write_calibration(calibration: &CalibrationFile, path: &Path) -> Result<Vec<PathBuf>> {
-    let json = serde_json::to_string_pretty(calibration)
-        .map_err(|e| Error::Internal(format!("serialising calibration: {e}")))?;
     let stem = path
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "calib".into());
     let info = path.with_file_name(format!("{stem}.camera_info.yaml"));
     let ocv = path.with_file_name(format!("{stem}.opencv.yaml"));
-    write_atomic(path, format!("{json}\n").as_bytes())?;
+    calibration.save(path)?;
     write_atomic(
         &info,
         super::export::camera_info_yaml(&calibration.camera, "uwsld").as_bytes(),
