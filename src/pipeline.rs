@@ -8,7 +8,7 @@ use crate::log::{decode_gray, LogReader, Message, MessageKind};
 use crate::nav::{AnchoredMotion, MotionModel};
 use crate::register::{remove_small_components, OutlierConfig};
 use crate::report::{self, CloudPoint, TrajectorySample};
-use crate::scan::{extract_stripe, triangulate, RejectCounts, StripeConfig};
+use crate::scan::{extract_stripe, triangulate, CameraPoint, RejectCounts, StripeConfig};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -78,9 +78,12 @@ pub struct ReconstructOutcome {
     pub trajectory_path: PathBuf,
 }
 
-struct FrameResult {
+/// One frame after the scan stage: stripe points in the camera frame, not yet placed in the
+/// world (the motion stage may need every frame before any pose is known).
+struct FrameScan {
     index: u32,
-    points: Vec<CloudPoint>,
+    stamp_ns: i64,
+    points: Vec<CameraPoint>,
     rejects: RejectCounts,
 }
 
@@ -140,20 +143,8 @@ pub fn reconstruct(
         }
     };
 
-    if let Ok(Some(imu)) = reader.find_topic(MessageKind::Imu, None) {
-        warnings.push(format!(
-            "IMU topic {} not used: this version assumes constant attitude (translation mode \
-             without pose fusion)",
-            imu.topic
-        ));
-    }
-    // Motion first: the DVL stream is small, and every frame needs the pose at its stamp.
-    progress(Progress::Stage("motion"));
-    let t_motion = Instant::now();
-    let motion = build_motion(&reader, cfg, &calib, &t_base_camera, &mut warnings)?;
-    let motion_s = t_motion.elapsed().as_secs_f64();
-
-    // Frames, in batches decoded and processed in parallel.
+    // Frames, in batches decoded and processed in parallel; points stay in the camera frame
+    // until the motion stage (which may need image measurements from every frame) has run.
     progress(Progress::Stage("frames"));
     let t_frames = Instant::now();
     let total_frames = reader
@@ -162,29 +153,16 @@ pub fn reconstruct(
         .find(|t| t.topic == camera_topic)
         .map(|t| t.message_count as usize)
         .unwrap_or(0);
-    let mut results: Vec<FrameResult> = Vec::new();
+    let mut scans: Vec<FrameScan> = Vec::new();
     let mut batch: Vec<(u32, Message)> = Vec::with_capacity(cfg.batch_frames);
-    let mut stamps: Vec<i64> = Vec::new();
+    let mut frames_seen = 0usize;
     let mut decode_errors: Vec<String> = Vec::new();
-    // The world origin is the pose at the first camera message, so motion is anchored there.
-    let mut anchored: Option<AnchoredMotion> = None;
-    let process =
-        |batch: &mut Vec<(u32, Message)>, motion: &AnchoredMotion| -> Vec<Result<FrameResult>> {
-            batch
-                .par_drain(..)
-                .map(|(index, msg)| {
-                    process_frame(
-                        index,
-                        &msg,
-                        &camera,
-                        &laser.plane,
-                        &t_base_camera,
-                        motion,
-                        cfg,
-                    )
-                })
-                .collect()
-        };
+    let process = |batch: &mut Vec<(u32, Message)>| -> Vec<Result<FrameScan>> {
+        batch
+            .par_drain(..)
+            .map(|(index, msg)| scan_frame(index, &msg, &camera, &laser.plane, cfg))
+            .collect()
+    };
     // The reader yields an Err for each undecodable message and goes on, and ends the stream
     // after one Err where the file is truncated or corrupt; both are collected here.
     let mut stream_errors: Vec<Error> = Vec::new();
@@ -196,35 +174,24 @@ pub fn reconstruct(
                 continue;
             }
         };
-        let stamp = item.msg.header().stamp_ns;
-        let motion_ref = anchored.get_or_insert_with(|| AnchoredMotion {
-            model: motion.clone(),
-            t0_ns: stamp,
-        });
-        batch.push((stamps.len() as u32, item.msg));
-        stamps.push(stamp);
+        batch.push((frames_seen as u32, item.msg));
+        frames_seen += 1;
         if batch.len() >= cfg.batch_frames {
-            collect_frames(
-                process(&mut batch, motion_ref),
-                &mut results,
-                &mut decode_errors,
-            );
+            collect_frames(process(&mut batch), &mut scans, &mut decode_errors);
             progress(Progress::Frames {
-                done: stamps.len(),
+                done: frames_seen,
                 total: total_frames,
             });
         }
     }
-    if let Some(m) = &anchored {
-        collect_frames(process(&mut batch, m), &mut results, &mut decode_errors);
-    }
-    let frames_seen = stamps.len();
+    collect_frames(process(&mut batch), &mut scans, &mut decode_errors);
     progress(Progress::Frames {
         done: frames_seen,
         total: total_frames.max(frames_seen),
     });
+    scans.sort_by_key(|r| r.index);
     if let Some(last) = stream_errors.last() {
-        if results.iter().all(|r| r.points.is_empty()) {
+        if scans.iter().all(|r| r.points.is_empty()) {
             return Err(Error::input(
                 log_path,
                 format!("the log is unreadable before any usable frame: {last}"),
@@ -256,17 +223,14 @@ pub fn reconstruct(
     let frames_s = t_frames.elapsed().as_secs_f64();
 
     let mut rejects = RejectCounts::default();
-    let mut cloud = Vec::new();
     let mut frames_used = 0usize;
-    results.sort_by_key(|r| r.index);
-    for r in &results {
+    for r in &scans {
         rejects.add(&r.rejects);
         if !r.points.is_empty() {
             frames_used += 1;
         }
-        cloud.extend_from_slice(&r.points);
     }
-    if cloud.is_empty() {
+    if frames_used == 0 {
         return Err(Error::input(
             log_path,
             format!(
@@ -276,11 +240,33 @@ pub fn reconstruct(
             ),
         ));
     }
+    let stamps: Vec<i64> = scans.iter().map(|s| s.stamp_ns).collect();
+
+    progress(Progress::Stage("motion"));
+    let t_motion = Instant::now();
+    let motion = build_motion(&reader, cfg, &calib, &t_base_camera, &stamps, &mut warnings)?;
+    let motion_s = t_motion.elapsed().as_secs_f64();
+
+    // Every frame into the world frame with the pose at its stamp.
+    let mut cloud: Vec<CloudPoint> = Vec::new();
+    for scan in &scans {
+        let t_world_camera = motion.pose_at(scan.stamp_ns) * t_base_camera;
+        cloud.extend(scan.points.iter().map(|cp| {
+            let w = t_world_camera * cp.p;
+            CloudPoint {
+                p: [w.x as f32, w.y as f32, w.z as f32],
+                intensity: cp.intensity,
+                frame: scan.index,
+            }
+        }));
+    }
+    drop(scans);
 
     progress(Progress::Stage("outliers"));
-    let anchored = anchored.ok_or_else(|| Error::Internal("frames without an anchor".into()))?;
     let travelled = match (stamps.first(), stamps.last()) {
-        (Some(&a), Some(&b)) => (anchored.position_at(b) - anchored.position_at(a)).norm(),
+        (Some(&a), Some(&b)) => {
+            (motion.pose_at(b).translation.vector - motion.pose_at(a).translation.vector).norm()
+        }
         _ => 0.0,
     };
     let stripe_spacing_m = travelled / (frames_seen.max(2) - 1) as f64;
@@ -313,13 +299,18 @@ pub fn reconstruct(
 
     progress(Progress::Stage("writing outputs"));
     let t_write = Instant::now();
+    let t0 = stamps[0];
     let trajectory: Vec<TrajectorySample> = stamps
         .iter()
-        .map(|&s| TrajectorySample {
-            t_s: (s - anchored.t0_ns) as f64 * 1e-9,
-            position: anchored.position_at(s).into(),
-            orientation: [0.0, 0.0, 0.0, 1.0],
-            velocity: anchored.velocity_at(s).into(),
+        .map(|&s| {
+            let pose = motion.pose_at(s);
+            let q = pose.rotation;
+            TrajectorySample {
+                t_s: (s - t0) as f64 * 1e-9,
+                position: pose.translation.vector.into(),
+                orientation: [q.i, q.j, q.k, q.w],
+                velocity: motion.velocity_at(s).into(),
+            }
         })
         .collect();
     std::fs::create_dir_all(&cfg.out_dir).map_err(|e| Error::io(&cfg.out_dir, e))?;
@@ -334,7 +325,7 @@ pub fn reconstruct(
             env!("CARGO_PKG_VERSION")
         )],
     )?;
-    report::write_trajectory_csv(&trajectory_path, &trajectory, motion.source().as_str())?;
+    report::write_trajectory_csv(&trajectory_path, &trajectory, motion.source())?;
     let write_s = t_write.elapsed().as_secs_f64();
 
     let input = report::InputSummary::describe(
@@ -352,7 +343,7 @@ pub fn reconstruct(
         calibration: report::CalibrationSummary::from_file(&calib_path, &calib),
         mode: "translation".to_string(),
         motion: report::MotionSummary {
-            source: motion.source().as_str().to_string(),
+            source: motion.source().to_string(),
             speed_m_s: cfg.speed_m_s,
             distance_m: trajectory
                 .last()
@@ -388,8 +379,8 @@ pub fn reconstruct(
 }
 
 fn collect_frames(
-    batch: Vec<Result<FrameResult>>,
-    results: &mut Vec<FrameResult>,
+    batch: Vec<Result<FrameScan>>,
+    results: &mut Vec<FrameScan>,
     errors: &mut Vec<String>,
 ) {
     for r in batch {
@@ -400,16 +391,13 @@ fn collect_frames(
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn process_frame(
+fn scan_frame(
     index: u32,
     msg: &Message,
     camera: &CameraModel,
     plane: &[f64; 4],
-    t_base_camera: &Isometry3<f64>,
-    motion: &AnchoredMotion,
     cfg: &ReconstructConfig,
-) -> Result<FrameResult> {
+) -> Result<FrameScan> {
     let frame = decode_gray(msg)?;
     if frame.width != camera.width || frame.height != camera.height {
         return Err(Error::Usage(format!(
@@ -418,22 +406,10 @@ fn process_frame(
         )));
     }
     let (stripe, rejects) = extract_stripe(&frame, &cfg.stripe);
-    // Translation mode: the vehicle keeps its attitude, so the world pose is a pure translation.
-    let offset = motion.position_at(frame.stamp_ns);
-    let points = triangulate(camera, plane, &stripe, cfg.max_range_m)
-        .into_iter()
-        .map(|cp| {
-            let w = t_base_camera * cp.p + offset;
-            CloudPoint {
-                p: [w.x as f32, w.y as f32, w.z as f32],
-                intensity: cp.intensity,
-                frame: index,
-            }
-        })
-        .collect();
-    Ok(FrameResult {
+    Ok(FrameScan {
         index,
-        points,
+        stamp_ns: frame.stamp_ns,
+        points: triangulate(camera, plane, &stripe, cfg.max_range_m),
         rejects,
     })
 }
@@ -444,9 +420,17 @@ fn build_motion(
     cfg: &ReconstructConfig,
     calib: &CalibrationFile,
     t_base_camera: &Isometry3<f64>,
+    stamps: &[i64],
     warnings: &mut Vec<String>,
-) -> Result<MotionModel> {
-    Ok(match cfg.speed_m_s {
+) -> Result<FrameMotion> {
+    if let Ok(Some(imu)) = reader.find_topic(MessageKind::Imu, None) {
+        warnings.push(format!(
+            "IMU topic {} not used: this version assumes constant attitude (translation mode \
+             without pose fusion)",
+            imu.topic
+        ));
+    }
+    let model = match cfg.speed_m_s {
         Some(v) => MotionModel::uniform(v),
         None => {
             let dvl_topic = find_dvl_topic(reader, cfg.topic_dvl.as_deref())?.ok_or_else(|| {
@@ -494,7 +478,47 @@ fn build_motion(
             ));
             model
         }
-    })
+    };
+    // The world origin is the pose at the first camera frame.
+    Ok(FrameMotion::Anchored(AnchoredMotion {
+        model,
+        t0_ns: stamps.first().copied().unwrap_or(0),
+    }))
+}
+
+/// Where the base was at each camera stamp, as the motion stage produced it.
+enum FrameMotion {
+    /// Translation only at constant attitude (known speed or DVL along-track integration).
+    Anchored(AnchoredMotion),
+}
+
+impl FrameMotion {
+    fn pose_at(&self, stamp_ns: i64) -> Isometry3<f64> {
+        match self {
+            FrameMotion::Anchored(m) => Isometry3::from_parts(
+                Translation3::from(m.position_at(stamp_ns)),
+                UnitQuaternion::identity(),
+            ),
+        }
+    }
+
+    fn velocity_at(&self, stamp_ns: i64) -> nalgebra::Vector3<f64> {
+        match self {
+            FrameMotion::Anchored(m) => m.velocity_at(stamp_ns),
+        }
+    }
+
+    fn source(&self) -> &'static str {
+        match self {
+            FrameMotion::Anchored(m) => m.model.source().as_str(),
+        }
+    }
+
+    fn outage_s(&self) -> Option<f64> {
+        match self {
+            FrameMotion::Anchored(m) => m.model.outage_s(),
+        }
+    }
 }
 
 fn find_dvl_topic(reader: &LogReader, explicit: Option<&str>) -> Result<Option<String>> {
