@@ -143,103 +143,23 @@ pub fn reconstruct(
         }
     };
 
-    // Frames, in batches decoded and processed in parallel; points stay in the camera frame
-    // until the motion stage (which may need image measurements from every frame) has run.
     progress(Progress::Stage("frames"));
     let t_frames = Instant::now();
-    let total_frames = reader
-        .topics()
-        .iter()
-        .find(|t| t.topic == camera_topic)
-        .map(|t| t.message_count as usize)
-        .unwrap_or(0);
-    let mut scans: Vec<FrameScan> = Vec::new();
-    let mut batch: Vec<(u32, Message)> = Vec::with_capacity(cfg.batch_frames);
-    let mut frames_seen = 0usize;
-    let mut decode_errors: Vec<String> = Vec::new();
-    let process = |batch: &mut Vec<(u32, Message)>| -> Vec<Result<FrameScan>> {
-        batch
-            .par_drain(..)
-            .map(|(index, msg)| scan_frame(index, &msg, &camera, &laser.plane, cfg))
-            .collect()
-    };
-    // The reader yields an Err for each undecodable message and goes on, and ends the stream
-    // after one Err where the file is truncated or corrupt; both are collected here.
-    let mut stream_errors: Vec<Error> = Vec::new();
-    for item in reader.messages(&[camera_topic.as_str()]) {
-        let item = match item {
-            Ok(item) => item,
-            Err(e) => {
-                stream_errors.push(e);
-                continue;
-            }
-        };
-        batch.push((frames_seen as u32, item.msg));
-        frames_seen += 1;
-        if batch.len() >= cfg.batch_frames {
-            collect_frames(process(&mut batch), &mut scans, &mut decode_errors);
-            progress(Progress::Frames {
-                done: frames_seen,
-                total: total_frames,
-            });
-        }
-    }
-    collect_frames(process(&mut batch), &mut scans, &mut decode_errors);
-    progress(Progress::Frames {
-        done: frames_seen,
-        total: total_frames.max(frames_seen),
-    });
-    scans.sort_by_key(|r| r.index);
-    if let Some(last) = stream_errors.last() {
-        if scans.iter().all(|r| r.points.is_empty()) {
-            return Err(Error::input(
-                log_path,
-                format!("the log is unreadable before any usable frame: {last}"),
-            ));
-        }
-        warnings.push(format!(
-            "log truncated or corrupt: {} camera message(s) unreadable after {frames_seen} \
-             readable frames; every complete frame was reconstructed (last error: {last})",
-            stream_errors.len()
-        ));
-    }
-    if frames_seen == 0 {
-        return Err(Error::input(
-            log_path,
-            format!("camera topic {} holds no messages", camera_topic),
-        ));
-    }
-    if !decode_errors.is_empty() {
-        // One bad frame is a warning; a stream where no frame decodes is an input error.
-        if decode_errors.len() == frames_seen {
-            return Err(Error::input(log_path, decode_errors[0].clone()));
-        }
-        warnings.push(format!(
-            "{} camera frames could not be decoded and were skipped (first: {})",
-            decode_errors.len(),
-            decode_errors[0]
-        ));
-    }
+    let ScanOutcome {
+        scans,
+        frames_seen,
+        frames_used,
+        rejects,
+    } = scan_stage(
+        &reader,
+        &camera_topic,
+        &camera,
+        &laser.plane,
+        cfg,
+        &mut warnings,
+        progress,
+    )?;
     let frames_s = t_frames.elapsed().as_secs_f64();
-
-    let mut rejects = RejectCounts::default();
-    let mut frames_used = 0usize;
-    for r in &scans {
-        rejects.add(&r.rejects);
-        if !r.points.is_empty() {
-            frames_used += 1;
-        }
-    }
-    if frames_used == 0 {
-        return Err(Error::input(
-            log_path,
-            format!(
-                "no laser stripe found in any of {frames_seen} frames on {} (columns rejected: \
-                 {} without stripe, {} saturated, {} reflections)",
-                camera_topic, rejects.no_stripe, rejects.saturated, rejects.reflection
-            ),
-        ));
-    }
     let stamps: Vec<i64> = scans.iter().map(|s| s.stamp_ns).collect();
 
     progress(Progress::Stage("motion"));
@@ -349,6 +269,7 @@ pub fn reconstruct(
                 .last()
                 .map(|s| nalgebra::Vector3::from(s.position).norm())
                 .unwrap_or(0.0),
+            navigation: None,
         },
         pipe: pipe.as_ref().map(report::PipeReport::from_model),
         defects: Vec::new(),
@@ -375,6 +296,125 @@ pub fn reconstruct(
         cloud_path,
         report_path,
         trajectory_path,
+    })
+}
+
+/// What the scan stage hands on: every frame's stripe in the camera frame.
+struct ScanOutcome {
+    scans: Vec<FrameScan>,
+    frames_seen: usize,
+    frames_used: usize,
+    rejects: RejectCounts,
+}
+
+/// Frames, in batches decoded and processed in parallel; points stay in the camera frame until
+/// the motion stage (which may need image measurements from every frame) has run.
+fn scan_stage(
+    reader: &LogReader,
+    camera_topic: &str,
+    camera: &CameraModel,
+    plane: &[f64; 4],
+    cfg: &ReconstructConfig,
+    warnings: &mut Vec<String>,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<ScanOutcome> {
+    let total_frames = reader
+        .topics()
+        .iter()
+        .find(|t| t.topic == camera_topic)
+        .map(|t| t.message_count as usize)
+        .unwrap_or(0);
+    let mut scans: Vec<FrameScan> = Vec::new();
+    let mut batch: Vec<(u32, Message)> = Vec::with_capacity(cfg.batch_frames);
+    let mut frames_seen = 0usize;
+    let mut decode_errors: Vec<String> = Vec::new();
+    let process = |batch: &mut Vec<(u32, Message)>| -> Vec<Result<FrameScan>> {
+        batch
+            .par_drain(..)
+            .map(|(index, msg)| scan_frame(index, &msg, camera, plane, cfg))
+            .collect()
+    };
+    // The reader yields an Err for each undecodable message and goes on, and ends the stream
+    // after one Err where the file is truncated or corrupt; both are collected here.
+    let mut stream_errors: Vec<Error> = Vec::new();
+    for item in reader.messages(&[camera_topic]) {
+        let item = match item {
+            Ok(item) => item,
+            Err(e) => {
+                stream_errors.push(e);
+                continue;
+            }
+        };
+        batch.push((frames_seen as u32, item.msg));
+        frames_seen += 1;
+        if batch.len() >= cfg.batch_frames {
+            collect_frames(process(&mut batch), &mut scans, &mut decode_errors);
+            progress(Progress::Frames {
+                done: frames_seen,
+                total: total_frames,
+            });
+        }
+    }
+    collect_frames(process(&mut batch), &mut scans, &mut decode_errors);
+    progress(Progress::Frames {
+        done: frames_seen,
+        total: total_frames.max(frames_seen),
+    });
+    scans.sort_by_key(|r| r.index);
+    if let Some(last) = stream_errors.last() {
+        if scans.iter().all(|r| r.points.is_empty()) {
+            return Err(Error::input(
+                reader.path(),
+                format!("the log is unreadable before any usable frame: {last}"),
+            ));
+        }
+        warnings.push(format!(
+            "log truncated or corrupt: {} camera message(s) unreadable after {frames_seen} \
+             readable frames; every complete frame was reconstructed (last error: {last})",
+            stream_errors.len()
+        ));
+    }
+    if frames_seen == 0 {
+        return Err(Error::input(
+            reader.path(),
+            format!("camera topic {} holds no messages", camera_topic),
+        ));
+    }
+    if !decode_errors.is_empty() {
+        // One bad frame is a warning; a stream where no frame decodes is an input error.
+        if decode_errors.len() == frames_seen {
+            return Err(Error::input(reader.path(), decode_errors[0].clone()));
+        }
+        warnings.push(format!(
+            "{} camera frames could not be decoded and were skipped (first: {})",
+            decode_errors.len(),
+            decode_errors[0]
+        ));
+    }
+
+    let mut rejects = RejectCounts::default();
+    let mut frames_used = 0usize;
+    for r in &scans {
+        rejects.add(&r.rejects);
+        if !r.points.is_empty() {
+            frames_used += 1;
+        }
+    }
+    if frames_used == 0 {
+        return Err(Error::input(
+            reader.path(),
+            format!(
+                "no laser stripe found in any of {frames_seen} frames on {} (columns rejected: \
+                 {} without stripe, {} saturated, {} reflections)",
+                camera_topic, rejects.no_stripe, rejects.saturated, rejects.reflection
+            ),
+        ));
+    }
+    Ok(ScanOutcome {
+        scans,
+        frames_seen,
+        frames_used,
+        rejects,
     })
 }
 

@@ -141,10 +141,97 @@ impl CalibrationSummary {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct MotionSummary {
-    /// "speed" (known uniform speed) or "dvl" (integrated DVL velocity).
+    /// "speed" (known uniform speed), "dvl" (integrated DVL velocity), or the fusion method
+    /// ("dr", "ekf", "aekf").
     pub source: String,
     pub speed_m_s: Option<f64>,
     pub distance_m: f64,
+    /// The pose-fusion stage's account of its sensors; None without fusion.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub navigation: Option<NavigationReport>,
+}
+
+/// How the pose was estimated and how far each sensor could be trusted. Times are seconds since
+/// the first camera frame.
+#[derive(Debug, Clone, Serialize)]
+pub struct NavigationReport {
+    pub method: String,
+    pub bias_states: bool,
+    pub imu: Option<StreamHealth>,
+    pub dvl: Option<DvlHealthReport>,
+    pub image_aid: ImageAidReport,
+    /// Estimated sensor biases at the end of the run (zero without bias states).
+    pub gyro_bias_rad_s: [f64; 3],
+    pub accel_bias_m_s2: [f64; 3],
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct StreamHealth {
+    pub topic: String,
+    pub messages: usize,
+    pub rate_hz: f64,
+    pub jitter_ms: f64,
+    pub gaps: usize,
+    pub duplicates: usize,
+    pub out_of_order: usize,
+    pub invalid: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct DvlHealthReport {
+    pub stream: StreamHealth,
+    pub accepted: usize,
+    /// Valid pings the fusion's consistency gate refused.
+    pub rejected: usize,
+    /// Pings the DVL itself marked invalid.
+    pub invalid: usize,
+    pub outage_s: f64,
+    /// [start_s, end_s] of each stretch without an accepted ping longer than the outage limit.
+    pub outages_s: Vec<[f64; 2]>,
+    /// Consecutive pings of the same status merged: the DVL health timeline.
+    pub timeline: Vec<HealthRun>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct HealthRun {
+    pub start_s: f64,
+    pub end_s: f64,
+    /// "accepted", "rejected" or "invalid".
+    pub status: String,
+    pub pings: usize,
+}
+
+impl HealthRun {
+    /// Merges a per-ping timeline (time s, status) into runs of one status.
+    pub fn runs<'a>(pings: impl IntoIterator<Item = (f64, &'a str)>) -> Vec<HealthRun> {
+        let mut runs: Vec<HealthRun> = Vec::new();
+        for (t, status) in pings {
+            match runs.last_mut() {
+                Some(r) if r.status == status => {
+                    r.end_s = t;
+                    r.pings += 1;
+                }
+                _ => runs.push(HealthRun {
+                    start_s: t,
+                    end_s: t,
+                    status: status.to_string(),
+                    pings: 1,
+                }),
+            }
+        }
+        runs
+    }
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ImageAidReport {
+    pub enabled: bool,
+    /// Frame-to-keyframe measurements the fusion used.
+    pub used: usize,
+    /// Measurements the fusion's gate refused.
+    pub rejected: usize,
+    /// Frames where the images gave no measurement, by reason.
+    pub failures: std::collections::BTreeMap<String, usize>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
