@@ -143,6 +143,10 @@ pub fn reconstruct(
         }
     };
 
+    // The motion sources are checked before the frames, so a log that cannot be placed in the
+    // world fails in a second, not after the whole scan.
+    let motion_plan = plan_motion(&reader, cfg)?;
+
     progress(Progress::Stage("frames"));
     let t_frames = Instant::now();
     let ScanOutcome {
@@ -164,7 +168,14 @@ pub fn reconstruct(
 
     progress(Progress::Stage("motion"));
     let t_motion = Instant::now();
-    let motion = build_motion(&reader, cfg, &calib, &t_base_camera, &stamps, &mut warnings)?;
+    let motion = build_motion(
+        &reader,
+        &motion_plan,
+        &calib,
+        &t_base_camera,
+        &stamps,
+        &mut warnings,
+    )?;
     let motion_s = t_motion.elapsed().as_secs_f64();
 
     // Every frame into the world frame with the pose at its stamp.
@@ -455,9 +466,35 @@ fn scan_frame(
 }
 
 /// The vehicle's motion: the known uniform speed, or the DVL's along-track speed integrated.
+/// The streams the motion stage will read, found before any frame is processed.
+struct MotionPlan {
+    speed_m_s: Option<f64>,
+    dvl_topic: Option<String>,
+}
+
+fn plan_motion(reader: &LogReader, cfg: &ReconstructConfig) -> Result<MotionPlan> {
+    let dvl_topic = find_dvl_topic(reader, cfg.topic_dvl.as_deref())?;
+    if cfg.speed_m_s.is_none() && dvl_topic.is_none() {
+        return Err(Error::input(
+            reader.path(),
+            format!(
+                "no DVL topic (types {} or {}) and no --speed given: the motion along the \
+                 pipe is unknown; {}",
+                MessageKind::Dvl.ros_type(),
+                MessageKind::TwistWithCovarianceStamped.ros_type(),
+                reader.topic_list()
+            ),
+        ));
+    }
+    Ok(MotionPlan {
+        speed_m_s: cfg.speed_m_s,
+        dvl_topic,
+    })
+}
+
 fn build_motion(
     reader: &LogReader,
-    cfg: &ReconstructConfig,
+    plan: &MotionPlan,
     calib: &CalibrationFile,
     t_base_camera: &Isometry3<f64>,
     stamps: &[i64],
@@ -470,21 +507,15 @@ fn build_motion(
             imu.topic
         ));
     }
-    let model = match cfg.speed_m_s {
-        Some(v) => MotionModel::uniform(v),
-        None => {
-            let dvl_topic = find_dvl_topic(reader, cfg.topic_dvl.as_deref())?.ok_or_else(|| {
-                Error::input(
-                    reader.path(),
-                    format!(
-                        "no DVL topic (types {} or {}) and no --speed given: the motion along the \
-                         pipe is unknown; {}",
-                        MessageKind::Dvl.ros_type(),
-                        MessageKind::TwistWithCovarianceStamped.ros_type(),
-                        reader.topic_list()
-                    ),
-                )
-            })?;
+    let model = match (plan.speed_m_s, &plan.dvl_topic) {
+        (Some(v), _) => MotionModel::uniform(v),
+        (None, None) => {
+            return Err(Error::Internal(
+                "plan_motion let through a log without DVL or speed".into(),
+            ))
+        }
+        (None, Some(dvl_topic)) => {
+            let dvl_topic = dvl_topic.as_str();
             let r_base_dvl = match &calib.extrinsics {
                 Some(x) => {
                     let t_camera_dvl = x
@@ -496,7 +527,7 @@ fn build_motion(
             };
             let mut samples = Vec::new();
             let mut unreadable = Vec::new();
-            for item in reader.messages(&[dvl_topic.as_str()]) {
+            for item in reader.messages(&[dvl_topic]) {
                 match item {
                     Ok(item) => samples.push(item.msg),
                     Err(e) => unreadable.push(e),
@@ -509,7 +540,7 @@ fn build_motion(
                 ));
             }
             let (model, dvl_warnings) =
-                MotionModel::from_dvl(&samples, &r_base_dvl, &dvl_topic, true)?;
+                MotionModel::from_dvl(&samples, &r_base_dvl, dvl_topic, true)?;
             warnings.extend(dvl_warnings);
             warnings.push(format!(
                 "motion integrated from the DVL alone ({dvl_topic}, along-track speed only): \
