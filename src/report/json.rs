@@ -304,3 +304,33 @@ pub struct Timings {
     pub write: f64,
     pub total: f64,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn health_runs_merge_consecutive_pings_of_one_status() {
+        let pings = [
+            (0.0, "accepted"),
+            (0.2, "accepted"),
+            (0.4, "invalid"),
+            (0.6, "invalid"),
+            (0.8, "invalid"),
+            (1.0, "accepted"),
+        ];
+        let runs = HealthRun::runs(pings);
+        let summary: Vec<(f64, f64, &str, usize)> = runs
+            .iter()
+            .map(|r| (r.start_s, r.end_s, r.status.as_str(), r.pings))
+            .collect();
+        assert_eq!(
+            summary,
+            vec![
+                (0.0, 0.2, "accepted", 2),
+                (0.4, 0.8, "invalid", 3),
+                (1.0, 1.0, "accepted", 1)
+            ]
+        );
+    }
+}
