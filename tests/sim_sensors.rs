@@ -15,6 +15,7 @@ fn still(speed: f64) -> Trajectory {
         wobble_amp_m: [0.0; 3],
         wobble_period_s: [1.0; 3],
         wobble_phase_rad: [0.0; 3],
+        speed_profile: None,
     }
 }
 

@@ -98,6 +98,51 @@ pub struct MotionConfig {
     /// Position wobble amplitudes [x, y, z], m.
     pub wobble_m: [f64; 3],
     pub wobble_period_s: [f64; 3],
+    pub speed_fluctuation: SpeedFluctuationConfig,
+}
+
+/// Variable speed (paper 7.1: "the initial velocity is 3 mm/s, followed by irregular random
+/// fluctuations"): the speed holds `speed_m_s` for a while, then a sum of sines with random
+/// periods, phases and amplitudes (from the seed's speed stream) is faded in.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SpeedFluctuationConfig {
+    /// Off: constant speed.
+    pub enabled: bool,
+    /// Sim time the speed holds at its start value, s.
+    pub hold_s: f64,
+    /// Length of the smooth fade-in after the hold, s.
+    pub fade_s: f64,
+    /// Number of sines.
+    pub components: usize,
+    /// Periods are drawn log-uniformly, one per equal log-width band of this range, so they
+    /// spread over it and are incommensurate, s.
+    pub period_range_s: [f64; 2],
+    /// The amplitudes sum to this (relative to the start speed), which bounds |v/v₀ − 1|.
+    pub max_relative: f64,
+    /// Each amplitude's share is drawn uniformly in [this, 1] before normalising.
+    pub min_share: f64,
+}
+
+/// How the DVL reports an outage window.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum DvlOutageMode {
+    /// Pings keep coming, marked invalid (NaN velocity, covariance[0] = −1), as a DVL that has
+    /// lost bottom lock does.
+    Invalid,
+    /// No messages at all, as a DVL that has stopped or lost its link does.
+    Absent,
+}
+
+/// The message type the DVL publishes.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum DvlMessageType {
+    /// `marine_acoustic_msgs/msg/Dvl`, with beam ranges and velocities.
+    MarineAcoustic,
+    /// `geometry_msgs/msg/TwistWithCovarianceStamped`: velocity in the DVL frame, covariance
+    /// diagonal σ², invalid = NaN velocity and covariance[0] = −1.
+    Twist,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -147,6 +192,13 @@ pub struct DvlConfig {
     pub rpy_base_dvl_deg: [f64; 3],
     /// Janus beam angle from the DVL z axis, degrees.
     pub beam_angle_deg: f64,
+    /// Outage windows per run, drawn from the seed's outage stream inside the middle 80 % of
+    /// the run (none in its first or last 10 %), apart from each other.
+    pub outages: usize,
+    /// Each outage lasts a duration drawn uniformly in this range, s.
+    pub outage_duration_s: [f64; 2],
+    pub outage_mode: DvlOutageMode,
+    pub message: DvlMessageType,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -223,7 +275,14 @@ pub struct CalibViewsConfig {
     pub laser_ambient_white_dn: f64,
 }
 
-pub const SCENARIOS: &[&str] = &["pipeline-a", "demo", "tiny", "checkerboard-water"];
+pub const SCENARIOS: &[&str] = &[
+    "pipeline-a",
+    "pipeline-a-variable",
+    "dvl-outage",
+    "demo",
+    "tiny",
+    "checkerboard-water",
+];
 
 impl ScenarioConfig {
     /// Paper-faithful pipeline A (paper section 7): shallow tank, 3 mm/s, 30 fps.
@@ -276,6 +335,15 @@ impl ScenarioConfig {
                 sway_period_s: [6.3, 8.9, 13.1],
                 wobble_m: [3e-5, 6e-5, 5e-5],
                 wobble_period_s: [4.7, 7.1, 5.3],
+                speed_fluctuation: SpeedFluctuationConfig {
+                    enabled: false,
+                    hold_s: 5.0,
+                    fade_s: 10.0,
+                    components: 5,
+                    period_range_s: [4.0, 40.0],
+                    max_relative: 0.5,
+                    min_share: 0.5,
+                },
             },
             scene: SceneConfig {
                 pipe_diameter_m: 0.05,
@@ -328,6 +396,10 @@ impl ScenarioConfig {
                 t_base_dvl_m: [-0.06, 0.05, -0.04],
                 rpy_base_dvl_deg: [180.0, 0.0, 0.4],
                 beam_angle_deg: 25.0,
+                outages: 0,
+                outage_duration_s: [20.0, 40.0],
+                outage_mode: DvlOutageMode::Invalid,
+                message: DvlMessageType::MarineAcoustic,
             },
             servo: ServoConfig {
                 rate_hz: 50.0,
@@ -420,9 +492,38 @@ impl ScenarioConfig {
         c
     }
 
+    /// Paper 7.1's variable-speed run: 3 mm/s at the start, then irregular fluctuation
+    /// (bounded by ±50 %, so never under half the start speed). The attitude sway is raised
+    /// from the motion platform's 0.01–0.02° to about 0.1° in roll, pitch and yaw (same
+    /// periods), what an ROV holding station over a pipe shows, so pose fusion has real
+    /// attitude to track.
+    pub fn pipeline_a_variable() -> Self {
+        let mut c = Self::pipeline_a();
+        c.name = "pipeline-a-variable".into();
+        c.motion.speed_fluctuation.enabled = true;
+        c.motion.sway_deg = [0.1, 0.1, 0.1];
+        c
+    }
+
+    /// Fusion study: pipeline-a-variable's motion and scene with the DVL invalid (lost bottom
+    /// lock) for one random 20–40 s window. 320×240 at 10 fps keeps a seed to well under a
+    /// minute of simulation, so ten seeds make a study; the images are still rendered, so
+    /// image-aided velocity can bridge the outage.
+    pub fn dvl_outage() -> Self {
+        let mut c = Self::pipeline_a_variable();
+        c.name = "dvl-outage".into();
+        c.camera.width = 320;
+        c.camera.height = 240;
+        c.camera.fps = 10.0;
+        c.dvl.outages = 1;
+        c
+    }
+
     pub fn by_name(name: &str) -> Option<Self> {
         match name {
             "pipeline-a" => Some(Self::pipeline_a()),
+            "pipeline-a-variable" => Some(Self::pipeline_a_variable()),
+            "dvl-outage" => Some(Self::dvl_outage()),
             "demo" => Some(Self::demo()),
             "tiny" => Some(Self::tiny()),
             "checkerboard-water" => Some(Self::checkerboard_water()),

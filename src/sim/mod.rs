@@ -315,14 +315,45 @@ pub fn plan(opts: &SimOptions) -> Result<Plan> {
     let length = scene.pipe_length();
     let x_start = -m.margin_m - a_hi;
     let x_end = length + m.margin_m - a_lo;
-    let duration = (x_end - x_start) / m.speed_m_s;
-    let frames = (duration * cfg.camera.fps).ceil() as usize + 1;
     let t_first = 0.2;
+    let speed_profile = m
+        .speed_fluctuation
+        .enabled
+        .then(|| speed_profile(&m.speed_fluctuation, opts.seed));
+    // The stripe crosses the scene between the first exposure and the time the track's
+    // progress has covered it at the start speed (progress is t itself at constant speed).
+    let progress = |t: f64| match &speed_profile {
+        None => t,
+        Some(s) => t + s.integral(t),
+    };
+    let duration = match &speed_profile {
+        None => (x_end - x_start) / m.speed_m_s,
+        Some(s) => {
+            let target = progress(t_first) + (x_end - x_start) / m.speed_m_s;
+            solve_increasing(
+                progress,
+                target,
+                t_first,
+                1.0 - s.amplitude.iter().sum::<f64>(),
+            )
+            .ok_or_else(|| {
+                Error::Usage(format!(
+                    "scenario {}: the speed fluctuation stops the vehicle",
+                    cfg.name
+                ))
+            })? - t_first
+        }
+    };
+    let frames = (duration * cfg.camera.fps).ceil() as usize + 1;
     let t_end = t_first + (frames - 1) as f64 / cfg.camera.fps + 0.2;
     let mut rng = noise::rng_for(opts.seed, noise::stream::MOTION, 0);
     let mut phase = || rng.random::<f64>() * std::f64::consts::TAU;
     let traj = motion::Trajectory {
-        start: [x_start - m.speed_m_s * t_first, m.lateral_offset_m, base_z],
+        start: [
+            x_start - m.speed_m_s * progress(t_first),
+            m.lateral_offset_m,
+            base_z,
+        ],
         velocity: [m.speed_m_s, 0.0, 0.0],
         heading_rad: 0.0,
         sway_amp_rad: m.sway_deg.map(f64::to_radians),
@@ -331,6 +362,7 @@ pub fn plan(opts: &SimOptions) -> Result<Plan> {
         wobble_amp_m: m.wobble_m,
         wobble_period_s: m.wobble_period_s,
         wobble_phase_rad: [phase(), phase(), phase()],
+        speed_profile,
     };
     Ok(Plan {
         t_base_dvl: t_base_dvl(&cfg),
@@ -344,6 +376,53 @@ pub fn plan(opts: &SimOptions) -> Result<Plan> {
         t_first,
         t_end,
     })
+}
+
+/// A variable-speed run's fluctuation, from the seed's speed stream.
+pub fn speed_profile(cfg: &config::SpeedFluctuationConfig, seed: u64) -> motion::SpeedProfile {
+    use rand::RngExt;
+    let mut rng = noise::rng_for(seed, noise::stream::SPEED, 0);
+    let n = cfg.components.max(1);
+    let [p_lo, p_hi] = cfg.period_range_s;
+    let (l_lo, l_hi) = (p_lo.max(1e-3).ln(), p_hi.max(p_lo).max(1e-3).ln());
+    let band = (l_hi - l_lo) / n as f64;
+    let mut period_s = Vec::with_capacity(n);
+    let mut phase_rad = Vec::with_capacity(n);
+    let mut share = Vec::with_capacity(n);
+    for i in 0..n {
+        period_s.push((l_lo + (i as f64 + rng.random::<f64>()) * band).exp());
+        phase_rad.push(rng.random::<f64>() * std::f64::consts::TAU);
+        share.push(cfg.min_share + rng.random::<f64>() * (1.0 - cfg.min_share));
+    }
+    let total: f64 = share.iter().sum();
+    motion::SpeedProfile {
+        hold_until_s: cfg.hold_s,
+        fade_s: cfg.fade_s,
+        amplitude: share.iter().map(|s| cfg.max_relative * s / total).collect(),
+        period_s,
+        phase_rad,
+    }
+}
+
+/// The t ≥ `t0` where the increasing `f` reaches `target`, given f' ≥ `min_rate` > 0.
+fn solve_increasing(f: impl Fn(f64) -> f64, target: f64, t0: f64, min_rate: f64) -> Option<f64> {
+    if min_rate.is_nan() || min_rate <= 0.0 {
+        return None;
+    }
+    // f(t0 + Δ) ≥ f(t0) + min_rate·Δ brackets the root; bisection to well under a nanosecond.
+    let (mut lo, mut hi) = (t0, t0 + (target - f(t0)).max(0.0) / min_rate);
+    for _ in 0..200 {
+        if hi - lo < 1e-10 {
+            break;
+        }
+        let mid = 0.5 * (lo + hi);
+        if f(mid) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Some(hi)
 }
 
 fn scene_top_above_axis(spec: &SceneSpec) -> f64 {
@@ -412,6 +491,8 @@ pub trait LogSink {
     fn write(&mut self, topic: usize, log_time_ns: i64, msg: &Message) -> Result<()>;
 }
 
+/// The topics of a log; `/dvl/data` carries `TwistWithCovarianceStamped` instead when the
+/// scenario's DVL publishes that ([`config::DvlMessageType`]).
 pub const TOPICS: [(&str, MessageKind); 6] = [
     ("/camera/image_raw", MessageKind::Image),
     ("/camera/camera_info", MessageKind::CameraInfo),
@@ -455,7 +536,13 @@ pub fn run_into(
     let seed = plan.seed;
     let mut ids = [0usize; 6];
     for (k, (topic, kind)) in TOPICS.iter().enumerate() {
-        ids[k] = sink.add_topic(topic, *kind)?;
+        let kind = match (*kind, cfg.dvl.message) {
+            (MessageKind::Dvl, config::DvlMessageType::Twist) => {
+                MessageKind::TwistWithCovarianceStamped
+            }
+            (kind, _) => kind,
+        };
+        ids[k] = sink.add_topic(topic, kind)?;
     }
     let cams = sensors::camera_times(&cfg.camera, plan.t_first, plan.frames, seed);
     let (imu, imu_truth) = sensors::imu_samples(&cfg.imu, &plan.traj, 0.0, plan.t_end, seed);
@@ -485,10 +572,15 @@ pub fn run_into(
         imu.into_iter()
             .map(|m| (m.header.stamp_ns, 2, Message::Imu(m))),
     );
-    others.extend(
-        dvl.into_iter()
-            .map(|m| (m.header.stamp_ns, 3, Message::Dvl(m))),
-    );
+    let twist = cfg.dvl.message == config::DvlMessageType::Twist;
+    others.extend(dvl.into_iter().map(|m| {
+        let msg = if twist {
+            Message::TwistCov(sensors::twist_from_dvl(&m))
+        } else {
+            Message::Dvl(m)
+        };
+        (msg.header().stamp_ns, 3, msg)
+    }));
     others.extend(
         servo
             .into_iter()
@@ -652,7 +744,11 @@ fn build_truth(
         },
         defects,
         motion: truth::MotionTruth {
-            speed_m_s: cfg.motion.speed_m_s,
+            speed_m_s: if plan.traj.speed_profile.is_none() {
+                cfg.motion.speed_m_s
+            } else {
+                f64::NAN
+            },
             trajectory: plan.traj.clone(),
         },
         world: truth::WorldTruth {

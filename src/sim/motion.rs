@@ -1,6 +1,7 @@
-//! True vehicle motion: constant speed along sim +x with a small attitude sway and position
-//! wobble (a motion platform). Analytic, so truth.json can carry it and any time can be queried.
-use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+//! True vehicle motion: constant or fluctuating speed along sim +x with a small attitude sway
+//! and position wobble. Analytic (position, velocity and acceleration in closed form), so
+//! truth.json can carry it, any time can be queried, and the IMU's specific force is exact.
+use nalgebra::{Complex, Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Pose of `base` in the sim world as a function of sim time (s).
@@ -20,6 +21,131 @@ pub struct Trajectory {
     pub wobble_amp_m: [f64; 3],
     pub wobble_period_s: [f64; 3],
     pub wobble_phase_rad: [f64; 3],
+    /// Along-track speed fluctuation; `None` is the constant `velocity`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_profile: Option<SpeedProfile>,
+}
+
+/// Relative speed fluctuation f(t): the base moves at `velocity · (1 + f(t))`. f is 0 until
+/// `hold_until_s`, then a sum of sines faded in over `fade_s` by the quintic smoothstep
+/// 10u³ − 15u⁴ + 6u⁵, whose first two derivatives vanish at both ends, so velocity,
+/// acceleration and jerk are all continuous. Sines times a polynomial integrate in closed form,
+/// which keeps the position analytic.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SpeedProfile {
+    pub hold_until_s: f64,
+    pub fade_s: f64,
+    /// Per component: relative amplitude, period (s) and phase at `hold_until_s` (rad).
+    pub amplitude: Vec<f64>,
+    pub period_s: Vec<f64>,
+    pub phase_rad: Vec<f64>,
+}
+
+/// Coefficients of the fade 10u³ − 15u⁴ + 6u⁵ in τ = u·T, lowest power first.
+fn fade_poly(fade_s: f64) -> [f64; 6] {
+    let t = fade_s;
+    [
+        0.0,
+        0.0,
+        0.0,
+        10.0 / t.powi(3),
+        -15.0 / t.powi(4),
+        6.0 / t.powi(5),
+    ]
+}
+
+/// k-th derivative of the polynomial `c` (lowest power first) at τ.
+fn poly_derivative(c: &[f64; 6], k: usize, tau: f64) -> f64 {
+    let mut sum = 0.0;
+    for n in (k..c.len()).rev() {
+        let falling: f64 = ((n - k + 1)..=n).map(|m| m as f64).product();
+        sum = sum * tau + c[n] * falling;
+    }
+    sum
+}
+
+/// An antiderivative of p(τ)·sin(ωτ + φ): Im of e^{i(ωτ+φ)} Σₖ (−1)ᵏ p⁽ᵏ⁾(τ) / (iω)^{k+1}
+/// (differentiate it and the sum telescopes to p).
+fn poly_sin_antiderivative(c: &[f64; 6], w: f64, phase: f64, tau: f64) -> f64 {
+    let iw = Complex::new(0.0, w);
+    let mut sum = Complex::new(0.0, 0.0);
+    let mut denom = iw;
+    for k in 0..c.len() {
+        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+        sum += Complex::new(sign * poly_derivative(c, k, tau), 0.0) / denom;
+        denom *= iw;
+    }
+    (Complex::from_polar(1.0, w * tau + phase) * sum).im
+}
+
+impl SpeedProfile {
+    fn components(&self) -> impl Iterator<Item = (f64, f64, f64)> + '_ {
+        self.amplitude
+            .iter()
+            .zip(&self.period_s)
+            .zip(&self.phase_rad)
+            .map(|((&a, &p), &ph)| (a, omega(p), ph))
+    }
+
+    /// Fade weight and its τ-derivative.
+    fn fade(&self, tau: f64) -> (f64, f64) {
+        if tau <= 0.0 {
+            return (0.0, 0.0);
+        }
+        if tau >= self.fade_s {
+            return (1.0, 0.0);
+        }
+        let c = fade_poly(self.fade_s);
+        (poly_derivative(&c, 0, tau), poly_derivative(&c, 1, tau))
+    }
+
+    /// f(t).
+    pub fn relative(&self, t: f64) -> f64 {
+        let tau = t - self.hold_until_s;
+        let (g, _) = self.fade(tau);
+        if g == 0.0 {
+            return 0.0;
+        }
+        g * self
+            .components()
+            .map(|(a, w, ph)| a * (w * tau + ph).sin())
+            .sum::<f64>()
+    }
+
+    /// df/dt.
+    pub fn relative_rate(&self, t: f64) -> f64 {
+        let tau = t - self.hold_until_s;
+        let (g, dg) = self.fade(tau);
+        if g == 0.0 && dg == 0.0 {
+            return 0.0;
+        }
+        self.components()
+            .map(|(a, w, ph)| a * (dg * (w * tau + ph).sin() + g * w * (w * tau + ph).cos()))
+            .sum()
+    }
+
+    /// ∫₀ᵗ f(s) ds, s.
+    pub fn integral(&self, t: f64) -> f64 {
+        let tau = t - self.hold_until_s;
+        if tau <= 0.0 {
+            return 0.0;
+        }
+        let c = fade_poly(self.fade_s);
+        let in_fade = tau.min(self.fade_s);
+        let mut sum = 0.0;
+        for (a, w, ph) in self.components() {
+            if w == 0.0 {
+                continue;
+            }
+            sum += a
+                * (poly_sin_antiderivative(&c, w, ph, in_fade)
+                    - poly_sin_antiderivative(&c, w, ph, 0.0));
+            if tau > self.fade_s {
+                sum += a * ((w * self.fade_s + ph).cos() - (w * tau + ph).cos()) / w;
+            }
+        }
+        sum
+    }
 }
 
 fn omega(period: f64) -> f64 {
@@ -31,8 +157,24 @@ fn omega(period: f64) -> f64 {
 }
 
 impl Trajectory {
+    /// Time-like along-track progress: t plus the fluctuation's integral, so that the
+    /// position along the track is `start + velocity · progress(t)`.
+    pub fn progress(&self, t: f64) -> f64 {
+        match &self.speed_profile {
+            None => t,
+            Some(s) => t + s.integral(t),
+        }
+    }
+
+    /// Along-track speed as a multiple of `velocity`.
+    pub fn speed_factor(&self, t: f64) -> f64 {
+        self.speed_profile
+            .as_ref()
+            .map_or(1.0, |s| 1.0 + s.relative(t))
+    }
+
     pub fn position(&self, t: f64) -> Point3<f64> {
-        let mut p = Vector3::from(self.start) + Vector3::from(self.velocity) * t;
+        let mut p = Vector3::from(self.start) + Vector3::from(self.velocity) * self.progress(t);
         for k in 0..3 {
             let w = omega(self.wobble_period_s[k]);
             p[k] += self.wobble_amp_m[k] * (w * t + self.wobble_phase_rad[k]).sin();
@@ -41,7 +183,7 @@ impl Trajectory {
     }
 
     pub fn velocity(&self, t: f64) -> Vector3<f64> {
-        let mut v = Vector3::from(self.velocity);
+        let mut v = Vector3::from(self.velocity) * self.speed_factor(t);
         for k in 0..3 {
             let w = omega(self.wobble_period_s[k]);
             v[k] += self.wobble_amp_m[k] * w * (w * t + self.wobble_phase_rad[k]).cos();
@@ -50,7 +192,10 @@ impl Trajectory {
     }
 
     pub fn acceleration(&self, t: f64) -> Vector3<f64> {
-        let mut a = Vector3::zeros();
+        let mut a = match &self.speed_profile {
+            None => Vector3::zeros(),
+            Some(s) => Vector3::from(self.velocity) * s.relative_rate(t),
+        };
         for k in 0..3 {
             let w = omega(self.wobble_period_s[k]);
             a[k] -= self.wobble_amp_m[k] * w * w * (w * t + self.wobble_phase_rad[k]).sin();

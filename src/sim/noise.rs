@@ -16,6 +16,10 @@ pub mod stream {
     pub const CALIB_POSE: u64 = 8;
     pub const CALIB_NOISE: u64 = 9;
     pub const CALIB_JITTER: u64 = 10;
+    /// Variable speed: the fluctuation's periods, phases and amplitudes.
+    pub const SPEED: u64 = 11;
+    /// DVL outage windows.
+    pub const DVL_OUTAGE: u64 = 12;
 }
 
 pub fn splitmix64(mut z: u64) -> u64 {

@@ -6,11 +6,11 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use super::config::{CameraConfig, DvlConfig, ImuConfig, ServoConfig};
+use super::config::{CameraConfig, DvlConfig, DvlOutageMode, ImuConfig, ServoConfig};
 use super::motion::Trajectory;
 use super::noise;
 use super::scene::Scene;
-use crate::log::msg::{DvlMsg, Header, ImuMsg, JointStateMsg, PoseStampedMsg};
+use crate::log::msg::{DvlMsg, Header, ImuMsg, JointStateMsg, PoseStampedMsg, TwistCovMsg};
 
 /// Sim time 0 as a header stamp (2026-01-01T00:00:00Z), so stamps look like real ones.
 pub const EPOCH_NS: i64 = 1_767_225_600_000_000_000;
@@ -57,6 +57,44 @@ pub struct DvlTruth {
     pub bias_m_s: [f64; 3],
     pub pings: usize,
     pub dropouts: usize,
+    /// Outage windows (no valid velocity inside); absent from truth files of runs without.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub outages: Vec<OutageTruth>,
+}
+
+/// One DVL outage window, closed at both ends.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OutageTruth {
+    pub start_s: f64,
+    pub end_s: f64,
+    /// The window's ends as header stamps, ns.
+    pub start_stamp_ns: i64,
+    pub end_stamp_ns: i64,
+    /// "invalid" (pings marked invalid) | "absent" (no pings)
+    pub mode: String,
+    /// Pings that fell inside (sent invalid or not sent).
+    pub pings: usize,
+}
+
+/// The outage windows of a run on [t0, t1], sim seconds: `cfg.outages` windows, one in each
+/// equal slot of the middle 80 % of the run, so they stay clear of its first and last 10 %
+/// and of each other. A window longer than its slot is cut to the slot.
+pub fn dvl_outage_windows(cfg: &DvlConfig, t0: f64, t1: f64, seed: u64) -> Vec<(f64, f64)> {
+    let span = t1 - t0;
+    if cfg.outages == 0 || span.is_nan() || span <= 0.0 {
+        return Vec::new();
+    }
+    let mut rng = noise::rng_for(seed, noise::stream::DVL_OUTAGE, 0);
+    let lo = t0 + 0.1 * span;
+    let slot = 0.8 * span / cfg.outages as f64;
+    let [dmin, dmax] = cfg.outage_duration_s;
+    (0..cfg.outages)
+        .map(|i| {
+            let d = (dmin + rng.random::<f64>() * (dmax - dmin).max(0.0)).clamp(0.0, slot);
+            let start = lo + i as f64 * slot + rng.random::<f64>() * (slot - d);
+            (start, start + d)
+        })
+        .collect()
 }
 
 /// IMU (= `base` frame) samples on [t0, t1] at the configured rate, Kalibr discrete model:
@@ -112,8 +150,9 @@ pub fn imu_samples(
 }
 
 /// Bottom-track DVL pings: the velocity of the DVL over the ground in the DVL frame, with
-/// per-axis white noise (constant + proportional), a constant bias, dropouts, and beam ranges
-/// to whatever the beams hit (seabed or pipe).
+/// per-axis white noise (constant + proportional), a constant bias, dropouts, outages
+/// ([`dvl_outage_windows`] of [t0, t1]), and beam ranges to whatever the beams hit (seabed or
+/// pipe).
 #[allow(clippy::too_many_arguments)]
 pub fn dvl_samples(
     cfg: &DvlConfig,
@@ -143,11 +182,28 @@ pub fn dvl_samples(
             Vector3::new(alpha.sin() * p.cos(), alpha.sin() * p.sin(), alpha.cos())
         })
         .collect();
+    let windows = dvl_outage_windows(cfg, t0, t1, seed);
+    let mode = match cfg.outage_mode {
+        DvlOutageMode::Invalid => "invalid",
+        DvlOutageMode::Absent => "absent",
+    };
+    truth.outages = windows
+        .iter()
+        .map(|&(a, b)| OutageTruth {
+            start_s: a,
+            end_s: b,
+            start_stamp_ns: stamp_ns(a),
+            end_stamp_ns: stamp_ns(b),
+            mode: mode.into(),
+            pings: 0,
+        })
+        .collect();
     let mut out = Vec::new();
     let n0 = (t0 * cfg.rate_hz).ceil() as i64;
     let n1 = (t1 * cfg.rate_hz).floor() as i64;
     for k in n0..=n1 {
         let t = k as f64 / cfg.rate_hz;
+        let outage = windows.iter().position(|&(a, b)| (a..=b).contains(&t));
         let t_wb = traj.pose(t);
         let r_wb = t_wb.rotation;
         let lever = r_wb * t_base_dvl.translation.vector;
@@ -172,7 +228,6 @@ pub fn dvl_samples(
             beam_vel.push(b.dot(&vm));
         }
         let altitude = ranges.iter().sum::<f64>() / 4.0 * alpha.cos();
-        truth.pings += 1;
         let mut cov = [0.0; 9];
         cov[0] = sigma * sigma;
         cov[4] = sigma * sigma;
@@ -197,8 +252,18 @@ pub fn dvl_samples(
             beam_velocity: beam_vel,
             beam_velocity_covariance: vec![sigma * sigma; 4],
         };
-        if dropped {
+        // The ping's random draws are made either way, so an outage leaves every other ping's
+        // noise as it would be without it.
+        if let Some(w) = outage {
+            truth.outages[w].pings += 1;
+            if cfg.outage_mode == DvlOutageMode::Absent {
+                continue;
+            }
+        } else if dropped {
             truth.dropouts += 1;
+        }
+        truth.pings += 1;
+        if dropped || outage.is_some() {
             msg.velocity = [f64::NAN; 3];
             msg.velocity_covariance[0] = -1.0;
             msg.num_good_beams = 0;
@@ -211,6 +276,24 @@ pub fn dvl_samples(
         out.push(msg);
     }
     (out, truth)
+}
+
+/// The same ping as `geometry_msgs/msg/TwistWithCovarianceStamped`: linear velocity in the DVL
+/// frame, its σ² on the covariance diagonal; an invalid ping keeps its NaN velocity and
+/// covariance[0] = −1. A DVL measures no rotation, so the angular part is zero with
+/// covariance −1 (unknown) on its diagonal.
+pub fn twist_from_dvl(m: &DvlMsg) -> TwistCovMsg {
+    let mut covariance = [0.0; 36];
+    for i in 0..3 {
+        covariance[i * 7] = m.velocity_covariance[i * 4];
+        covariance[(i + 3) * 7] = -1.0;
+    }
+    TwistCovMsg {
+        header: m.header.clone(),
+        linear: m.velocity,
+        angular: [0.0; 3],
+        covariance,
+    }
 }
 
 /// Servo encoder feedback: the angle `latency_s` ago, plus noise, quantised to the encoder step.
