@@ -506,8 +506,8 @@ impl ScenarioConfig {
     }
 
     /// Fusion study: pipeline-a-variable's motion and scene with the DVL invalid (lost bottom
-    /// lock) for one random 20–40 s window. 320×240 at 10 fps keeps a seed to well under a
-    /// minute of simulation, so ten seeds make a study; the images are still rendered, so
+    /// lock) for one random 20–40 s window. 320×240 at 10 fps keeps a seed to about 75 s of
+    /// CPU (1900 frames), so ten seeds make a study; the images are still rendered, so
     /// image-aided velocity can bridge the outage.
     pub fn dvl_outage() -> Self {
         let mut c = Self::pipeline_a_variable();
