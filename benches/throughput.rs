@@ -128,7 +128,7 @@ fn main() {
     let cfg = ReconstructConfig {
         calib: Some(dir.join("truth_calib.json")),
         out_dir: dir.join("out"),
-        speed_m_s: Some(truth.motion.speed_m_s),
+        speed_m_s: truth.motion.speed_m_s,
         ..ReconstructConfig::default()
     };
     let t = Instant::now();

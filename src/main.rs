@@ -530,16 +530,19 @@ fn run_demo(a: DemoArgs) -> Result<(), Error> {
         eprintln!("    warning: {w}");
     }
     let truth = sim::Truth::load(&sim_dir.join("truth.json"))?;
+    let speed = truth.motion.speed_m_s.ok_or_else(|| {
+        Error::Internal("the demo scenario has no uniform speed in its truth".into())
+    })?;
     eprintln!(
         "3/4 reconstructing {} with {} (uniform speed {:.4} m/s)",
         sim_dir.join("log.mcap").display(),
         calib_path.display(),
-        truth.motion.speed_m_s
+        speed
     );
     let cfg = ReconstructConfig {
         calib: Some(calib_path.clone()),
         out_dir: rec_dir.clone(),
-        speed_m_s: Some(truth.motion.speed_m_s),
+        speed_m_s: Some(speed),
         ..ReconstructConfig::default()
     };
     let out = reconstruct_with_progress(&sim_dir.join("log.mcap"), &cfg)?;

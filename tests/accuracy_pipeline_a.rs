@@ -83,7 +83,7 @@ fn describe(e: &Evaluation) -> String {
 #[test]
 fn pipeline_a_with_known_speed_meets_the_paper_targets() {
     let (dir, truth) = shared_log();
-    let e = run(dir.path(), Some(truth.motion.speed_m_s), "known_speed");
+    let e = run(dir.path(), truth.motion.speed_m_s, "known_speed");
     let text = describe(&e);
     eprintln!("known speed:\n{text}");
     assert!(e.surface_all.rmse_mm <= 0.5, "{text}");

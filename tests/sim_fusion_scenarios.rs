@@ -385,7 +385,7 @@ fn dvl_outage_same_seed_same_bytes() {
         let truth_path = dir.path().join(format!("truth{run}.json"));
         truth.save(&truth_path).unwrap();
         let loaded = Truth::load(&truth_path).unwrap();
-        assert_eq!(loaded.motion.uniform_speed_m_s(), None);
+        assert_eq!(loaded.motion.speed_m_s, None);
         assert_eq!(loaded.sensors.dvl.outages, truth.sensors.dvl.outages);
         // serde_json reads floats back to within an ulp, not always bit-exactly.
         for k in 0..=40 {

@@ -744,11 +744,11 @@ fn build_truth(
         },
         defects,
         motion: truth::MotionTruth {
-            speed_m_s: if plan.traj.speed_profile.is_none() {
-                cfg.motion.speed_m_s
-            } else {
-                f64::NAN
-            },
+            speed_m_s: plan
+                .traj
+                .speed_profile
+                .is_none()
+                .then_some(cfg.motion.speed_m_s),
             trajectory: plan.traj.clone(),
         },
         world: truth::WorldTruth {

@@ -89,28 +89,12 @@ pub struct DefectTruth {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MotionTruth {
-    /// The constant speed of a uniform run, m/s. A variable-speed run has none: NaN in memory
-    /// and no field in the file (see [`MotionTruth::uniform_speed_m_s`]), so nothing can take
-    /// its start speed for a constant one.
-    #[serde(default = "no_speed", skip_serializing_if = "is_nan")]
-    pub speed_m_s: f64,
+    /// The constant speed of a uniform run, m/s. A variable-speed run has none (and no field
+    /// in the file), so nothing can take its start speed for a constant one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_m_s: Option<f64>,
     /// The analytic base trajectory in the sim world (time = sim time, s).
     pub trajectory: Trajectory,
-}
-
-fn no_speed() -> f64 {
-    f64::NAN
-}
-
-fn is_nan(v: &f64) -> bool {
-    v.is_nan()
-}
-
-impl MotionTruth {
-    pub fn uniform_speed_m_s(&self) -> Option<f64> {
-        (self.speed_m_s.is_finite() && self.trajectory.speed_profile.is_none())
-            .then_some(self.speed_m_s)
-    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
