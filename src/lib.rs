@@ -9,6 +9,7 @@ pub mod camera;
 pub mod error;
 pub mod eval;
 pub mod fsutil;
+pub mod fuse_run;
 pub mod log;
 pub mod nav;
 pub mod pipeline;

@@ -36,6 +36,10 @@ enum Command {
     Simulate(SimulateArgs),
     /// Compare a reconstruction (its --out directory) with the simulator's truth.json.
     Evaluate(EvaluateArgs),
+    /// The pose stage alone: fuse IMU and DVL (dead reckoning, EKF or AEKF), write
+    /// trajectory.csv into --out, and print the stream health, DVL outages and, when the log
+    /// has /ground_truth/pose, the per-axis errors.
+    Fuse(FuseArgs),
     /// Topics, types, message counts, rates, time span and gaps of a log (like `ros2 bag info`).
     Info(InfoArgs),
     /// The end-to-end tour: simulate a small scenario, reconstruct it, evaluate the result.
@@ -251,6 +255,50 @@ struct EvaluateArgs {
     json: bool,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum MethodArg {
+    Dr,
+    Ekf,
+    Aekf,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum OnOff {
+    On,
+    Off,
+}
+
+#[derive(Args)]
+struct FuseArgs {
+    /// The log: an .mcap file or a rosbag2 directory.
+    log: PathBuf,
+    /// Estimator: dead reckoning (paper eqs. 8-9), EKF, or the paper's adaptive EKF.
+    #[arg(long, value_enum, default_value_t = MethodArg::Aekf)]
+    method: MethodArg,
+    /// Calibration file with T_imu_camera, T_camera_dvl and the camera-IMU time offset.
+    /// Without it the DVL frame is taken as the IMU frame.
+    #[arg(long)]
+    calib: Option<PathBuf>,
+    /// Output directory for trajectory.csv (created if missing).
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// Estimate gyro and accelerometer biases (the paper's filter has none).
+    #[arg(long, value_enum, default_value_t = OnOff::On)]
+    bias_states: OnOff,
+    /// Use image-aided displacements (not wired into `fuse` yet: accepted, warns).
+    #[arg(long, value_enum, default_value_t = OnOff::Off)]
+    image_aid: OnOff,
+    /// IMU topic, needed when the log has several.
+    #[arg(long, value_name = "TOPIC")]
+    topic_imu: Option<String>,
+    /// DVL topic, needed when the log has several.
+    #[arg(long, value_name = "TOPIC")]
+    topic_dvl: Option<String>,
+    /// Print the result as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
 #[derive(Args)]
 struct InfoArgs {
     /// The log: an .mcap file or a rosbag2 directory.
@@ -274,6 +322,7 @@ fn main() -> ExitCode {
         Command::Calibrate(a) => run_calibrate(a),
         Command::Simulate(a) => run_simulate(a),
         Command::Evaluate(a) => run_evaluate(a),
+        Command::Fuse(a) => run_fuse(a),
         Command::Info(a) => run_info(a),
         Command::Demo(a) => run_demo(a),
     };
@@ -460,6 +509,99 @@ fn print_evaluation(e: &eval::Evaluation) {
     for w in &e.warnings {
         eprintln!("warning: {w}");
     }
+}
+
+fn run_fuse(a: FuseArgs) -> Result<(), Error> {
+    use uwsld::fuse_run::{self, FuseRunConfig};
+    use uwsld::nav::fusion::{FusionConfig, Method};
+    let method = match a.method {
+        MethodArg::Dr => Method::Dr,
+        MethodArg::Ekf => Method::Ekf,
+        MethodArg::Aekf => Method::Aekf,
+    };
+    let cfg = FuseRunConfig {
+        fusion: FusionConfig {
+            method,
+            bias_states: a.bias_states == OnOff::On,
+            ..FusionConfig::default()
+        },
+        calib: a.calib,
+        out_dir: a.out,
+        image_aid: a.image_aid == OnOff::On,
+        topic_imu: a.topic_imu,
+        topic_dvl: a.topic_dvl,
+    };
+    let out = fuse_run::run(&a.log, &cfg)?;
+    for s in &out.streams {
+        eprintln!(
+            "{:<20} {:>7} samples  {:>7.2} Hz  jitter {:.2e} s  gaps {}  duplicates {}  \
+             out of order {}  invalid {}",
+            s.topic,
+            s.count,
+            s.rate_hz,
+            s.jitter_s,
+            s.gaps.len(),
+            s.duplicates,
+            s.out_of_order,
+            s.invalid
+        );
+    }
+    let h = &out.dvl_health;
+    eprintln!(
+        "DVL health: {} accepted, {} rejected, {} invalid; {} outage(s), {:.1} s",
+        h.accepted,
+        h.rejected,
+        h.invalid,
+        h.outages.len(),
+        h.outage_s
+    );
+    eprintln!(
+        "method {}{}: gyro bias [{:+.2e}, {:+.2e}, {:+.2e}] rad/s, accel bias [{:+.2e}, \
+         {:+.2e}, {:+.2e}] m/s²",
+        out.method.as_str(),
+        if out.bias_states {
+            " (bias states)"
+        } else {
+            ""
+        },
+        out.gyro_bias_rad_s[0],
+        out.gyro_bias_rad_s[1],
+        out.gyro_bias_rad_s[2],
+        out.accel_bias_m_s2[0],
+        out.accel_bias_m_s2[1],
+        out.accel_bias_m_s2[2]
+    );
+    if let Some(e) = &out.errors {
+        eprintln!(
+            "errors against {} ({} poses, {:.3} m travelled):",
+            fuse_run::GROUND_TRUTH_TOPIC,
+            e.samples,
+            e.distance_m
+        );
+        eprintln!("axis      MAE/m       ME/m       SD/m     RMSE/m");
+        for (name, ax) in ["x", "y", "z"].iter().zip(&e.axes) {
+            eprintln!(
+                "{name:<4} {:>10.6} {:>10.6} {:>10.6} {:>10.6}",
+                ax.mae_m, ax.me_m, ax.sd_m, ax.rmse_m
+            );
+        }
+        eprintln!(
+            "final error {:.6} m, max error {:.6} m",
+            e.final_error_m, e.max_error_m
+        );
+    }
+    for w in &out.warnings {
+        eprintln!("warning: {w}");
+    }
+    eprintln!(
+        "trajectory: {} ({} rows)",
+        out.trajectory_path.display(),
+        out.trajectory_rows
+    );
+    if a.json {
+        print_json(&out)?;
+    }
+    Ok(())
 }
 
 fn run_info(a: InfoArgs) -> Result<(), Error> {

@@ -140,3 +140,161 @@ fn aekf_as_written_against_the_safeguarded_rule() {
         assert!(safe.is_finite() && paper.is_finite());
     }
 }
+
+/// Worst along-track (world x) error over sim times [a, b] s, truth in the fused world frame.
+fn along_track_error(
+    track: &uwsld::nav::sync::PoseTrack,
+    r: &nav_support::Run,
+    a: f64,
+    b: f64,
+) -> f64 {
+    use uwsld::sim::sensors::{sim_time, stamp_ns};
+    let truth = uwsld::nav::sync::PoseTrack::new(r.truth.clone());
+    let (t0, _) = track.span_ns().unwrap();
+    let start = truth.at(t0).unwrap();
+    let (_, _, yaw) = start.orientation.euler_angles();
+    let unyaw = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), -yaw);
+    r.truth
+        .iter()
+        .filter(|p| (a..=b).contains(&sim_time(p.stamp_ns)))
+        .map(|p| {
+            let want = unyaw * (p.position - start.position);
+            let got = track.at(p.stamp_ns).unwrap().position;
+            let _ = stamp_ns;
+            (got.x - want.x).abs()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn image_aid_cuts_the_along_track_error_during_a_dvl_outage() {
+    // Camera at 30 fps, a keyframe every 10 frames; σ 0.1 mm per axis on the translation and
+    // 0.2 mrad on the rotation (sub-pixel tracking at 0.4 m range).
+    for seed in [1u64, 2, 3] {
+        let r = outage_run(seed);
+        let visual = r.visual(30.0, 10, 1e-4, 2e-4, 100 + seed);
+        for method in [Method::Ekf, Method::Aekf] {
+            let without = fuse(&r.inputs(&[]), &config(method, true)).unwrap();
+            let with = fuse(&r.inputs(&visual), &config(method, true)).unwrap();
+            let e0 = along_track_error(&without.track, &r, 25.0, 40.0);
+            let e1 = along_track_error(&with.track, &r, 25.0, 40.0);
+            let bg = nalgebra::Vector3::from(r.imu_truth.gyro_bias_final_rad_s);
+            eprintln!(
+                "seed {seed} {}: max along-track error in the outage {e0:.4} m without images, \
+                 {e1:.4} m with ({} used, {} rejected); gyro z bias {:.2e} vs true {:.2e}",
+                method.as_str(),
+                with.visual_used,
+                with.visual_rejected,
+                with.gyro_bias.z,
+                bg.z
+            );
+            assert!(e1 < 0.5 * e0, "{e1} vs {e0}");
+            assert!(with.visual_used > visual.len() * 9 / 10);
+            // The visual rotation makes the gyro z bias observable.
+            assert!(
+                (with.gyro_bias.z - bg.z).abs()
+                    < 0.25 * FusionConfig::default().gyro_turn_on_bias_rad_s
+            );
+        }
+    }
+}
+
+#[test]
+fn missing_streams_fall_back_with_a_warning() {
+    let r = run(4, 0.0, 20.0, false);
+    // No IMU: DVL-only dead reckoning.
+    let mut inputs = r.inputs(&[]);
+    inputs.imu = &[];
+    let out = fuse(&inputs, &config(Method::Ekf, true)).unwrap();
+    assert!(
+        out.warnings.iter().any(|w| w.contains("DVL-only")),
+        "{:?}",
+        out.warnings
+    );
+    let e = compare(&out.track, &r.truth).unwrap();
+    eprintln!(
+        "DVL-only: max error {:.4} m over {:.3} m",
+        e.max_error_m, e.distance_m
+    );
+    assert!(e.max_error_m < 0.01);
+    // No DVL: IMU-only.
+    let mut inputs = r.inputs(&[]);
+    inputs.dvl = &[];
+    let out = fuse(&inputs, &config(Method::Ekf, true)).unwrap();
+    assert!(
+        out.warnings.iter().any(|w| w.contains("unbounded")),
+        "{:?}",
+        out.warnings
+    );
+    assert_eq!(out.track.poses.len(), r.imu.len());
+    // Every DVL ping invalid.
+    let invalid: Vec<_> = r
+        .dvl
+        .iter()
+        .map(|d| uwsld::nav::DvlSample {
+            velocity: None,
+            ..*d
+        })
+        .collect();
+    let mut inputs = r.inputs(&[]);
+    inputs.dvl = &invalid;
+    for method in [Method::Dr, Method::Ekf] {
+        let out = fuse(&inputs, &config(method, true)).unwrap();
+        assert!(
+            out.warnings.iter().any(|w| w.contains("every one of the")),
+            "{:?}",
+            out.warnings
+        );
+        assert_eq!(out.dvl_health.invalid, invalid.len());
+        assert_eq!(out.dvl_health.accepted, 0);
+        assert_eq!(out.dvl_health.outages.len(), 1);
+    }
+    // Neither: an error naming both.
+    let mut inputs = r.inputs(&[]);
+    inputs.imu = &[];
+    inputs.dvl = &invalid;
+    let err = fuse(&inputs, &config(Method::Ekf, true)).unwrap_err();
+    assert!(
+        err.to_string().contains("IMU") && err.to_string().contains("DVL"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_slow_imu_is_named_in_a_warning() {
+    let r = run(5, 0.0, 10.0, false);
+    let slow: Vec<_> = r.imu.iter().step_by(10).copied().collect(); // 20 Hz
+    let mut inputs = r.inputs(&[]);
+    inputs.imu = &slow;
+    let out = fuse(&inputs, &config(Method::Ekf, true)).unwrap();
+    assert!(
+        out.warnings.iter().any(|w| w.contains("IMU rate 20.0 Hz")),
+        "{:?}",
+        out.warnings
+    );
+    let out = fuse(&r.inputs(&[]), &config(Method::Ekf, true)).unwrap();
+    assert!(
+        !out.warnings.iter().any(|w| w.contains("IMU rate")),
+        "{:?}",
+        out.warnings
+    );
+}
+
+#[test]
+fn dvl_outage_windows_are_reported() {
+    let r = outage_run(6);
+    let out = fuse(&r.inputs(&[]), &config(Method::Ekf, true)).unwrap();
+    let h = &out.dvl_health;
+    eprintln!("outages {:?}, {:.2} s", h.outages, h.outage_s);
+    // The 15 s hole (pings at 24.8 and 40.2 s on either side) plus any dropout pairs ≥ 1 s.
+    let long: Vec<_> = h
+        .outages
+        .iter()
+        .filter(|(a, b)| (b - a) > 10_000_000_000)
+        .collect();
+    assert_eq!(long.len(), 1);
+    let (a, b) = *long[0];
+    assert!((uwsld::sim::sensors::sim_time(a) - 24.8).abs() < 0.25);
+    assert!((uwsld::sim::sensors::sim_time(b) - 40.2).abs() < 0.25);
+    assert_eq!(h.timeline.len(), r.dvl.len());
+}

@@ -370,7 +370,9 @@ fn dvl_health(timeline: Vec<DvlEvent>, start_ns: i64, end_ns: i64, outage_s: f64
         last = last.max(t);
     }
     DvlHealth {
-        outage_s: outages.iter().map(|(a, b)| (b - a) as f64 * 1e-9).sum(),
+        outage_s: outages
+            .iter()
+            .fold(0.0, |s, (a, b)| s + (b - a) as f64 * 1e-9),
         outages,
         accepted: count(DvlStatus::Accepted),
         rejected: count(DvlStatus::Rejected),

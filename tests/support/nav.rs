@@ -66,7 +66,7 @@ pub fn run(seed: u64, t0: f64, t1: f64, noise_free: bool) -> Run {
     }
 }
 
-/// The simulator's camera mounting (looking straight down) with no time offset.
+/// The simulator's camera mounting (looking straight down).
 pub fn t_imu_camera(run: &Run) -> Isometry3<f64> {
     uwsld::sim::render::t_base_camera(&run.plan.cfg)
 }
@@ -79,7 +79,7 @@ impl Run {
             visual,
             t_imu_dvl: self.plan.t_base_dvl,
             t_imu_camera: t_imu_camera(self),
-            time_offset_camera_imu_s: 0.0,
+            time_offset_camera_imu_s: self.plan.cfg.camera.time_offset_camera_imu_s,
         }
     }
 
@@ -98,7 +98,8 @@ impl Run {
 
     /// Visual displacements from the true camera motion plus noise of the stated covariance:
     /// a keyframe every `every` frames at `fps`, every frame tracked against the latest
-    /// keyframe (the next keyframe too, so the measurements chain).
+    /// keyframe (the next keyframe too, so the measurements chain). Stamped on the camera
+    /// clock, as the simulator stamps images: t_camera = t_imu − offset.
     pub fn visual(
         &self,
         fps: f64,
@@ -114,6 +115,7 @@ impl Run {
         let mut g = || n.sample(&mut rng);
         let frames = ((self.t1 - self.t0 - 0.1) * fps) as usize;
         let t_of = |i: usize| self.t0 + 0.05 + i as f64 / fps;
+        let offset = self.plan.cfg.camera.time_offset_camera_imu_s;
         let mut out = Vec::new();
         let mut key = 0usize;
         for i in 1..frames {
@@ -122,8 +124,8 @@ impl Run {
             let dt = Vector3::new(g(), g(), g()) * sigma_t;
             let dr = Vector3::new(g(), g(), g()) * sigma_r;
             out.push(VisualDisplacement {
-                from_ns: sensors::stamp_ns(a),
-                to_ns: sensors::stamp_ns(b),
+                from_ns: sensors::stamp_ns(a - offset),
+                to_ns: sensors::stamp_ns(b - offset),
                 translation_m: rel.translation.vector + dt,
                 rotation: rel.rotation * UnitQuaternion::from_scaled_axis(dr),
                 translation_cov: Matrix3::identity() * sigma_t * sigma_t,
