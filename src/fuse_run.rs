@@ -5,6 +5,7 @@ use crate::error::{Error, Result};
 use crate::log::{LogReader, MessageKind};
 use crate::nav::fusion::{fuse, DvlHealth, FilterStats, FusionConfig, FusionInputs, Method};
 use crate::nav::metrics::{compare, TrajectoryErrors};
+use crate::nav::{DvlSample, ImuSample, Pose};
 use crate::nav::sync::{
     dvl_from_messages, imu_from_messages, poses_from_messages, PoseTrack, StreamReport,
 };
@@ -67,10 +68,13 @@ pub struct FuseRunOutput {
     pub track: PoseTrack,
 }
 
-struct Mounting {
-    t_imu_dvl: Isometry3<f64>,
-    t_imu_camera: Isometry3<f64>,
-    offset_s: f64,
+/// Where the sensors sit on the IMU and how the camera clock relates to it.
+#[derive(Debug, Clone, Copy)]
+pub struct Mounting {
+    pub t_imu_dvl: Isometry3<f64>,
+    pub t_imu_camera: Isometry3<f64>,
+    /// Kalibr: t_imu = t_camera + offset, s.
+    pub offset_s: f64,
 }
 
 fn mounting(calib: Option<&Path>, warnings: &mut Vec<String>) -> Result<Mounting> {
@@ -88,7 +92,16 @@ fn mounting(calib: Option<&Path>, warnings: &mut Vec<String>) -> Result<Mounting
     };
     let file = CalibrationFile::load(path)?;
     file.validate(path)?;
-    let Some(ext) = file.extrinsics else {
+    mounting_of(path, &file, warnings)
+}
+
+/// The mounting a calibration file gives (its extrinsics; identity with a warning without).
+pub fn mounting_of(
+    path: &Path,
+    file: &CalibrationFile,
+    warnings: &mut Vec<String>,
+) -> Result<Mounting> {
+    let Some(ext) = &file.extrinsics else {
         warnings.push(format!(
             "{} has no extrinsics: the DVL frame is taken as the IMU frame",
             path.display()
@@ -114,19 +127,127 @@ fn mounting(calib: Option<&Path>, warnings: &mut Vec<String>) -> Result<Mounting
 pub fn run(log: &Path, cfg: &FuseRunConfig) -> Result<FuseRunOutput> {
     let reader = LogReader::open(log)?;
     let mut warnings = Vec::new();
+    let streams_read = read_nav_streams(
+        &reader,
+        cfg.topic_imu.as_deref(),
+        cfg.topic_dvl.as_deref(),
+        None,
+    )?;
+    let NavStreams {
+        imu,
+        dvl,
+        truth,
+        camera_stamps,
+        ..
+    } = &streams_read;
+    warnings.extend(streams_read.warnings.iter().cloned());
+    let streams: Vec<StreamReport> = streams_read
+        .imu_report
+        .iter()
+        .chain(streams_read.dvl_report.iter())
+        .cloned()
+        .collect();
+    let m = mounting(cfg.calib.as_deref(), &mut warnings)?;
+    if cfg.image_aid {
+        warnings.push(
+            "--image-aid on: image-aided displacements are not wired into `fuse` yet (needs \
+             nav::visual); fused without them"
+                .into(),
+        );
+    }
+    let inputs = FusionInputs {
+        imu,
+        dvl,
+        visual: &[],
+        t_imu_dvl: m.t_imu_dvl,
+        t_imu_camera: m.t_imu_camera,
+        time_offset_camera_imu_s: m.offset_s,
+    };
+    let outcome = fuse(&inputs, &cfg.fusion)?;
+    for w in outcome.warnings {
+        // Name the topic in the fusion's IMU warnings.
+        let imu_topic = streams_read.imu_report.as_ref().map(|r| r.topic.as_str());
+        match (w.strip_prefix("IMU "), imu_topic) {
+            (Some(rest), Some(t)) => warnings.push(format!("IMU {t}: {rest}")),
+            _ => warnings.push(w),
+        }
+    }
+    let track = outcome.track;
+    let (t0, _) = track
+        .span_ns()
+        .ok_or_else(|| Error::input(log, "fusion produced no poses"))?;
+    let offset_ns = (m.offset_s * 1e9).round() as i64;
+    let rows: Vec<TrajectorySample> = if camera_stamps.is_empty() {
+        track.poses.iter().map(|p| sample(p, t0)).collect()
+    } else {
+        camera_stamps
+            .iter()
+            .filter_map(|&s| track.at(s + offset_ns))
+            .map(|p| sample(&p, t0))
+            .collect()
+    };
+    let trajectory_path = cfg.out_dir.join("trajectory.csv");
+    std::fs::create_dir_all(&cfg.out_dir).map_err(|e| Error::io(&cfg.out_dir, e))?;
+    write_trajectory_csv(&trajectory_path, &rows, cfg.fusion.method.as_str())?;
+    let errors = if truth.is_empty() {
+        None
+    } else {
+        Some(compare(&track, truth)?)
+    };
+    Ok(FuseRunOutput {
+        method: cfg.fusion.method,
+        bias_states: cfg.fusion.bias_states,
+        streams,
+        dvl_health: outcome.dvl_health,
+        visual_used: outcome.visual_used,
+        visual_rejected: outcome.visual_rejected,
+        errors,
+        gyro_bias_rad_s: outcome.gyro_bias.into(),
+        accel_bias_m_s2: outcome.accel_bias.into(),
+        stats: outcome.stats,
+        warnings,
+        trajectory_path,
+        trajectory_rows: rows.len(),
+        track,
+    })
+}
+
+/// The navigation streams of a log, decoded and put in stamp order.
+#[derive(Debug, Clone)]
+pub struct NavStreams {
+    pub imu: Vec<ImuSample>,
+    pub dvl: Vec<DvlSample>,
+    /// `/ground_truth/pose` when the log has it (simulated logs).
+    pub truth: Vec<Pose>,
+    /// Header stamps of the camera topic (camera clock).
+    pub camera_stamps: Vec<i64>,
+    pub imu_report: Option<StreamReport>,
+    pub dvl_report: Option<StreamReport>,
+    pub warnings: Vec<String>,
+}
+
+/// Reads the IMU, DVL, ground truth and camera stamps (`camera_topic`, or the only image topic
+/// when None) in one pass. Errors when the log has neither an IMU nor a DVL.
+pub fn read_nav_streams(
+    reader: &LogReader,
+    topic_imu: Option<&str>,
+    topic_dvl: Option<&str>,
+    camera_topic: Option<&str>,
+) -> Result<NavStreams> {
+    let mut warnings = Vec::new();
     let imu_topic = reader
-        .find_topic(MessageKind::Imu, cfg.topic_imu.as_deref())?
+        .find_topic(MessageKind::Imu, topic_imu)?
         .map(|t| t.topic.clone());
     let dvl_topic = reader
         .find_topic_of(
             &[MessageKind::Dvl, MessageKind::TwistWithCovarianceStamped],
-            cfg.topic_dvl.as_deref(),
+            topic_dvl,
             "--topic-dvl",
         )?
         .map(|t| t.topic.clone());
     if imu_topic.is_none() && dvl_topic.is_none() {
         return Err(Error::input(
-            log,
+            reader.path(),
             format!(
                 "no IMU (sensor_msgs/msg/Imu) and no DVL (marine_acoustic_msgs/msg/Dvl or \
                  geometry_msgs/msg/TwistWithCovarianceStamped) topic; {}",
@@ -141,15 +262,18 @@ pub fn run(log: &Path, cfg: &FuseRunConfig) -> Result<FuseRunOutput> {
         .map(|t| t.topic.clone());
     // The camera's stamps only choose the trajectory.csv rows; an ambiguous camera stream just
     // means every fused pose is written.
-    let camera_topic = reader
-        .find_topic_of(
-            &[MessageKind::Image, MessageKind::CompressedImage],
-            None,
-            "--topic-camera",
-        )
-        .ok()
-        .flatten()
-        .map(|t| t.topic.clone());
+    let camera_topic = match camera_topic {
+        Some(t) => Some(t.to_string()),
+        None => reader
+            .find_topic_of(
+                &[MessageKind::Image, MessageKind::CompressedImage],
+                None,
+                "--topic-camera",
+            )
+            .ok()
+            .flatten()
+            .map(|t| t.topic.clone()),
+    };
     let mut topics: Vec<&str> = Vec::new();
     topics.extend(imu_topic.as_deref());
     topics.extend(dvl_topic.as_deref());
@@ -176,7 +300,6 @@ pub fn run(log: &Path, cfg: &FuseRunConfig) -> Result<FuseRunOutput> {
             truth_msgs.push(item.msg);
         }
     }
-    let mut streams = Vec::new();
     let (imu, imu_report) = imu_from_messages(&imu_msgs, imu_topic.as_deref().unwrap_or("(none)"));
     let (dvl, dvl_report) = dvl_from_messages(&dvl_msgs, dvl_topic.as_deref().unwrap_or("(none)"));
     for r in [&imu_report, &dvl_report] {
@@ -202,73 +325,14 @@ pub fn run(log: &Path, cfg: &FuseRunConfig) -> Result<FuseRunOutput> {
             imu_report.topic, imu_report.invalid
         ));
     }
-    if imu_topic.is_some() {
-        streams.push(imu_report.clone());
-    }
-    if dvl_topic.is_some() {
-        streams.push(dvl_report);
-    }
-    let m = mounting(cfg.calib.as_deref(), &mut warnings)?;
-    if cfg.image_aid {
-        warnings.push(
-            "--image-aid on: image-aided displacements are not wired into `fuse` yet (needs \
-             nav::visual); fused without them"
-                .into(),
-        );
-    }
-    let inputs = FusionInputs {
-        imu: &imu,
-        dvl: &dvl,
-        visual: &[],
-        t_imu_dvl: m.t_imu_dvl,
-        t_imu_camera: m.t_imu_camera,
-        time_offset_camera_imu_s: m.offset_s,
-    };
-    let outcome = fuse(&inputs, &cfg.fusion)?;
-    for w in outcome.warnings {
-        // Name the topic in the fusion's IMU warnings.
-        match (w.strip_prefix("IMU "), imu_topic.as_deref()) {
-            (Some(rest), Some(t)) => warnings.push(format!("IMU {t}: {rest}")),
-            _ => warnings.push(w),
-        }
-    }
-    let track = outcome.track;
-    let (t0, _) = track
-        .span_ns()
-        .ok_or_else(|| Error::input(log, "fusion produced no poses"))?;
-    let offset_ns = (m.offset_s * 1e9).round() as i64;
-    let rows: Vec<TrajectorySample> = if camera_stamps.is_empty() {
-        track.poses.iter().map(|p| sample(p, t0)).collect()
-    } else {
-        camera_stamps
-            .iter()
-            .filter_map(|&s| track.at(s + offset_ns))
-            .map(|p| sample(&p, t0))
-            .collect()
-    };
-    let trajectory_path = cfg.out_dir.join("trajectory.csv");
-    std::fs::create_dir_all(&cfg.out_dir).map_err(|e| Error::io(&cfg.out_dir, e))?;
-    write_trajectory_csv(&trajectory_path, &rows, cfg.fusion.method.as_str())?;
-    let errors = if truth_msgs.is_empty() {
-        None
-    } else {
-        Some(compare(&track, &poses_from_messages(&truth_msgs))?)
-    };
-    Ok(FuseRunOutput {
-        method: cfg.fusion.method,
-        bias_states: cfg.fusion.bias_states,
-        streams,
-        dvl_health: outcome.dvl_health,
-        visual_used: outcome.visual_used,
-        visual_rejected: outcome.visual_rejected,
-        errors,
-        gyro_bias_rad_s: outcome.gyro_bias.into(),
-        accel_bias_m_s2: outcome.accel_bias.into(),
-        stats: outcome.stats,
+    Ok(NavStreams {
+        imu,
+        dvl,
+        truth: poses_from_messages(&truth_msgs),
+        camera_stamps,
+        imu_report: imu_topic.is_some().then_some(imu_report),
+        dvl_report: dvl_topic.is_some().then_some(dvl_report),
         warnings,
-        trajectory_path,
-        trajectory_rows: rows.len(),
-        track,
     })
 }
 
