@@ -1,1 +1,1134 @@
-//! (being written)
+//! Image-aided odometry: the camera's motion between two frames, measured from the ambient-lit
+//! scene texture and scaled by the range the laser stripe gives.
+//!
+//! A [`Keyframe`] triangulates the stripe, takes textured patches in a band on both sides of it
+//! (outside a mask around the stripe itself) and gives each the 3D position the stripe's depth
+//! profile implies: the surface is taken as extruded along the camera's y axis, the direction
+//! of travel, which is exact on a straight pipe section and first-order on the sand. Patches on
+//! opposite sides of the stripe see opposite slopes, so a sloping surface's depth error cancels
+//! to first order in the scale. [`track`] finds each patch in a later frame (a coarse search at
+//! quarter resolution or the prior's prediction, an integer NCC search, then Lucas–Kanade to
+//! sub-pixel), and solves the camera's relative pose from point-to-ray constraints through the
+//! refractive camera model, with Huber weights and a MAD scale.
+//!
+//! What is estimated: translation and the rotation about the optical axis. Pitch and roll are
+//! taken from the prior (the IMU) or held at zero: with a narrow field of view a tilt of δ moves
+//! the whole image like a translation of z·δ, and only the depth spread between the pipe top
+//! and the seabed (≈ 15 %) tells them apart; a
+//! 6-DOF solve on simulated pipeline A lost the translation entirely (errors ≈ 100 % of a 5 mm
+//! displacement, `docs/IMAGE-AID.md`). Without a prior the tilt is held at zero and its
+//! unknown change enters the covariance.
+use crate::camera::{intersect_plane, CameraModel, Ray};
+use crate::log::GrayFrame;
+use crate::nav::types::VisualDisplacement;
+use crate::scan::StripePoint;
+use nalgebra::{
+    DMatrix, DVector, Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector2, Vector3,
+};
+
+/// σ reported for a rotation component the solve does not estimate (pitch and roll): large enough that a filter gives the component no weight, finite
+/// so no filter arithmetic turns it into NaN.
+pub const UNMEASURED_ROTATION_SIGMA_RAD: f64 = 1.0;
+
+/// Every default of image-aided odometry, in one place.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VisualConfig {
+    /// Half-size of a texture patch, px (15×15 patches). The sim's texture has energy down to
+    /// ~1 mm (2 px at 640×480 and 0.375 m); 15 px hold enough of it for a well-conditioned
+    /// Lucas–Kanade step.
+    pub patch_half_px: usize,
+    /// Both images are smoothed by a Gaussian of this σ before matching, px. The sim's texture
+    /// carries its contrast at scales of several pixels while shot and read noise (≈ 2 DN) is
+    /// white: at σ 1.2 px the noise's gradient energy drops ~20×, the texture's ~2×.
+    pub smoothing_sigma_px: f64,
+    /// Spacing of candidate patch centres, px (patches overlap by a few pixels at most).
+    pub grid_step_px: usize,
+    /// Half-width of the mask around the stripe's centre row, px: the stripe's σ is 1–2 px
+    /// after scattering, and the in-scattered glow around it a few px more; 8 px is > 4 σ.
+    pub stripe_mask_px: f64,
+    /// Patches are taken up to this many rows beyond the mask on each side, px. Further away
+    /// the extruded depth profile is an extrapolation: on the sand's slopes (≈ 0.05) 40 px at
+    /// 0.375 m and f = 768 px is a ≈ 1 mm depth error per patch (cancelling between the sides).
+    pub band_px: f64,
+    /// Minimum smaller eigenvalue of the patch's mean structure tensor on the smoothed image,
+    /// DN². Uniform gray with σ 2 DN noise stays below 0.1 DN² after smoothing; the sim's sand
+    /// gives 0.4–2 DN², so 0.3 DN² keeps ~85 % of the sand patches and rejects pure noise.
+    pub min_texture_dn2: f64,
+    /// A patch whose footprint (± its half-width, widened by 50 %) spans more depth than this
+    /// on the stripe profile straddles a depth discontinuity (the pipe's silhouette, a flange
+    /// face) and is dropped, m.
+    pub max_depth_step_m: f64,
+    /// Stripe columns with a depth needed for a keyframe: fewer is "no depth".
+    pub min_stripe_points: usize,
+    /// Textured, depth-valid patches needed for a keyframe.
+    pub min_patches: usize,
+    /// Matched patches needed to accept a pose.
+    pub min_inliers: usize,
+    /// Without a prior, the coarse search covers ± this many px in u and v (full resolution).
+    pub search_px: usize,
+    /// With a prior, the coarse search covers ± this many px around the prior's prediction
+    /// (a DVL prediction over 30 frames is good to a few %; 24 px allows 30 % of 80 px of travel).
+    pub prior_search_px: usize,
+    /// Integer search radius around each patch's prediction before sub-pixel refinement, px.
+    pub refine_search_px: usize,
+    /// Lucas–Kanade iterations (translation-only, stops earlier on a 0.005 px step).
+    pub lk_iterations: usize,
+    /// A match whose normalised cross-correlation after refinement is below this is dropped.
+    pub min_ncc: f64,
+    /// Huber threshold in units of the robust residual scale.
+    pub huber_k: f64,
+    /// Residuals beyond this many robust scales are outliers and leave the solve.
+    pub outlier_k: f64,
+    /// Without a prior, pitch and roll are held at zero and their change over the interval is
+    /// taken to have this σ per second of interval, rad/s, added to the lateral and
+    /// along-track variance as (rate·Δt·depth)². A swaying platform like the sim's (0.02°
+    /// amplitude over 6–13 s periods) turns at up to 3.5e-4 rad/s.
+    pub unknown_tilt_rate_rad_s: f64,
+    /// Relative depth uncertainty of the keyframe's patches that the residuals cannot show
+    /// (the extrusion model on uneven sand, stripe triangulation bias), added to the
+    /// translation covariance as (σ·t)(σ·t)ᵀ. Measured on simulated pipeline A (IMAGE-AID.md).
+    pub depth_scale_sigma: f64,
+    /// Keyframe policy: a new keyframe at least every this many frames…
+    pub keyframe_every: usize,
+    /// …or as soon as the keyframe's patches have moved this far in the image, px: beyond it
+    /// patches from the side approaching the stripe start to be covered by it, and every pixel
+    /// of travel costs 2 px of band at the image border.
+    pub keyframe_max_shift_px: f64,
+}
+
+impl Default for VisualConfig {
+    fn default() -> Self {
+        VisualConfig {
+            patch_half_px: 7,
+            smoothing_sigma_px: 1.2,
+            grid_step_px: 12,
+            stripe_mask_px: 8.0,
+            band_px: 40.0,
+            min_texture_dn2: 0.3,
+            max_depth_step_m: 0.002,
+            min_stripe_points: 30,
+            min_patches: 20,
+            min_inliers: 15,
+            search_px: 32,
+            prior_search_px: 24,
+            refine_search_px: 3,
+            lk_iterations: 10,
+            min_ncc: 0.8,
+            huber_k: 1.345,
+            outlier_k: 3.0,
+            unknown_tilt_rate_rad_s: 5e-4,
+            depth_scale_sigma: 1e-3,
+            keyframe_every: 30,
+            keyframe_max_shift_px: 30.0,
+        }
+    }
+}
+
+/// Why no displacement was measured; the pipeline counts these by kind.
+#[derive(Debug, Clone, PartialEq)]
+pub enum VisualFailure {
+    /// The scene beside the stripe has too little texture to track.
+    Textureless { patches: usize },
+    /// The stripe gave too few depths to scale the motion.
+    NoDepth { stripe_points: usize },
+    /// Too few patches have both texture and a valid depth (e.g. all across discontinuities).
+    TooFewPatches { patches: usize },
+    /// Too few patches were found again in the later frame (blur, occlusion, a large motion).
+    TooFewMatches { matched: usize },
+    /// The image moved further than the search covers.
+    OutOfRange { shift_px: f64 },
+    /// The geometry does not constrain the pose (near-singular normal equations).
+    Degenerate,
+    /// The two frames differ in size or the camera model does not match them.
+    BadInput(String),
+}
+
+impl VisualFailure {
+    /// Short name for counting in reports.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            VisualFailure::Textureless { .. } => "textureless",
+            VisualFailure::NoDepth { .. } => "no-depth",
+            VisualFailure::TooFewPatches { .. } => "too-few-patches",
+            VisualFailure::TooFewMatches { .. } => "too-few-matches",
+            VisualFailure::OutOfRange { .. } => "out-of-range",
+            VisualFailure::Degenerate => "degenerate",
+            VisualFailure::BadInput(_) => "bad-input",
+        }
+    }
+}
+
+impl std::fmt::Display for VisualFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            VisualFailure::Textureless { patches } => write!(
+                f,
+                "textureless: only {patches} textured patch(es) beside the stripe"
+            ),
+            VisualFailure::NoDepth { stripe_points } => write!(
+                f,
+                "no depth: only {stripe_points} stripe point(s) triangulated"
+            ),
+            VisualFailure::TooFewPatches { patches } => write!(
+                f,
+                "too few patches: {patches} textured patch(es) with a valid depth"
+            ),
+            VisualFailure::TooFewMatches { matched } => {
+                write!(f, "too few matches: {matched} patch(es) found again")
+            }
+            VisualFailure::OutOfRange { shift_px } => {
+                write!(f, "motion out of search range (≥ {shift_px:.0} px)")
+            }
+            VisualFailure::Degenerate => write!(f, "degenerate geometry: pose not constrained"),
+            VisualFailure::BadInput(m) => write!(f, "bad input: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for VisualFailure {}
+
+/// One texture patch of a keyframe.
+#[derive(Debug, Clone)]
+struct Patch {
+    /// Integer centre in the keyframe, px.
+    u: usize,
+    v: usize,
+    /// Scene point at the patch centre, keyframe camera frame, m.
+    point: Point3<f64>,
+    /// Template pixels, row-major (2h+1)², mean removed, and their gradients.
+    template: Vec<f32>,
+    grad_u: Vec<f32>,
+    grad_v: Vec<f32>,
+    /// Inverse of the 2×2 Gauss–Newton matrix of the template gradients.
+    hessian_inv: [[f64; 2]; 2],
+    template_norm: f64,
+}
+
+/// A reference frame for tracking: its textured patches with their 3D positions.
+#[derive(Debug, Clone)]
+pub struct Keyframe {
+    pub stamp_ns: i64,
+    width: usize,
+    height: usize,
+    patches: Vec<Patch>,
+    /// Quarter-resolution copy for the coarse search.
+    coarse: Image,
+}
+
+impl Keyframe {
+    pub fn new(
+        frame: &GrayFrame,
+        stripe: &[StripePoint],
+        camera: &CameraModel,
+        laser_plane: &[f64; 4],
+        cfg: &VisualConfig,
+    ) -> Result<Keyframe, VisualFailure> {
+        let img = Image::from_frame(frame, cfg.smoothing_sigma_px)?;
+        check_camera(camera, &img)?;
+        let profile = DepthProfile::from_stripe(camera, laser_plane, stripe);
+        if profile.points.len() < cfg.min_stripe_points {
+            return Err(VisualFailure::NoDepth {
+                stripe_points: profile.points.len(),
+            });
+        }
+        let px_angle = pixel_angle(camera, &img)?;
+        let rows = StripeRows::new(stripe, img.w);
+        let h = cfg.patch_half_px;
+        let step = cfg.grid_step_px.max(1);
+        let (mut textured, mut patches) = (0usize, Vec::new());
+        for u in (h + 1..img.w.saturating_sub(h + 1)).step_by(step) {
+            let Some(sv) = rows.row_strict(u) else {
+                continue;
+            };
+            let first = cfg.stripe_mask_px + h as f64 + 1.0;
+            for side in [-1.0, 1.0] {
+                let mut off = first;
+                while off <= first + cfg.band_px {
+                    let vf = sv + side * off;
+                    off += step as f64;
+                    if vf < (h + 1) as f64 || vf >= (img.h - h - 1) as f64 {
+                        continue;
+                    }
+                    let v = vf.round() as usize;
+                    if !rows.clear_of(u, v, h, cfg.stripe_mask_px) {
+                        continue;
+                    }
+                    if img.min_eigen(u, v, h) < cfg.min_texture_dn2 {
+                        continue;
+                    }
+                    textured += 1;
+                    let Some(ray) = camera.back_project(u as f64, v as f64) else {
+                        continue;
+                    };
+                    let Some(point) =
+                        profile.extrude(&ray, h as f64, px_angle, cfg.max_depth_step_m)
+                    else {
+                        continue;
+                    };
+                    if let Some(p) = Patch::new(&img, u, v, h, point) {
+                        patches.push(p);
+                    }
+                }
+            }
+        }
+        if textured < cfg.min_patches {
+            return Err(VisualFailure::Textureless { patches: textured });
+        }
+        if patches.len() < cfg.min_patches {
+            return Err(VisualFailure::TooFewPatches {
+                patches: patches.len(),
+            });
+        }
+        Ok(Keyframe {
+            stamp_ns: frame.stamp_ns,
+            width: img.w,
+            height: img.h,
+            coarse: img.quarter(),
+            patches,
+        })
+    }
+
+    /// Number of patches the keyframe tracks.
+    pub fn patch_count(&self) -> usize {
+        self.patches.len()
+    }
+
+    /// Median image shift of the keyframe's patches if the camera moved by `t_from_to`, px
+    /// (None when no patch projects). The pipeline compares it with
+    /// [`VisualConfig::keyframe_max_shift_px`] to decide when to start a new keyframe.
+    pub fn image_shift_px(&self, camera: &CameraModel, t_from_to: &Isometry3<f64>) -> Option<f64> {
+        let inv = t_from_to.inverse();
+        let mut shifts: Vec<f64> = self
+            .patches
+            .iter()
+            .filter_map(|p| {
+                let q = project(camera, &(inv * p.point), (p.u as f64, p.v as f64))?;
+                Some((q - Vector2::new(p.u as f64, p.v as f64)).norm())
+            })
+            .collect();
+        median(&mut shifts)
+    }
+}
+
+/// Whether a new keyframe should start after a frame `frames_since` frames past the current
+/// keyframe whose patches moved `shift_px` (measured or predicted).
+pub fn needs_keyframe(frames_since: usize, shift_px: f64, cfg: &VisualConfig) -> bool {
+    frames_since >= cfg.keyframe_every || shift_px >= cfg.keyframe_max_shift_px
+}
+
+/// The camera's motion from the keyframe to `frame`. `prior` is the predicted T_from_to (the
+/// camera at `frame` in the keyframe's camera frame); its pitch and roll are kept, its
+/// translation and yaw only seed the search. `stripe` is the later frame's stripe, masked out.
+pub fn track(
+    key: &Keyframe,
+    frame: &GrayFrame,
+    stripe: &[StripePoint],
+    camera: &CameraModel,
+    prior: Option<&Isometry3<f64>>,
+    cfg: &VisualConfig,
+) -> Result<VisualDisplacement, VisualFailure> {
+    let img = Image::from_frame(frame, cfg.smoothing_sigma_px)?;
+    if img.w != key.width || img.h != key.height {
+        return Err(VisualFailure::BadInput(format!(
+            "frame is {}×{}, keyframe {}×{}",
+            img.w, img.h, key.width, key.height
+        )));
+    }
+    check_camera(camera, &img)?;
+    let h = cfg.patch_half_px;
+    // Each patch's predicted position: the prior's projection (or no motion), then one common
+    // correction found by the coarse search, which absorbs the prior's error.
+    let base: Vec<Option<Vector2<f64>>> = match prior {
+        Some(t) => {
+            let inv = t.inverse();
+            key.patches
+                .iter()
+                .map(|p| project(camera, &(inv * p.point), (p.u as f64, p.v as f64)))
+                .collect()
+        }
+        None => key
+            .patches
+            .iter()
+            .map(|p| Some(Vector2::new(p.u as f64, p.v as f64)))
+            .collect(),
+    };
+    let range = if prior.is_some() {
+        cfg.prior_search_px
+    } else {
+        cfg.search_px
+    };
+    let shift = coarse_shift(key, &img.quarter(), &base, range)?;
+    let predictions: Vec<Option<Vector2<f64>>> =
+        base.iter().map(|b| b.map(|b| b + shift)).collect();
+    let rows = StripeRows::new(stripe, img.w);
+    let mut matches: Vec<(usize, Vector2<f64>)> = Vec::new();
+    let mut inside = 0usize;
+    for (i, (p, pred)) in key.patches.iter().zip(&predictions).enumerate() {
+        let Some(pred) = pred else { continue };
+        let margin = (h + cfg.refine_search_px + 2) as f64;
+        if pred.x < margin
+            || pred.y < margin
+            || pred.x >= img.w as f64 - margin
+            || pred.y >= img.h as f64 - margin
+        {
+            continue;
+        }
+        inside += 1;
+        let Some(m) = match_patch(&img, p, pred, cfg) else {
+            continue;
+        };
+        let (cu, cv) = (m.x.round() as usize, m.y.round() as usize);
+        if !rows.clear_of(cu, cv, h, cfg.stripe_mask_px) {
+            continue;
+        }
+        matches.push((i, m));
+    }
+    if inside * 2 < key.patches.len() && inside < cfg.min_inliers {
+        return Err(VisualFailure::OutOfRange {
+            shift_px: key.width.max(key.height) as f64 * 0.5,
+        });
+    }
+    if matches.len() < cfg.min_inliers {
+        return Err(VisualFailure::TooFewMatches {
+            matched: matches.len(),
+        });
+    }
+    let observations: Vec<Observation> = matches
+        .iter()
+        .filter_map(|(i, m)| {
+            let ray = camera.back_project(m.x, m.y)?;
+            Some(Observation::new(key.patches[*i].point, ray))
+        })
+        .collect();
+    let base = prior.copied().unwrap_or_else(Isometry3::identity);
+    let mut solution = solve_pose(&observations, &base, cfg)?;
+    if prior.is_none() {
+        // Nothing else knows the tilt: held at zero, the vehicle's sway over the interval
+        // moves the image like a lateral translation of depth × tilt, which the residuals
+        // cannot show, so its variance is added here.
+        let dt = (frame.stamp_ns - key.stamp_ns).unsigned_abs() as f64 * 1e-9;
+        let mut depths: Vec<f64> = observations.iter().map(|o| o.point.z).collect();
+        let z = median(&mut depths).unwrap_or(0.0);
+        let s = cfg.unknown_tilt_rate_rad_s * dt * z;
+        solution.translation_cov[(0, 0)] += s * s;
+        solution.translation_cov[(1, 1)] += s * s;
+    }
+    if solution.inliers < cfg.min_inliers {
+        return Err(VisualFailure::TooFewMatches {
+            matched: solution.inliers,
+        });
+    }
+    Ok(VisualDisplacement {
+        from_ns: key.stamp_ns,
+        to_ns: frame.stamp_ns,
+        translation_m: solution.pose.translation.vector,
+        rotation: solution.pose.rotation,
+        translation_cov: solution.translation_cov,
+        rotation_sigma_rad: solution.rotation_sigma,
+        inliers: solution.inliers,
+    })
+}
+
+fn check_camera(camera: &CameraModel, img: &Image) -> Result<(), VisualFailure> {
+    if camera.width as usize != img.w || camera.height as usize != img.h {
+        return Err(VisualFailure::BadInput(format!(
+            "camera model is {}×{}, frame {}×{}",
+            camera.width, camera.height, img.w, img.h
+        )));
+    }
+    Ok(())
+}
+
+/// Angle in water between the rays of two neighbouring pixels at the image centre, rad.
+fn pixel_angle(camera: &CameraModel, img: &Image) -> Result<f64, VisualFailure> {
+    let (u, v) = (0.5 * img.w as f64, 0.5 * img.h as f64);
+    let a = camera.back_project(u, v);
+    let b = camera.back_project(u + 1.0, v);
+    match (a, b) {
+        (Some(a), Some(b)) if a.dir.angle(&b.dir) > 0.0 => Ok(a.dir.angle(&b.dir)),
+        _ => Err(VisualFailure::BadInput(
+            "camera model does not back-project the image centre".into(),
+        )),
+    }
+}
+
+/// A gray image with bilinear sampling.
+#[derive(Debug, Clone)]
+struct Image {
+    w: usize,
+    h: usize,
+    px: Vec<f32>,
+}
+
+impl Image {
+    /// The frame smoothed by a Gaussian of `sigma` px (separable, borders clamped).
+    fn from_frame(f: &GrayFrame, sigma: f64) -> Result<Image, VisualFailure> {
+        let (w, h) = (f.width as usize, f.height as usize);
+        if w.checked_mul(h) != Some(f.pixels.len()) || w < 64 || h < 64 {
+            return Err(VisualFailure::BadInput(format!(
+                "frame {}×{} with {} pixels (at least 64×64 needed)",
+                w,
+                h,
+                f.pixels.len()
+            )));
+        }
+        let mut img = Image {
+            w,
+            h,
+            px: f.pixels.clone(),
+        };
+        if sigma > 0.0 {
+            img.smooth(sigma);
+        }
+        Ok(img)
+    }
+
+    fn smooth(&mut self, sigma: f64) {
+        let radius = (3.0 * sigma).ceil() as usize;
+        let kernel: Vec<f32> = {
+            let k: Vec<f64> = (0..=2 * radius)
+                .map(|i| {
+                    let x = i as f64 - radius as f64;
+                    (-x * x / (2.0 * sigma * sigma)).exp()
+                })
+                .collect();
+            let sum: f64 = k.iter().sum();
+            k.iter().map(|v| (v / sum) as f32).collect()
+        };
+        let (w, h) = (self.w, self.h);
+        let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
+        let mut tmp = vec![0.0f32; w * h];
+        for (r, row) in self.px.chunks_exact(w).enumerate() {
+            let out = &mut tmp[r * w..(r + 1) * w];
+            for (c, o) in out.iter_mut().enumerate() {
+                let mut acc = 0.0;
+                for (k, &kv) in kernel.iter().enumerate() {
+                    acc += kv * row[clamp(c as isize + k as isize - radius as isize, w)];
+                }
+                *o = acc;
+            }
+        }
+        for r in 0..h {
+            for c in 0..w {
+                let mut acc = 0.0;
+                for (k, &kv) in kernel.iter().enumerate() {
+                    acc += kv * tmp[clamp(r as isize + k as isize - radius as isize, h) * w + c];
+                }
+                self.px[r * w + c] = acc;
+            }
+        }
+    }
+
+    fn at(&self, u: usize, v: usize) -> f32 {
+        self.px[v * self.w + u]
+    }
+
+    /// Bilinear sample; callers keep (u, v) at least one pixel inside the image.
+    fn sample(&self, u: f64, v: f64) -> f32 {
+        let (u0, v0) = (u.floor(), v.floor());
+        let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
+        let (i, j) = (u0 as usize, v0 as usize);
+        let r0 = j * self.w + i;
+        let r1 = r0 + self.w;
+        let top = self.px[r0] + fu * (self.px[r0 + 1] - self.px[r0]);
+        let bottom = self.px[r1] + fu * (self.px[r1 + 1] - self.px[r1]);
+        top + fv * (bottom - top)
+    }
+
+    fn quarter(&self) -> Image {
+        let (w, h) = (self.w / 4, self.h / 4);
+        let mut px = vec![0.0f32; w * h];
+        for (j, row) in px.chunks_exact_mut(w).enumerate() {
+            for (i, out) in row.iter_mut().enumerate() {
+                let mut s = 0.0;
+                for dv in 0..4 {
+                    let r = (4 * j + dv) * self.w + 4 * i;
+                    s += self.px[r..r + 4].iter().sum::<f32>();
+                }
+                *out = s / 16.0;
+            }
+        }
+        Image { w, h, px }
+    }
+
+    /// Smaller eigenvalue of the mean structure tensor over the (2h+1)² window, DN².
+    fn min_eigen(&self, u: usize, v: usize, h: usize) -> f64 {
+        let (mut xx, mut yy, mut xy) = (0.0f64, 0.0f64, 0.0f64);
+        for r in v - h..=v + h {
+            for c in u - h..=u + h {
+                let gx = 0.5 * (self.at(c + 1, r) - self.at(c - 1, r)) as f64;
+                let gy = 0.5 * (self.at(c, r + 1) - self.at(c, r - 1)) as f64;
+                xx += gx * gx;
+                yy += gy * gy;
+                xy += gx * gy;
+            }
+        }
+        let n = ((2 * h + 1) * (2 * h + 1)) as f64;
+        let (a, b, c) = (xx / n, yy / n, xy / n);
+        0.5 * (a + b) - (0.25 * (a - b) * (a - b) + c * c).sqrt()
+    }
+}
+
+impl Patch {
+    fn new(img: &Image, u: usize, v: usize, h: usize, point: Point3<f64>) -> Option<Patch> {
+        let side = 2 * h + 1;
+        let mut template = Vec::with_capacity(side * side);
+        let mut grad_u = Vec::with_capacity(side * side);
+        let mut grad_v = Vec::with_capacity(side * side);
+        for r in v - h..=v + h {
+            for c in u - h..=u + h {
+                template.push(img.at(c, r));
+                grad_u.push(0.5 * (img.at(c + 1, r) - img.at(c - 1, r)));
+                grad_v.push(0.5 * (img.at(c, r + 1) - img.at(c, r - 1)));
+            }
+        }
+        let mean = template.iter().sum::<f32>() / template.len() as f32;
+        template.iter_mut().for_each(|t| *t -= mean);
+        let norm = template
+            .iter()
+            .map(|&t| (t as f64) * (t as f64))
+            .sum::<f64>()
+            .sqrt();
+        let (mut a, mut b, mut c) = (0.0f64, 0.0f64, 0.0f64);
+        for (&gx, &gy) in grad_u.iter().zip(&grad_v) {
+            a += (gx * gx) as f64;
+            b += (gx * gy) as f64;
+            c += (gy * gy) as f64;
+        }
+        let det = a * c - b * b;
+        let conditioned = det > 1e-9 * (a + c).powi(2);
+        if !conditioned || norm <= 0.0 {
+            return None;
+        }
+        Some(Patch {
+            u,
+            v,
+            point,
+            template,
+            grad_u,
+            grad_v,
+            hessian_inv: [[c / det, -b / det], [-b / det, a / det]],
+            template_norm: norm,
+        })
+    }
+
+    /// Normalised cross-correlation of the template with the image window centred at (u, v),
+    /// sampled bilinearly, and the window's mean-removed pixels.
+    fn ncc_at(&self, img: &Image, u: f64, v: f64, h: usize, window: &mut Vec<f32>) -> f64 {
+        window.clear();
+        let hf = h as f64;
+        for r in 0..=2 * h {
+            for c in 0..=2 * h {
+                window.push(img.sample(u - hf + c as f64, v - hf + r as f64));
+            }
+        }
+        let mean = window.iter().sum::<f32>() / window.len() as f32;
+        window.iter_mut().for_each(|x| *x -= mean);
+        let (mut dot, mut nn) = (0.0f64, 0.0f64);
+        for (&x, &t) in window.iter().zip(&self.template) {
+            dot += (x * t) as f64;
+            nn += (x * x) as f64;
+        }
+        if nn <= 0.0 {
+            return -1.0;
+        }
+        dot / (nn.sqrt() * self.template_norm)
+    }
+}
+
+/// Integer NCC search around the prediction, then inverse-compositional Lucas–Kanade on the
+/// gain- and offset-normalised window. None when the match is weak or runs off the image.
+fn match_patch(
+    img: &Image,
+    p: &Patch,
+    pred: &Vector2<f64>,
+    cfg: &VisualConfig,
+) -> Option<Vector2<f64>> {
+    let h = cfg.patch_half_px;
+    let r = cfg.refine_search_px as i64;
+    let mut window = Vec::with_capacity((2 * h + 1) * (2 * h + 1));
+    let (mut best, mut best_at) = (f64::MIN, *pred);
+    for dv in -r..=r {
+        for du in -r..=r {
+            let (u, v) = (pred.x + du as f64, pred.y + dv as f64);
+            let s = p.ncc_at(img, u, v, h, &mut window);
+            if s > best {
+                best = s;
+                best_at = Vector2::new(u, v);
+            }
+        }
+    }
+    let mut at = best_at;
+    let lo = (h + 1) as f64;
+    let (hi_u, hi_v) = ((img.w - h - 2) as f64, (img.h - h - 2) as f64);
+    for _ in 0..cfg.lk_iterations {
+        if at.x < lo || at.y < lo || at.x > hi_u || at.y > hi_v {
+            return None;
+        }
+        p.ncc_at(img, at.x, at.y, h, &mut window);
+        let wn = window
+            .iter()
+            .map(|&x| (x as f64) * (x as f64))
+            .sum::<f64>()
+            .sqrt();
+        if wn <= 0.0 {
+            return None;
+        }
+        let gain = (p.template_norm / wn) as f32;
+        let (mut bu, mut bv) = (0.0f64, 0.0f64);
+        for (k, &x) in window.iter().enumerate() {
+            let e = (x * gain - p.template[k]) as f64;
+            bu += p.grad_u[k] as f64 * e;
+            bv += p.grad_v[k] as f64 * e;
+        }
+        let du = p.hessian_inv[0][0] * bu + p.hessian_inv[0][1] * bv;
+        let dv = p.hessian_inv[1][0] * bu + p.hessian_inv[1][1] * bv;
+        // Inverse compositional: the template moved by (du, dv), so the image point moves back.
+        at -= Vector2::new(du, dv);
+        if du * du + dv * dv < 0.005 * 0.005 {
+            break;
+        }
+    }
+    if at.x < lo || at.y < lo || at.x > hi_u || at.y > hi_v {
+        return None;
+    }
+    let score = p.ncc_at(img, at.x, at.y, h, &mut window);
+    ((at - best_at).norm() <= 1.5 && score >= cfg.min_ncc).then_some(at)
+}
+
+/// The correction to the predicted positions common to the whole band, found at quarter
+/// resolution: every patch's centre 5×5 compared at its prediction plus each candidate shift
+/// within ± `range_px`, the summed NCC maximised. A best shift on the border of the search
+/// means the motion is out of range.
+fn coarse_shift(
+    key: &Keyframe,
+    img: &Image,
+    predicted: &[Option<Vector2<f64>>],
+    range_px: usize,
+) -> Result<Vector2<f64>, VisualFailure> {
+    let r = range_px.div_ceil(4).max(1) as i64;
+    let k = &key.coarse;
+    let hw = 2i64;
+    let fits = |u: i64, v: i64, w: usize, h: usize| {
+        u - hw - r >= 0 && v - hw - r >= 0 && u + hw + r < w as i64 && v + hw + r < h as i64
+    };
+    let pairs: Vec<((i64, i64), (i64, i64))> = key
+        .patches
+        .iter()
+        .zip(predicted)
+        .filter_map(|(p, q)| {
+            let q = q.as_ref()?;
+            let a = ((p.u / 4) as i64, (p.v / 4) as i64);
+            let b = ((q.x / 4.0).round() as i64, (q.y / 4.0).round() as i64);
+            (fits(a.0, a.1, k.w, k.h) && fits(b.0, b.1, img.w, img.h)).then_some((a, b))
+        })
+        .collect();
+    if pairs.is_empty() {
+        return Err(VisualFailure::OutOfRange {
+            shift_px: (4 * r) as f64,
+        });
+    }
+    let templates: Vec<Vec<f32>> = pairs
+        .iter()
+        .map(|&((u, v), _)| {
+            let mut t: Vec<f32> = (-hw..=hw)
+                .flat_map(|dv| (-hw..=hw).map(move |du| (du, dv)))
+                .map(|(du, dv)| k.at((u + du) as usize, (v + dv) as usize))
+                .collect();
+            let m = t.iter().sum::<f32>() / t.len() as f32;
+            t.iter_mut().for_each(|x| *x -= m);
+            t
+        })
+        .collect();
+    let mut best = (f64::MIN, 0i64, 0i64);
+    let mut win = Vec::with_capacity(25);
+    for sv in -r..=r {
+        for su in -r..=r {
+            let mut total = 0.0;
+            for (&(_, (u, v)), t) in pairs.iter().zip(&templates) {
+                win.clear();
+                for dv in -hw..=hw {
+                    for du in -hw..=hw {
+                        win.push(img.at((u + su + du) as usize, (v + sv + dv) as usize));
+                    }
+                }
+                let m = win.iter().sum::<f32>() / win.len() as f32;
+                let (mut dot, mut a, mut b) = (0.0f32, 0.0f32, 0.0f32);
+                for (&x, &y) in win.iter().zip(t) {
+                    let x = x - m;
+                    dot += x * y;
+                    a += x * x;
+                    b += y * y;
+                }
+                if a > 0.0 && b > 0.0 {
+                    total += (dot / (a * b).sqrt()) as f64;
+                }
+            }
+            if total > best.0 {
+                best = (total, su, sv);
+            }
+        }
+    }
+    if best.1.abs() == r || best.2.abs() == r {
+        return Err(VisualFailure::OutOfRange {
+            shift_px: (4 * r) as f64,
+        });
+    }
+    // The rounding of each prediction to the quarter grid is undone per patch by the fine
+    // search, which starts from prediction + this shift.
+    Ok(Vector2::new(4.0 * best.1 as f64, 4.0 * best.2 as f64))
+}
+
+/// The stripe's centre row per image column, for masking.
+struct StripeRows {
+    rows: Vec<Option<f64>>,
+}
+
+impl StripeRows {
+    fn new(stripe: &[StripePoint], width: usize) -> StripeRows {
+        let mut rows = vec![None; width];
+        for s in stripe {
+            let c = s.u.round();
+            if c >= 0.0 && (c as usize) < width && s.v.is_finite() {
+                rows[c as usize] = Some(s.v);
+            }
+        }
+        StripeRows { rows }
+    }
+
+    /// The stripe row at column u when the stripe was found there and at both neighbours.
+    fn row_strict(&self, u: usize) -> Option<f64> {
+        let at = |c: usize| self.rows.get(c).copied().flatten();
+        at(u.checked_sub(1)?)?;
+        at(u + 1)?;
+        at(u)
+    }
+
+    /// Whether the (2h+1)² window centred at (u, v) stays more than `mask` rows from the stripe
+    /// in each of its columns (columns without a stripe centre take the nearest found within
+    /// 16 px, since a stripe rejected as saturated is still there).
+    fn clear_of(&self, u: usize, v: usize, h: usize, mask: f64) -> bool {
+        let (top, bottom) = (v as f64 - h as f64, v as f64 + h as f64);
+        (u.saturating_sub(h)..=u + h).all(|c| match self.nearest(c, 16) {
+            Some(r) => r < top - mask || r > bottom + mask,
+            None => true,
+        })
+    }
+
+    fn nearest(&self, c: usize, reach: usize) -> Option<f64> {
+        (0..=reach).find_map(|d| {
+            let left = c
+                .checked_sub(d)
+                .and_then(|i| self.rows.get(i).copied().flatten());
+            left.or_else(|| self.rows.get(c + d).copied().flatten())
+        })
+    }
+}
+
+/// The stripe's cross-section of the scene: (x, z) of triangulated stripe points in the camera
+/// frame, sorted by x.
+struct DepthProfile {
+    points: Vec<(f64, f64)>,
+}
+
+/// Rays meeting the light plane at less than this cosine amplify stripe noise too much.
+const MIN_RAY_PLANE_COS: f64 = 0.05;
+
+impl DepthProfile {
+    fn from_stripe(camera: &CameraModel, plane: &[f64; 4], stripe: &[StripePoint]) -> Self {
+        let mut points: Vec<(f64, f64)> = stripe
+            .iter()
+            .filter_map(|s| {
+                let ray = camera.back_project(s.u, s.v)?;
+                let p = intersect_plane(&ray, plane, MIN_RAY_PLANE_COS)?;
+                (p.z > 0.0 && p.coords.iter().all(|c| c.is_finite())).then_some((p.x, p.z))
+            })
+            .collect();
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        DepthProfile { points }
+    }
+
+    /// Depth at camera x by linear interpolation between the neighbouring stripe points, and
+    /// the depth range of the profile over [x − reach, x + reach]. None where the profile has a
+    /// gap wider than `reach` around x.
+    fn depth_at(&self, x: f64, reach: f64) -> Option<(f64, f64)> {
+        let i = self.points.partition_point(|p| p.0 < x);
+        if i == 0 || i >= self.points.len() {
+            return None;
+        }
+        let (a, b) = (self.points[i - 1], self.points[i]);
+        if b.0 - a.0 > reach {
+            return None;
+        }
+        let f = if b.0 > a.0 {
+            (x - a.0) / (b.0 - a.0)
+        } else {
+            0.5
+        };
+        let z = a.1 + f * (b.1 - a.1);
+        let lo = self.points.partition_point(|p| p.0 < x - reach);
+        let hi = self.points.partition_point(|p| p.0 <= x + reach);
+        let (mut zmin, mut zmax) = (z, z);
+        for p in &self.points[lo..hi] {
+            zmin = zmin.min(p.1);
+            zmax = zmax.max(p.1);
+        }
+        // A one-sided neighbourhood (the profile ends inside the reach) cannot show a step.
+        if lo == 0 || hi >= self.points.len() {
+            return None;
+        }
+        Some((z, zmax - zmin))
+    }
+
+    /// Where a patch ray meets the surface extruded from the profile along camera y: fixed
+    /// point iteration on depth (the ray is near vertical, so it converges in a few steps).
+    fn extrude(
+        &self,
+        ray: &Ray,
+        half_px: f64,
+        px_angle: f64,
+        max_step: f64,
+    ) -> Option<Point3<f64>> {
+        if ray.dir.z <= 1e-6 {
+            return None;
+        }
+        let mid = self.points[self.points.len() / 2].1;
+        let mut z = mid;
+        let mut range = 0.0;
+        for _ in 0..6 {
+            let s = (z - ray.origin.z) / ray.dir.z;
+            let x = ray.origin.x + s * ray.dir.x;
+            // The patch's half-width in metres at this depth, widened 50 % for the blur.
+            let reach = 1.5 * half_px * px_angle * z.max(0.0);
+            let (zn, r) = self.depth_at(x, reach)?;
+            range = r;
+            if (zn - z).abs() < 1e-7 {
+                z = zn;
+                break;
+            }
+            z = zn;
+        }
+        if range > max_step {
+            return None;
+        }
+        let s = (z - ray.origin.z) / ray.dir.z;
+        Some(ray.origin + ray.dir * s)
+    }
+}
+
+/// Pixel where a camera-frame point images, by Newton iteration on back-projection (the flat
+/// port has no closed-form forward model): the ray through the pixel must pass the point.
+fn project(camera: &CameraModel, p: &Point3<f64>, start: (f64, f64)) -> Option<Vector2<f64>> {
+    if p.z <= 0.0 {
+        return None;
+    }
+    let miss = |u: f64, v: f64| -> Option<Vector2<f64>> {
+        let r = camera.back_project(u, v)?;
+        // Where the ray reaches the point's depth, minus the point, in x and y.
+        let s = (p.z - r.origin.z) / r.dir.z;
+        Some(Vector2::new(
+            r.origin.x + s * r.dir.x - p.x,
+            r.origin.y + s * r.dir.y - p.y,
+        ))
+    };
+    let mut q = Vector2::new(start.0, start.1);
+    let eps = 0.5;
+    for _ in 0..8 {
+        let e = miss(q.x, q.y)?;
+        let ju = (miss(q.x + eps, q.y)? - e) / eps;
+        let jv = (miss(q.x, q.y + eps)? - e) / eps;
+        let j = nalgebra::Matrix2::from_columns(&[ju, jv]);
+        let step = j.try_inverse()? * e;
+        q -= step;
+        if !(q.x.is_finite() && q.y.is_finite()) {
+            return None;
+        }
+        if step.norm() < 1e-4 {
+            break;
+        }
+    }
+    Some(q)
+}
+
+/// A keyframe point and the ray it was seen on in the later frame.
+struct Observation {
+    point: Point3<f64>,
+    origin: Point3<f64>,
+    dir: Vector3<f64>,
+    e1: Vector3<f64>,
+    e2: Vector3<f64>,
+}
+
+impl Observation {
+    fn new(point: Point3<f64>, ray: Ray) -> Observation {
+        let d = ray.dir.normalize();
+        let helper = if d.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
+        let e1 = d.cross(&helper).normalize();
+        let e2 = d.cross(&e1);
+        Observation {
+            point,
+            origin: ray.origin,
+            dir: d,
+            e1,
+            e2,
+        }
+    }
+
+    /// Angular miss (rad, two components across the ray) of the point under T_from_to.
+    fn residual(&self, t_to_from: &Isometry3<f64>) -> Vector2<f64> {
+        let q = t_to_from * self.point - self.origin;
+        let along = q.dot(&self.dir).max(1e-6);
+        Vector2::new(q.dot(&self.e1), q.dot(&self.e2)) / along
+    }
+}
+
+struct PoseSolution {
+    pose: Isometry3<f64>,
+    translation_cov: Matrix3<f64>,
+    rotation_sigma: Vector3<f64>,
+    inliers: usize,
+}
+
+/// T_from_to = base · (translation δt, rotation about the optical axis ψ); parameters are δt
+/// (m, in the from frame) then ψ (rad).
+fn pose_of(base: &Isometry3<f64>, x: &DVector<f64>) -> Isometry3<f64> {
+    let omega = Vector3::new(0.0, 0.0, x[3]);
+    let rotation = base.rotation * UnitQuaternion::from_scaled_axis(omega);
+    let translation = base.translation.vector + Vector3::new(x[0], x[1], x[2]);
+    Isometry3::from_parts(Translation3::from(translation), rotation)
+}
+
+/// Robust Gauss–Newton on the point-to-ray residuals (numeric Jacobian), then the covariance
+/// from the inliers' residual scale and the Jacobian, plus the depth-scale term.
+fn solve_pose(
+    obs: &[Observation],
+    base: &Isometry3<f64>,
+    cfg: &VisualConfig,
+) -> Result<PoseSolution, VisualFailure> {
+    let n_par = 4;
+    let mut x = DVector::<f64>::zeros(n_par);
+    let residuals = |x: &DVector<f64>| -> Vec<Vector2<f64>> {
+        let t = pose_of(base, x).inverse();
+        obs.iter().map(|o| o.residual(&t)).collect()
+    };
+    let mut active = vec![true; obs.len()];
+    let mut scale = f64::INFINITY;
+    let mut normal = DMatrix::<f64>::zeros(n_par, n_par);
+    for iteration in 0..12 {
+        let r = residuals(&x);
+        let mut norms: Vec<f64> = r
+            .iter()
+            .zip(&active)
+            .filter(|(_, &a)| a)
+            .map(|(r, _)| r.norm())
+            .collect();
+        // Median of a 2D Gaussian's norm is 1.1774 σ.
+        let s = median(&mut norms).ok_or(VisualFailure::Degenerate)? / 1.1774;
+        scale = s.max(1e-9);
+        if iteration >= 3 {
+            for (a, ri) in active.iter_mut().zip(&r) {
+                *a = ri.norm() <= cfg.outlier_k * scale;
+            }
+        }
+        let jac = numeric_jacobian(&residuals, &x, obs.len());
+        normal = DMatrix::<f64>::zeros(n_par, n_par);
+        let mut rhs = DVector::<f64>::zeros(n_par);
+        for (i, ri) in r.iter().enumerate() {
+            if !active[i] {
+                continue;
+            }
+            let w = huber_weight(ri.norm() / scale, cfg.huber_k);
+            for c in 0..2 {
+                let row = jac.row(2 * i + c);
+                normal += w * row.transpose() * row;
+                rhs += w * row.transpose() * ri[c];
+            }
+        }
+        let chol = normal.clone().cholesky().ok_or(VisualFailure::Degenerate)?;
+        let step = chol.solve(&rhs);
+        x -= &step;
+        if step.iter().all(|s| s.abs() < 1e-9) && iteration >= 4 {
+            break;
+        }
+    }
+    let r = residuals(&x);
+    let inliers: Vec<usize> = (0..obs.len())
+        .filter(|&i| active[i] && r[i].norm() <= cfg.outlier_k * scale)
+        .collect();
+    let dof = (2 * inliers.len()).saturating_sub(n_par);
+    if dof == 0 {
+        return Err(VisualFailure::Degenerate);
+    }
+    let sigma2 = inliers.iter().map(|&i| r[i].norm_squared()).sum::<f64>() / dof as f64;
+    // Conditioning check in units of the parameters: a near-singular normal matrix means the
+    // points do not pin the pose down (all patches in one small cluster).
+    let eig = normal.clone().symmetric_eigen();
+    let (emin, emax) = eig
+        .eigenvalues
+        .iter()
+        .fold((f64::MAX, 0.0f64), |(a, b), &e| (a.min(e), b.max(e)));
+    let constrained = emin > emax * 1e-12;
+    if !constrained {
+        return Err(VisualFailure::Degenerate);
+    }
+    let cov = normal.try_inverse().ok_or(VisualFailure::Degenerate)? * sigma2;
+    let pose = pose_of(base, &x);
+    let t = pose.translation.vector;
+    let mut translation_cov = cov.fixed_view::<3, 3>(0, 0).into_owned();
+    translation_cov += (cfg.depth_scale_sigma * cfg.depth_scale_sigma) * t * t.transpose();
+    let rotation_sigma = Vector3::new(
+        UNMEASURED_ROTATION_SIGMA_RAD,
+        UNMEASURED_ROTATION_SIGMA_RAD,
+        cov[(3, 3)].sqrt(),
+    );
+    Ok(PoseSolution {
+        pose,
+        translation_cov,
+        rotation_sigma,
+        inliers: inliers.len(),
+    })
+}
+
+fn numeric_jacobian(
+    f: &dyn Fn(&DVector<f64>) -> Vec<Vector2<f64>>,
+    x: &DVector<f64>,
+    n_obs: usize,
+) -> DMatrix<f64> {
+    let mut jac = DMatrix::<f64>::zeros(2 * n_obs, x.len());
+    // 1 µm and 1 µrad: far below the motion, far above rounding at these magnitudes.
+    let h = 1e-6;
+    for k in 0..x.len() {
+        let mut xp = x.clone();
+        let mut xm = x.clone();
+        xp[k] += h;
+        xm[k] -= h;
+        let (rp, rm) = (f(&xp), f(&xm));
+        for i in 0..n_obs {
+            let d = (rp[i] - rm[i]) / (2.0 * h);
+            jac[(2 * i, k)] = d.x;
+            jac[(2 * i + 1, k)] = d.y;
+        }
+    }
+    jac
+}
+
+fn huber_weight(z: f64, k: f64) -> f64 {
+    if z <= k {
+        1.0
+    } else {
+        k / z
+    }
+}
+
+fn median(v: &mut [f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mid = v.len() / 2;
+    v.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+    Some(v[mid])
+}
