@@ -612,6 +612,29 @@ impl Patch {
         })
     }
 
+    /// NCC of the template with the window centred on the pixel (u, v), which the caller keeps
+    /// h pixels inside the image.
+    fn ncc_at_pixel(&self, img: &Image, u: usize, v: usize, h: usize) -> f64 {
+        let side = 2 * h + 1;
+        let (mut sx, mut sxx, mut sxt) = (0.0f32, 0.0f32, 0.0f32);
+        for r in 0..side {
+            let row = &img.px[(v + r - h) * img.w + u - h..][..side];
+            let trow = &self.template[r * side..(r + 1) * side];
+            for (&x, &t) in row.iter().zip(trow) {
+                sx += x;
+                sxx += x * x;
+                sxt += x * t;
+            }
+        }
+        let n = (side * side) as f32;
+        // The template's mean is zero, so Σ(x − x̄)t = Σ x t.
+        let var = (sxx - sx * sx / n) as f64;
+        if var <= 0.0 {
+            return -1.0;
+        }
+        sxt as f64 / (var.sqrt() * self.template_norm)
+    }
+
     /// Normalised cross-correlation of the template with the image window centred at (u, v),
     /// sampled bilinearly, and the window's mean-removed pixels.
     fn ncc_at(&self, img: &Image, u: f64, v: f64, h: usize, window: &mut Vec<f32>) -> f64 {
@@ -647,14 +670,17 @@ fn match_patch(
     let h = cfg.patch_half_px;
     let r = cfg.refine_search_px as i64;
     let mut window = Vec::with_capacity((2 * h + 1) * (2 * h + 1));
+    // The integer search runs on whole pixels (no interpolation): the sub-pixel part of the
+    // prediction is recovered by Lucas–Kanade.
+    let (pu, pv) = (pred.x.round() as i64, pred.y.round() as i64);
     let (mut best, mut best_at) = (f64::MIN, *pred);
     for dv in -r..=r {
         for du in -r..=r {
-            let (u, v) = (pred.x + du as f64, pred.y + dv as f64);
-            let s = p.ncc_at(img, u, v, h, &mut window);
+            let (u, v) = (pu + du, pv + dv);
+            let s = p.ncc_at_pixel(img, u as usize, v as usize, h);
             if s > best {
                 best = s;
-                best_at = Vector2::new(u, v);
+                best_at = Vector2::new(u as f64, v as f64);
             }
         }
     }
