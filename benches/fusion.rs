@@ -37,6 +37,7 @@ fn main() {
         let t = 0.1 + i as f64 / 30.0;
         let rel = cam(key).inverse() * cam(t);
         visual.push(VisualDisplacement {
+            tilt_jacobian: nalgebra::Matrix3x2::zeros(),
             from_ns: sensors::stamp_ns(key),
             to_ns: sensors::stamp_ns(t),
             translation_m: rel.translation.vector,

@@ -5,13 +5,14 @@ use crate::error::{Error, Result};
 use crate::log::{LogReader, MessageKind};
 use crate::nav::fusion::{fuse, DvlHealth, FilterStats, FusionConfig, FusionInputs, Method};
 use crate::nav::metrics::{compare, TrajectoryErrors};
-use crate::nav::{DvlSample, ImuSample, Pose};
 use crate::nav::sync::{
     dvl_from_messages, imu_from_messages, poses_from_messages, PoseTrack, StreamReport,
 };
+use crate::nav::{DvlSample, ImuSample, Pose};
 use crate::report::{write_trajectory_csv, TrajectorySample};
 use nalgebra::Isometry3;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The topic simulated logs carry their truth on.
@@ -26,9 +27,11 @@ pub struct FuseRunConfig {
     pub calib: Option<PathBuf>,
     /// Where `trajectory.csv` goes (created if missing). Default `out`.
     pub out_dir: PathBuf,
-    /// Ask for image-aided fusion. Default false; not wired to `nav::visual` here yet, so it
-    /// only adds a warning.
+    /// Measure the camera's motion from the images and fuse it (needs `calib` with the camera
+    /// and light plane). Default true.
     pub image_aid: bool,
+    /// Camera topic when the log has several. Default None (found by type).
+    pub topic_camera: Option<String>,
     /// Explicit IMU / DVL topics when a log has several. Default None (found by type).
     pub topic_imu: Option<String>,
     pub topic_dvl: Option<String>,
@@ -40,7 +43,8 @@ impl Default for FuseRunConfig {
             fusion: FusionConfig::default(),
             calib: None,
             out_dir: PathBuf::from("out"),
-            image_aid: false,
+            image_aid: true,
+            topic_camera: None,
             topic_imu: None,
             topic_dvl: None,
         }
@@ -55,6 +59,8 @@ pub struct FuseRunOutput {
     pub dvl_health: DvlHealth,
     pub visual_used: usize,
     pub visual_rejected: usize,
+    /// Frames where the images gave no measurement, by reason.
+    pub image_aid_failures: BTreeMap<String, usize>,
     /// Against `/ground_truth/pose` when the log has it.
     pub errors: Option<TrajectoryErrors>,
     pub gyro_bias_rad_s: [f64; 3],
@@ -131,7 +137,7 @@ pub fn run(log: &Path, cfg: &FuseRunConfig) -> Result<FuseRunOutput> {
         &reader,
         cfg.topic_imu.as_deref(),
         cfg.topic_dvl.as_deref(),
-        None,
+        true,
     )?;
     let NavStreams {
         imu,
@@ -148,22 +154,46 @@ pub fn run(log: &Path, cfg: &FuseRunConfig) -> Result<FuseRunOutput> {
         .cloned()
         .collect();
     let m = mounting(cfg.calib.as_deref(), &mut warnings)?;
-    if cfg.image_aid {
-        warnings.push(
-            "--image-aid on: image-aided displacements are not wired into `fuse` yet (needs \
-             nav::visual); fused without them"
-                .into(),
-        );
-    }
-    let inputs = FusionInputs {
+    let inputs = |visual| FusionInputs {
         imu,
         dvl,
-        visual: &[],
+        visual,
         t_imu_dvl: m.t_imu_dvl,
         t_imu_camera: m.t_imu_camera,
         time_offset_camera_imu_s: m.offset_s,
     };
-    let outcome = fuse(&inputs, &cfg.fusion)?;
+    let mut outcome = fuse(&inputs(&[]), &cfg.fusion)?;
+    let mut image_aid_failures = BTreeMap::new();
+    if cfg.image_aid {
+        match cfg.calib.as_deref() {
+            None => warnings.push(
+                "image aid needs --calib (the camera and the light plane): fused without it".into(),
+            ),
+            Some(path) => {
+                let file = CalibrationFile::load(path)?;
+                match crate::pipeline::measure_image_aid(
+                    &reader,
+                    path,
+                    &file,
+                    &outcome.track,
+                    m,
+                    cfg.topic_camera.as_deref(),
+                ) {
+                    Ok(aid) => {
+                        image_aid_failures = aid.failures;
+                        if aid.measurements.is_empty() {
+                            warnings.push(
+                                "image aid gave no measurement: fused without it".to_string(),
+                            );
+                        } else {
+                            outcome = fuse(&inputs(&aid.measurements), &cfg.fusion)?;
+                        }
+                    }
+                    Err(e) => warnings.push(format!("image aid not used: {e}")),
+                }
+            }
+        }
+    }
     for w in outcome.warnings {
         // Name the topic in the fusion's IMU warnings.
         let imu_topic = streams_read.imu_report.as_ref().map(|r| r.topic.as_str());
@@ -201,6 +231,7 @@ pub fn run(log: &Path, cfg: &FuseRunConfig) -> Result<FuseRunOutput> {
         dvl_health: outcome.dvl_health,
         visual_used: outcome.visual_used,
         visual_rejected: outcome.visual_rejected,
+        image_aid_failures,
         errors,
         gyro_bias_rad_s: outcome.gyro_bias.into(),
         accel_bias_m_s2: outcome.accel_bias.into(),
@@ -226,13 +257,13 @@ pub struct NavStreams {
     pub warnings: Vec<String>,
 }
 
-/// Reads the IMU, DVL, ground truth and camera stamps (`camera_topic`, or the only image topic
-/// when None) in one pass. Errors when the log has neither an IMU nor a DVL.
+/// Reads the IMU, DVL, ground truth and, with `camera_stamps`, the camera's stamps (the only
+/// image topic) in one pass. Errors when the log has neither an IMU nor a DVL.
 pub fn read_nav_streams(
     reader: &LogReader,
     topic_imu: Option<&str>,
     topic_dvl: Option<&str>,
-    camera_topic: Option<&str>,
+    camera_stamps: bool,
 ) -> Result<NavStreams> {
     let mut warnings = Vec::new();
     let imu_topic = reader
@@ -262,9 +293,8 @@ pub fn read_nav_streams(
         .map(|t| t.topic.clone());
     // The camera's stamps only choose the trajectory.csv rows; an ambiguous camera stream just
     // means every fused pose is written.
-    let camera_topic = match camera_topic {
-        Some(t) => Some(t.to_string()),
-        None => reader
+    let camera_topic = if camera_stamps {
+        reader
             .find_topic_of(
                 &[MessageKind::Image, MessageKind::CompressedImage],
                 None,
@@ -272,7 +302,9 @@ pub fn read_nav_streams(
             )
             .ok()
             .flatten()
-            .map(|t| t.topic.clone()),
+            .map(|t| t.topic.clone())
+    } else {
+        None
     };
     let mut topics: Vec<&str> = Vec::new();
     topics.extend(imu_topic.as_deref());

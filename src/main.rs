@@ -57,7 +57,8 @@ struct ReconstructArgs {
     #[arg(long, value_enum, default_value_t = ModeArg::Auto)]
     mode: ModeArg,
     /// Known uniform platform speed in m/s along the vehicle's x axis (the paper's uniform
-    /// translation mode). Without it the DVL velocity is integrated.
+    /// translation mode, constant attitude). Without it the pose comes from the fusion of the
+    /// IMU, the DVL and (with --image-aid on) the images.
     #[arg(long, value_name = "M_PER_S", allow_negative_numbers = true)]
     speed: Option<f64>,
     /// Output directory (created if missing).
@@ -66,9 +67,8 @@ struct ReconstructArgs {
     /// Camera topic, needed when the log has several image topics.
     #[arg(long, value_name = "TOPIC")]
     topic_camera: Option<String>,
-    /// DVL topic, needed when the log has several DVL topics.
-    #[arg(long, value_name = "TOPIC")]
-    topic_dvl: Option<String>,
+    #[command(flatten)]
+    fusion: FusionArgs,
     /// Print the report as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -271,25 +271,20 @@ enum OnOff {
     Off,
 }
 
+/// Pose-fusion flags, shared by `reconstruct` and `fuse`.
 #[derive(Args)]
-struct FuseArgs {
-    /// The log: an .mcap file or a rosbag2 directory.
-    log: PathBuf,
-    /// Estimator: dead reckoning (paper eqs. 8-9), EKF, or the paper's adaptive EKF.
-    #[arg(long, value_enum, default_value_t = MethodArg::Aekf)]
+struct FusionArgs {
+    /// Pose estimator: dead reckoning (paper eqs. 8-9), EKF, or the paper's adaptive EKF
+    /// (Algorithm 2, with a covariance safeguard). `--fusion` and `--method` are the same flag.
+    #[arg(long = "fusion", visible_alias = "method", value_enum, default_value_t = MethodArg::Aekf)]
     method: MethodArg,
-    /// Calibration file with T_imu_camera, T_camera_dvl and the camera-IMU time offset.
-    /// Without it the DVL frame is taken as the IMU frame.
-    #[arg(long)]
-    calib: Option<PathBuf>,
-    /// Output directory for trajectory.csv (created if missing).
-    #[arg(long, default_value = "out")]
-    out: PathBuf,
-    /// Estimate gyro and accelerometer biases (the paper's filter has none).
+    /// Estimate gyro and accelerometer biases in the filter (the paper's filter has none).
     #[arg(long, value_enum, default_value_t = OnOff::On)]
     bias_states: OnOff,
-    /// Use image-aided displacements (not wired into `fuse` yet: accepted, warns).
-    #[arg(long, value_enum, default_value_t = OnOff::Off)]
+    /// Measure the camera's motion from the ambient-lit images (stripe masked out, scaled by
+    /// the laser's range) and fuse it; needs the calibration's camera and light plane. Off:
+    /// IMU and DVL only (a DVL with ~1 mm/s noise drifts ~1 % of length at 3 mm/s).
+    #[arg(long, value_enum, default_value_t = OnOff::On)]
     image_aid: OnOff,
     /// IMU topic, needed when the log has several.
     #[arg(long, value_name = "TOPIC")]
@@ -297,6 +292,39 @@ struct FuseArgs {
     /// DVL topic, needed when the log has several.
     #[arg(long, value_name = "TOPIC")]
     topic_dvl: Option<String>,
+}
+
+impl FusionArgs {
+    fn config(&self) -> uwsld::nav::fusion::FusionConfig {
+        use uwsld::nav::fusion::{FusionConfig, Method};
+        FusionConfig {
+            method: match self.method {
+                MethodArg::Dr => Method::Dr,
+                MethodArg::Ekf => Method::Ekf,
+                MethodArg::Aekf => Method::Aekf,
+            },
+            bias_states: self.bias_states == OnOff::On,
+            ..FusionConfig::default()
+        }
+    }
+}
+
+#[derive(Args)]
+struct FuseArgs {
+    /// The log: an .mcap file or a rosbag2 directory.
+    log: PathBuf,
+    #[command(flatten)]
+    fusion: FusionArgs,
+    /// Camera topic for the image aid, needed when the log has several image topics.
+    #[arg(long, value_name = "TOPIC")]
+    topic_camera: Option<String>,
+    /// Calibration file with T_imu_camera, T_camera_dvl and the camera-IMU time offset.
+    /// Without it the DVL frame is taken as the IMU frame.
+    #[arg(long)]
+    calib: Option<PathBuf>,
+    /// Output directory for trajectory.csv (created if missing).
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
     /// Print the result as JSON on stdout.
     #[arg(long)]
     json: bool,
@@ -378,7 +406,10 @@ fn run_reconstruct(a: ReconstructArgs) -> Result<(), Error> {
         mode: a.mode.into(),
         speed_m_s: a.speed,
         topic_camera: a.topic_camera,
-        topic_dvl: a.topic_dvl,
+        fusion: a.fusion.config(),
+        image_aid: a.fusion.image_aid == OnOff::On,
+        topic_imu: a.fusion.topic_imu,
+        topic_dvl: a.fusion.topic_dvl,
         ..ReconstructConfig::default()
     };
     let out = reconstruct_with_progress(&a.log, &cfg)?;
@@ -516,23 +547,14 @@ fn print_evaluation(e: &eval::Evaluation) {
 
 fn run_fuse(a: FuseArgs) -> Result<(), Error> {
     use uwsld::fuse_run::{self, FuseRunConfig};
-    use uwsld::nav::fusion::{FusionConfig, Method};
-    let method = match a.method {
-        MethodArg::Dr => Method::Dr,
-        MethodArg::Ekf => Method::Ekf,
-        MethodArg::Aekf => Method::Aekf,
-    };
     let cfg = FuseRunConfig {
-        fusion: FusionConfig {
-            method,
-            bias_states: a.bias_states == OnOff::On,
-            ..FusionConfig::default()
-        },
+        fusion: a.fusion.config(),
         calib: a.calib,
         out_dir: a.out,
-        image_aid: a.image_aid == OnOff::On,
-        topic_imu: a.topic_imu,
-        topic_dvl: a.topic_dvl,
+        image_aid: a.fusion.image_aid == OnOff::On,
+        topic_camera: a.topic_camera.clone(),
+        topic_imu: a.fusion.topic_imu.clone(),
+        topic_dvl: a.fusion.topic_dvl.clone(),
     };
     let out = fuse_run::run(&a.log, &cfg)?;
     for s in &out.streams {
@@ -574,6 +596,23 @@ fn run_fuse(a: FuseArgs) -> Result<(), Error> {
         out.accel_bias_m_s2[1],
         out.accel_bias_m_s2[2]
     );
+    if out.visual_used + out.visual_rejected > 0 || !out.image_aid_failures.is_empty() {
+        let failures: Vec<String> = out
+            .image_aid_failures
+            .iter()
+            .map(|(k, n)| format!("{n} {k}"))
+            .collect();
+        eprintln!(
+            "image aid: {} measurements used, {} gated out; frames without one: {}",
+            out.visual_used,
+            out.visual_rejected,
+            if failures.is_empty() {
+                "none".to_string()
+            } else {
+                failures.join(", ")
+            }
+        );
+    }
     if let Some(e) = &out.errors {
         eprintln!(
             "errors against {} ({} poses, {:.3} m travelled):",
@@ -589,8 +628,20 @@ fn run_fuse(a: FuseArgs) -> Result<(), Error> {
             );
         }
         eprintln!(
-            "final error {:.6} m, max error {:.6} m",
-            e.final_error_m, e.max_error_m
+            "final error {:.6} m, max error {:.6} m ({:.3} % of the distance travelled)",
+            e.final_error_m,
+            e.max_error_m,
+            100.0 * e.max_error_m / e.distance_m.max(1e-12)
+        );
+        let a = &e.aligned;
+        eprintln!(
+            "after rigid alignment (removes the level frame's constant tilt): MAE x/y/z \
+             {:.6} {:.6} {:.6} m, max error {:.6} m ({:.3} % of the distance travelled)",
+            a.axes[0].mae_m,
+            a.axes[1].mae_m,
+            a.axes[2].mae_m,
+            a.max_error_m,
+            100.0 * a.max_error_m / e.distance_m.max(1e-12)
         );
     }
     for w in &out.warnings {

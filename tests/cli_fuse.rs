@@ -49,7 +49,7 @@ fn fuse_writes_the_trajectory_and_the_error_table() {
 }
 
 #[test]
-fn fuse_without_calib_warns_and_image_aid_says_it_is_not_wired() {
+fn fuse_without_calib_warns_and_image_aid_says_it_needs_the_calibration() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("o");
     let (code, _, stderr) = uwsld(&[
@@ -67,7 +67,7 @@ fn fuse_without_calib_warns_and_image_aid_says_it_is_not_wired() {
         stderr.contains("DVL frame is taken as the IMU frame"),
         "{stderr}"
     );
-    assert!(stderr.contains("not wired"), "{stderr}");
+    assert!(stderr.contains("image aid needs --calib"), "{stderr}");
     assert!(out.join("trajectory.csv").exists());
 }
 

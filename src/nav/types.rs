@@ -2,7 +2,7 @@
 //! stamps in integer nanoseconds on the IMU clock unless a field says otherwise; the camera
 //! clock relates to it by the calibration's `time_offset_camera_imu_s` (Kalibr convention:
 //! t_imu = t_camera + offset).
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Matrix3x2, UnitQuaternion, Vector3};
 
 /// One IMU sample in the IMU frame (= `base` for uwsld: `T_imu_camera` places the camera on it).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -40,6 +40,11 @@ pub struct VisualDisplacement {
     pub rotation_sigma_rad: Vector3<f64>,
     /// Image patches that agreed with the solution.
     pub inliers: usize,
+    /// How `translation_m` depends on the pitch and roll it was solved with (those of
+    /// `rotation`, which the images cannot resolve from a translation and the prior supplies):
+    /// if the true rotation is `rotation`·Exp((δx, δy, 0)) in the `to` camera frame, the true
+    /// translation is `translation_m + tilt_jacobian · (δx, δy)`. Zero: no coupling modelled.
+    pub tilt_jacobian: Matrix3x2<f64>,
 }
 
 /// Pose of `base` in `world` (local level, z up, origin at the first fused pose) at a stamp.

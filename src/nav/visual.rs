@@ -419,6 +419,7 @@ pub fn track(
         });
     }
     Ok(VisualDisplacement {
+        tilt_jacobian: nalgebra::Matrix3x2::zeros(),
         from_ns: key.stamp_ns,
         to_ns: frame.stamp_ns,
         translation_m: solution.pose.translation.vector,

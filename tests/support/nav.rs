@@ -124,6 +124,7 @@ impl Run {
             let dt = Vector3::new(g(), g(), g()) * sigma_t;
             let dr = Vector3::new(g(), g(), g()) * sigma_r;
             out.push(VisualDisplacement {
+                tilt_jacobian: nalgebra::Matrix3x2::zeros(),
                 from_ns: sensors::stamp_ns(a - offset),
                 to_ns: sensors::stamp_ns(b - offset),
                 translation_m: rel.translation.vector + dt,

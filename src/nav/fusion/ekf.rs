@@ -367,15 +367,31 @@ impl<'c> Filter<'c> {
         h.view_mut((0, base + 3), (3, 3))
             .copy_from(&(r_bc.transpose() * skew(&(rf.transpose() * w))));
         r.view_mut((0, 0), (3, 3)).copy_from(&m.translation_cov);
+        // The rotation residual (measured ⊖ predicted, `to` camera frame) and its Jacobian
+        // rows: used as an observation when `with_rotation`, and always to couple the
+        // translation to the pitch and roll it was solved with (`tilt_jacobian`).
+        let a = rf.transpose() * rt;
+        let predicted_rot = r_bc.transpose() * a * r_bc;
+        let predicted_q = UnitQuaternion::from_matrix(&predicted_rot);
+        let residual = (predicted_q.inverse() * m.rotation).scaled_axis();
+        let mut h_rot = DMatrix::zeros(3, n);
+        h_rot.view_mut((0, TH), (3, 3)).copy_from(&r_bc.transpose());
+        h_rot
+            .view_mut((0, base + 3), (3, 3))
+            .copy_from(&(-(r_bc.transpose() * a.transpose())));
+        if m.tilt_jacobian.iter().any(|v| *v != 0.0) {
+            // t_meas = t_pred(x) − J·δ(x) with δ = h_rot(x) − z_rot = −residual (x, y).
+            let j = m.tilt_jacobian;
+            let correction = j * residual.fixed_rows::<2>(0);
+            let y_t = y.rows(0, 3) - correction;
+            y.rows_mut(0, 3).copy_from(&y_t);
+            let coupling = DMatrix::from_fn(3, 2, |i, k| j[(i, k)]) * h_rot.rows(0, 2);
+            let h_t = h.rows(0, 3) - coupling;
+            h.rows_mut(0, 3).copy_from(&h_t);
+        }
         if with_rotation {
-            let a = rf.transpose() * rt;
-            let predicted_rot = r_bc.transpose() * a * r_bc;
-            let predicted_q = UnitQuaternion::from_matrix(&predicted_rot);
-            let residual = (predicted_q.inverse() * m.rotation).scaled_axis();
             y.rows_mut(3, 3).copy_from(&residual);
-            h.view_mut((3, TH), (3, 3)).copy_from(&r_bc.transpose());
-            h.view_mut((3, base + 3), (3, 3))
-                .copy_from(&(-(r_bc.transpose() * a.transpose())));
+            h.rows_mut(3, 3).copy_from(&h_rot);
             for i in 0..3 {
                 r[(3 + i, 3 + i)] = m.rotation_sigma_rad[i].powi(2);
             }

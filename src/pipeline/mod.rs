@@ -4,8 +4,10 @@ use crate::assess::{fit_pipe, PipeFitConfig, PipeModel};
 use crate::calib::CalibrationFile;
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
-use crate::log::{decode_gray, LogReader, Message, MessageKind};
-use crate::nav::{AnchoredMotion, MotionModel};
+use crate::fuse_run::Mounting;
+use crate::log::{decode_gray, LogReader, Message};
+use crate::nav::fusion::FusionConfig;
+use crate::nav::visual::VisualConfig;
 use crate::register::{remove_small_components, OutlierConfig};
 use crate::report::{self, CloudPoint, TrajectorySample};
 use crate::scan::{extract_stripe, triangulate, CameraPoint, RejectCounts, StripeConfig};
@@ -33,7 +35,15 @@ pub struct ReconstructConfig {
     /// Known uniform platform speed along the vehicle's x axis (the paper's uniform translation
     /// mode). None: integrate the DVL.
     pub speed_m_s: Option<f64>,
+    /// Pose fusion (method, bias states, noise model) when no --speed is given. Default: the
+    /// AEKF with bias states (`FusionConfig::default()`).
+    pub fusion: FusionConfig,
+    /// Measure the camera's motion from the images and fuse it (default true): the DVL alone
+    /// cannot hold millimetres over a slow scan.
+    pub image_aid: bool,
+    pub visual: VisualConfig,
     pub topic_camera: Option<String>,
+    pub topic_imu: Option<String>,
     pub topic_dvl: Option<String>,
     pub stripe: StripeConfig,
     pub pipe: PipeFitConfig,
@@ -52,7 +62,11 @@ impl Default for ReconstructConfig {
             out_dir: PathBuf::from("out"),
             mode: Mode::Auto,
             speed_m_s: None,
+            fusion: FusionConfig::default(),
+            image_aid: true,
+            visual: VisualConfig::default(),
             topic_camera: None,
+            topic_imu: None,
             topic_dvl: None,
             stripe: StripeConfig::default(),
             pipe: PipeFitConfig::default(),
@@ -86,6 +100,12 @@ struct FrameScan {
     points: Vec<CameraPoint>,
     rejects: RejectCounts,
 }
+
+mod image_aid;
+mod motion;
+use image_aid::{AidFrame, ImageAid};
+pub use motion::ImageAidResult;
+use motion::{build_motion, plan_motion, MotionPlan};
 
 pub fn reconstruct(
     log_path: &Path,
@@ -143,9 +163,36 @@ pub fn reconstruct(
         }
     };
 
-    // The motion sources are checked before the frames, so a log that cannot be placed in the
-    // world fails in a second, not after the whole scan.
-    let motion_plan = plan_motion(&reader, cfg)?;
+    let mounting = Mounting {
+        t_imu_camera: t_base_camera,
+        t_imu_dvl: match &calib.extrinsics {
+            Some(x) => {
+                t_base_camera
+                    * x.camera_dvl()
+                        .ok_or_else(|| validated_but_not_rigid("T_camera_dvl"))?
+            }
+            None => Isometry3::identity(),
+        },
+        offset_s: calib
+            .extrinsics
+            .as_ref()
+            .map_or(0.0, |x| x.time_offset_camera_imu_s),
+    };
+    progress(Progress::Stage("motion"));
+    let t_plan = Instant::now();
+    let motion_plan = plan_motion(&reader, cfg, mounting, &mut warnings)?;
+    let plan_s = t_plan.elapsed().as_secs_f64();
+    let mut image_aid = match (&motion_plan, cfg.image_aid) {
+        (MotionPlan::Fused(plan), true) => Some(ImageAid::new(
+            &cfg.visual,
+            &camera,
+            laser.plane,
+            &plan.coarse.track,
+            t_base_camera,
+            mounting.offset_s,
+        )),
+        _ => None,
+    };
 
     progress(Progress::Stage("frames"));
     let t_frames = Instant::now();
@@ -160,23 +207,25 @@ pub fn reconstruct(
         &camera,
         &laser.plane,
         cfg,
+        image_aid.as_mut(),
         &mut warnings,
         progress,
     )?;
     let frames_s = t_frames.elapsed().as_secs_f64();
+    let aid = match image_aid {
+        Some(a) => ImageAidResult {
+            enabled: true,
+            measurements: a.measurements,
+            failures: a.failures,
+        },
+        None => ImageAidResult::default(),
+    };
     let stamps: Vec<i64> = scans.iter().map(|s| s.stamp_ns).collect();
 
     progress(Progress::Stage("motion"));
     let t_motion = Instant::now();
-    let motion = build_motion(
-        &reader,
-        &motion_plan,
-        &calib,
-        &t_base_camera,
-        &stamps,
-        &mut warnings,
-    )?;
-    let motion_s = t_motion.elapsed().as_secs_f64();
+    let motion = build_motion(motion_plan, cfg, aid, stamps[0], &mut warnings)?;
+    let motion_s = plan_s + t_motion.elapsed().as_secs_f64();
 
     // Every frame into the world frame with the pose at its stamp.
     let mut cloud: Vec<CloudPoint> = Vec::new();
@@ -280,7 +329,7 @@ pub fn reconstruct(
                 .last()
                 .map(|s| nalgebra::Vector3::from(s.position).norm())
                 .unwrap_or(0.0),
-            navigation: None,
+            navigation: motion.navigation(),
         },
         pipe: pipe.as_ref().map(report::PipeReport::from_model),
         defects: Vec::new(),
@@ -310,6 +359,51 @@ pub fn reconstruct(
     })
 }
 
+/// The image-aid measurements of a whole log: the scan stage without the cloud (`uwsld fuse`).
+/// `prior` is the image-free fusion, `mounting` the sensors' placement.
+pub fn measure_image_aid(
+    reader: &LogReader,
+    calib_path: &Path,
+    calib: &CalibrationFile,
+    prior: &crate::nav::sync::PoseTrack,
+    mounting: Mounting,
+    topic_camera: Option<&str>,
+) -> Result<ImageAidResult> {
+    let cfg = ReconstructConfig::default();
+    let laser = calib.laser.clone().ok_or_else(|| {
+        Error::input(
+            calib_path,
+            "field `laser`: missing; the image aid takes its scale from the light plane",
+        )
+    })?;
+    let camera = CameraModel::from_calib(&calib.camera);
+    let camera_topic = reader.camera_topic(topic_camera)?;
+    let mut aid = ImageAid::new(
+        &cfg.visual,
+        &camera,
+        laser.plane,
+        prior,
+        mounting.t_imu_camera,
+        mounting.offset_s,
+    );
+    let mut warnings = Vec::new();
+    scan_stage(
+        reader,
+        &camera_topic,
+        &camera,
+        &laser.plane,
+        &cfg,
+        Some(&mut aid),
+        &mut warnings,
+        &mut |_| {},
+    )?;
+    Ok(ImageAidResult {
+        enabled: true,
+        measurements: aid.measurements,
+        failures: aid.failures,
+    })
+}
+
 /// What the scan stage hands on: every frame's stripe in the camera frame.
 struct ScanOutcome {
     scans: Vec<FrameScan>,
@@ -320,12 +414,14 @@ struct ScanOutcome {
 
 /// Frames, in batches decoded and processed in parallel; points stay in the camera frame until
 /// the motion stage (which may need image measurements from every frame) has run.
+#[allow(clippy::too_many_arguments)]
 fn scan_stage(
     reader: &LogReader,
     camera_topic: &str,
     camera: &CameraModel,
     plane: &[f64; 4],
     cfg: &ReconstructConfig,
+    mut image_aid: Option<&mut ImageAid>,
     warnings: &mut Vec<String>,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<ScanOutcome> {
@@ -339,11 +435,29 @@ fn scan_stage(
     let mut batch: Vec<(u32, Message)> = Vec::with_capacity(cfg.batch_frames);
     let mut frames_seen = 0usize;
     let mut decode_errors: Vec<String> = Vec::new();
-    let process = |batch: &mut Vec<(u32, Message)>| -> Vec<Result<FrameScan>> {
-        batch
+    let keep_frames = image_aid.is_some();
+    let process = |batch: &mut Vec<(u32, Message)>,
+                   image_aid: &mut Option<&mut ImageAid>|
+     -> Vec<Result<FrameScan>> {
+        let scanned: Vec<Result<(FrameScan, Option<AidFrame>)>> = batch
             .par_drain(..)
-            .map(|(index, msg)| scan_frame(index, &msg, camera, plane, cfg))
-            .collect()
+            .map(|(index, msg)| scan_frame(index, &msg, camera, plane, cfg, keep_frames))
+            .collect();
+        let mut aid_frames = Vec::new();
+        let mut out = Vec::with_capacity(scanned.len());
+        for r in scanned {
+            match r {
+                Ok((scan, frame)) => {
+                    aid_frames.extend(frame);
+                    out.push(Ok(scan));
+                }
+                Err(e) => out.push(Err(e)),
+            }
+        }
+        if let Some(aid) = image_aid.as_mut() {
+            aid.feed(&aid_frames);
+        }
+        out
     };
     // The reader yields an Err for each undecodable message and goes on, and ends the stream
     // after one Err where the file is truncated or corrupt; both are collected here.
@@ -359,14 +473,22 @@ fn scan_stage(
         batch.push((frames_seen as u32, item.msg));
         frames_seen += 1;
         if batch.len() >= cfg.batch_frames {
-            collect_frames(process(&mut batch), &mut scans, &mut decode_errors);
+            collect_frames(
+                process(&mut batch, &mut image_aid),
+                &mut scans,
+                &mut decode_errors,
+            );
             progress(Progress::Frames {
                 done: frames_seen,
                 total: total_frames,
             });
         }
     }
-    collect_frames(process(&mut batch), &mut scans, &mut decode_errors);
+    collect_frames(
+        process(&mut batch, &mut image_aid),
+        &mut scans,
+        &mut decode_errors,
+    );
     progress(Progress::Frames {
         done: frames_seen,
         total: total_frames.max(frames_seen),
@@ -448,7 +570,8 @@ fn scan_frame(
     camera: &CameraModel,
     plane: &[f64; 4],
     cfg: &ReconstructConfig,
-) -> Result<FrameScan> {
+    keep_frame: bool,
+) -> Result<(FrameScan, Option<AidFrame>)> {
     let frame = decode_gray(msg)?;
     if frame.width != camera.width || frame.height != camera.height {
         return Err(Error::Usage(format!(
@@ -457,146 +580,13 @@ fn scan_frame(
         )));
     }
     let (stripe, rejects) = extract_stripe(&frame, &cfg.stripe);
-    Ok(FrameScan {
+    let scan = FrameScan {
         index,
         stamp_ns: frame.stamp_ns,
         points: triangulate(camera, plane, &stripe, cfg.max_range_m),
         rejects,
-    })
-}
-
-/// The vehicle's motion: the known uniform speed, or the DVL's along-track speed integrated.
-/// The streams the motion stage will read, found before any frame is processed.
-struct MotionPlan {
-    speed_m_s: Option<f64>,
-    dvl_topic: Option<String>,
-}
-
-fn plan_motion(reader: &LogReader, cfg: &ReconstructConfig) -> Result<MotionPlan> {
-    let dvl_topic = find_dvl_topic(reader, cfg.topic_dvl.as_deref())?;
-    if cfg.speed_m_s.is_none() && dvl_topic.is_none() {
-        return Err(Error::input(
-            reader.path(),
-            format!(
-                "no DVL topic (types {} or {}) and no --speed given: the motion along the \
-                 pipe is unknown; {}",
-                MessageKind::Dvl.ros_type(),
-                MessageKind::TwistWithCovarianceStamped.ros_type(),
-                reader.topic_list()
-            ),
-        ));
-    }
-    Ok(MotionPlan {
-        speed_m_s: cfg.speed_m_s,
-        dvl_topic,
-    })
-}
-
-fn build_motion(
-    reader: &LogReader,
-    plan: &MotionPlan,
-    calib: &CalibrationFile,
-    t_base_camera: &Isometry3<f64>,
-    stamps: &[i64],
-    warnings: &mut Vec<String>,
-) -> Result<FrameMotion> {
-    if let Ok(Some(imu)) = reader.find_topic(MessageKind::Imu, None) {
-        warnings.push(format!(
-            "IMU topic {} not used: this version assumes constant attitude (translation mode \
-             without pose fusion)",
-            imu.topic
-        ));
-    }
-    let model = match (plan.speed_m_s, &plan.dvl_topic) {
-        (Some(v), _) => MotionModel::uniform(v),
-        (None, None) => {
-            return Err(Error::Internal(
-                "plan_motion let through a log without DVL or speed".into(),
-            ))
-        }
-        (None, Some(dvl_topic)) => {
-            let dvl_topic = dvl_topic.as_str();
-            let r_base_dvl = match &calib.extrinsics {
-                Some(x) => {
-                    let t_camera_dvl = x
-                        .camera_dvl()
-                        .ok_or_else(|| validated_but_not_rigid("T_camera_dvl"))?;
-                    (t_base_camera * t_camera_dvl).rotation
-                }
-                None => UnitQuaternion::identity(),
-            };
-            let mut samples = Vec::new();
-            let mut unreadable = Vec::new();
-            for item in reader.messages(&[dvl_topic]) {
-                match item {
-                    Ok(item) => samples.push(item.msg),
-                    Err(e) => unreadable.push(e),
-                }
-            }
-            if let Some(last) = unreadable.last() {
-                warnings.push(format!(
-                    "{} DVL message(s) on {dvl_topic} unreadable (last: {last})",
-                    unreadable.len()
-                ));
-            }
-            let (model, dvl_warnings) =
-                MotionModel::from_dvl(&samples, &r_base_dvl, dvl_topic, true)?;
-            warnings.extend(dvl_warnings);
-            warnings.push(format!(
-                "motion integrated from the DVL alone ({dvl_topic}, along-track speed only): \
-                 DVL noise of ~1 mm/s integrates to about 1 % of length at slow scan speeds; \
-                 give --speed for a calibrated motion platform"
-            ));
-            model
-        }
     };
-    // The world origin is the pose at the first camera frame.
-    Ok(FrameMotion::Anchored(AnchoredMotion {
-        model,
-        t0_ns: stamps.first().copied().unwrap_or(0),
-    }))
-}
-
-/// Where the base was at each camera stamp, as the motion stage produced it.
-enum FrameMotion {
-    /// Translation only at constant attitude (known speed or DVL along-track integration).
-    Anchored(AnchoredMotion),
-}
-
-impl FrameMotion {
-    fn pose_at(&self, stamp_ns: i64) -> Isometry3<f64> {
-        match self {
-            FrameMotion::Anchored(m) => Isometry3::from_parts(
-                Translation3::from(m.position_at(stamp_ns)),
-                UnitQuaternion::identity(),
-            ),
-        }
-    }
-
-    fn velocity_at(&self, stamp_ns: i64) -> nalgebra::Vector3<f64> {
-        match self {
-            FrameMotion::Anchored(m) => m.velocity_at(stamp_ns),
-        }
-    }
-
-    fn source(&self) -> &'static str {
-        match self {
-            FrameMotion::Anchored(m) => m.model.source().as_str(),
-        }
-    }
-
-    fn outage_s(&self) -> Option<f64> {
-        match self {
-            FrameMotion::Anchored(m) => m.model.outage_s(),
-        }
-    }
-}
-
-fn find_dvl_topic(reader: &LogReader, explicit: Option<&str>) -> Result<Option<String>> {
-    let kinds = [MessageKind::Dvl, MessageKind::TwistWithCovarianceStamped];
-    Ok(reader
-        .find_topic_of(&kinds, explicit, "--topic-dvl")?
-        .map(|t| t.topic.clone()))
+    Ok((scan, keep_frame.then_some(AidFrame { frame, stripe })))
 }
 
 /// `CalibrationFile::load` rejects non-rigid extrinsics, so reaching this is a bug.
