@@ -26,6 +26,10 @@ fn simulate_pipeline_a(dir: &Path, seed: u64) -> Truth {
     Truth::load(&dir.join("truth.json")).expect("truth.json")
 }
 
+/// The pose-fusion issue's targets for the default estimator on pipeline-a-variable.
+const LENGTH_TARGET_PCT: f64 = 0.1;
+const SEGMENT_TARGET_MM: f64 = 0.5;
+
 /// One simulated log shared by the tests of this file (simulation dominates their cost).
 fn shared_log() -> &'static (tempfile::TempDir, Truth) {
     static LOG: OnceLock<(tempfile::TempDir, Truth)> = OnceLock::new();
@@ -112,4 +116,59 @@ fn pipeline_a_with_dvl_speed_reports_its_figures() {
     let l = e.length.as_ref().expect("length");
     // A DVL scale error of more than 5 % would mean a wrong frame or sign, not noise.
     assert!(l.relative_error_pct.abs() <= 5.0, "{text}");
+}
+
+/// Pipeline A with the variable speed of paper 7.1 (3 mm/s, then irregular fluctuation) and a
+/// 0.1° attitude sway, at a test-sized resolution and 5 fps (0.6 mm between profiles).
+fn variable_log() -> &'static (tempfile::TempDir, Truth) {
+    static LOG: OnceLock<(tempfile::TempDir, Truth)> = OnceLock::new();
+    LOG.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let opts = SimOptions {
+            width: Some(640),
+            height: Some(480),
+            fps: Some(5.0),
+            ..SimOptions::named("pipeline-a-variable", 21)
+        };
+        simulate(&opts, dir.path(), &mut |_, _| {}).expect("simulate pipeline-a-variable");
+        let outcome = calibrate(
+            &dir.path().join("calib"),
+            &CalibrateConfig::default(),
+            &mut |_| {},
+        )
+        .expect("calibrate from the simulated views");
+        write_calibration(&outcome.calibration, &dir.path().join("calib.json")).unwrap();
+        let truth = Truth::load(&dir.path().join("truth.json")).unwrap();
+        (dir, truth)
+    })
+}
+
+#[test]
+fn pipeline_a_variable_speed_with_the_default_fusion() {
+    let (dir, truth) = variable_log();
+    assert_eq!(truth.motion.speed_m_s, None, "the speed must vary");
+    let fused = run(dir.path(), None, "fused");
+    let text = describe(&fused);
+    eprintln!("pipeline-a-variable, default fusion:\n{text}");
+    let cfg = ReconstructConfig {
+        calib: Some(dir.path().join("calib.json")),
+        out_dir: dir.path().join("no_image_aid"),
+        image_aid: false,
+        ..ReconstructConfig::default()
+    };
+    reconstruct(&dir.path().join("log.mcap"), &cfg, &mut |_| {}).expect("reconstruct");
+    let without = evaluate(&dir.path().join("no_image_aid"), &dir.path().join("truth.json"))
+        .expect("evaluate");
+    let text_without = describe(&without);
+    eprintln!("pipeline-a-variable, IMU + DVL only:\n{text_without}");
+    let l = fused.length.as_ref().expect("length");
+    let l0 = without.length.as_ref().expect("length");
+    // LENGTH_TARGET_PCT and SEGMENT_TARGET_MM are the targets.
+    assert!(l.relative_error_pct.abs() <= LENGTH_TARGET_PCT, "{text}");
+    assert_eq!(fused.segments.len(), 5, "{text}");
+    for s in &fused.segments {
+        assert!(s.error_mm.abs() <= SEGMENT_TARGET_MM, "{}: {text}", s.name);
+    }
+    // The images must be what holds the length: without them the DVL's noise shows.
+    assert!(l.error_mm.abs() < l0.error_mm.abs(), "{text}\n{text_without}");
 }
