@@ -18,10 +18,13 @@
 //! 6-DOF solve on simulated pipeline A lost the translation entirely (errors ≈ 100 % of a 5 mm
 //! displacement, `docs/IMAGE-AID.md`). Without a prior the tilt is held at zero and its
 //! unknown change enters the covariance.
+mod image;
+
 use crate::camera::{intersect_plane, CameraModel, Ray};
 use crate::log::GrayFrame;
 use crate::nav::types::VisualDisplacement;
 use crate::scan::StripePoint;
+use image::{dot, frame_size, ncc_surface, Image, NccScratch, Rect};
 use nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector2, Vector3,
 };
@@ -187,6 +190,10 @@ impl std::fmt::Display for VisualFailure {
 
 impl std::error::Error for VisualFailure {}
 
+/// Half-size of the window compared in the coarse search, quarter-resolution cells (5×5 cells,
+/// 20×20 px at full resolution).
+const COARSE_HALF: usize = 2;
+
 /// One texture patch of a keyframe.
 #[derive(Debug, Clone)]
 struct Patch {
@@ -199,9 +206,13 @@ struct Patch {
     template: Vec<f32>,
     grad_u: Vec<f32>,
     grad_v: Vec<f32>,
-    /// Inverse of the 2×2 Gauss–Newton matrix of the template gradients.
+    /// Inverse of the 2×2 Gauss–Newton matrix of the template gradients (fixed per keyframe:
+    /// inverse-compositional Lucas–Kanade).
     hessian_inv: [[f64; 2]; 2],
     template_norm: f64,
+    /// The coarse search's template: the quarter-resolution cells around the patch's cell,
+    /// mean removed, and Σ of their squares; None near the frame border.
+    coarse: Option<(Vec<f32>, f64)>,
 }
 
 /// A reference frame for tracking: its textured patches with their 3D positions.
@@ -211,8 +222,6 @@ pub struct Keyframe {
     width: usize,
     height: usize,
     patches: Vec<Patch>,
-    /// Quarter-resolution copy for the coarse search.
-    coarse: Image,
 }
 
 impl Keyframe {
@@ -223,20 +232,20 @@ impl Keyframe {
         laser_plane: &[f64; 4],
         cfg: &VisualConfig,
     ) -> Result<Keyframe, VisualFailure> {
-        let img = Image::from_frame(frame, cfg.smoothing_sigma_px)?;
-        check_camera(camera, &img)?;
+        let (w, hgt) = frame_size(frame)?;
+        check_camera(camera, w, hgt)?;
         let profile = DepthProfile::from_stripe(camera, laser_plane, stripe);
         if profile.points.len() < cfg.min_stripe_points {
             return Err(VisualFailure::NoDepth {
                 stripe_points: profile.points.len(),
             });
         }
-        let px_angle = pixel_angle(camera, &img)?;
-        let rows = StripeRows::new(stripe, img.w);
+        let px_angle = pixel_angle(camera, w, hgt)?;
+        let rows = StripeRows::new(stripe, w);
         let h = cfg.patch_half_px;
         let step = cfg.grid_step_px.max(1);
-        let (mut textured, mut patches) = (0usize, Vec::new());
-        for u in (h + 1..img.w.saturating_sub(h + 1)).step_by(step) {
+        let mut candidates = Vec::new();
+        for u in (h + 1..w.saturating_sub(h + 1)).step_by(step) {
             let Some(sv) = rows.row_strict(u) else {
                 continue;
             };
@@ -246,28 +255,46 @@ impl Keyframe {
                 while off <= first + cfg.band_px {
                     let vf = sv + side * off;
                     off += step as f64;
-                    if vf < (h + 1) as f64 || vf >= (img.h - h - 1) as f64 {
+                    if vf < (h + 1) as f64 || vf >= (hgt - h - 1) as f64 {
                         continue;
                     }
                     let v = vf.round() as usize;
-                    if !rows.clear_of(u, v, h, cfg.stripe_mask_px) {
-                        continue;
+                    if rows.clear_of(u, v, h, cfg.stripe_mask_px) {
+                        candidates.push((u, v));
                     }
-                    if img.min_eigen(u, v, h) < cfg.min_texture_dn2 {
-                        continue;
-                    }
-                    textured += 1;
-                    let Some(ray) = camera.back_project(u as f64, v as f64) else {
-                        continue;
-                    };
-                    let Some(point) =
-                        profile.extrude(&ray, h as f64, px_angle, cfg.max_depth_step_m)
-                    else {
-                        continue;
-                    };
-                    if let Some(p) = Patch::new(&img, u, v, h, point) {
-                        patches.push(p);
-                    }
+                }
+            }
+        }
+        // Only the band is smoothed: the patches with their gradients' pixel, and the
+        // coarse template's cells.
+        let margin = (h + 2).max(4 * COARSE_HALF + 4) as f64;
+        let rect = Rect::around(
+            candidates.iter().map(|&(u, v)| (u as f64, v as f64)),
+            margin,
+            w,
+            hgt,
+        );
+        let img = rect.map(|r| Image::smoothed(frame, cfg.smoothing_sigma_px, r));
+        let coarse = img.as_ref().map(Image::quarter);
+        let (mut textured, mut patches) = (0usize, Vec::new());
+        for (img, coarse) in img.iter().zip(&coarse) {
+            for &(u, v) in &candidates {
+                if !img.covers(u as i64, v as i64, h as i64 + 1) {
+                    continue;
+                }
+                if img.min_eigen(u, v, h) < cfg.min_texture_dn2 {
+                    continue;
+                }
+                textured += 1;
+                let Some(ray) = camera.back_project(u as f64, v as f64) else {
+                    continue;
+                };
+                let Some(point) = profile.extrude(&ray, h as f64, px_angle, cfg.max_depth_step_m)
+                else {
+                    continue;
+                };
+                if let Some(p) = Patch::new(img, coarse, u, v, h, point) {
+                    patches.push(p);
                 }
             }
         }
@@ -281,9 +308,8 @@ impl Keyframe {
         }
         Ok(Keyframe {
             stamp_ns: frame.stamp_ns,
-            width: img.w,
-            height: img.h,
-            coarse: img.quarter(),
+            width: w,
+            height: hgt,
             patches,
         })
     }
@@ -327,14 +353,14 @@ pub fn track(
     prior: Option<&Isometry3<f64>>,
     cfg: &VisualConfig,
 ) -> Result<VisualDisplacement, VisualFailure> {
-    let img = Image::from_frame(frame, cfg.smoothing_sigma_px)?;
-    if img.w != key.width || img.h != key.height {
+    let (w, hgt) = frame_size(frame)?;
+    if w != key.width || hgt != key.height {
         return Err(VisualFailure::BadInput(format!(
             "frame is {}×{}, keyframe {}×{}",
-            img.w, img.h, key.width, key.height
+            w, hgt, key.width, key.height
         )));
     }
-    check_camera(camera, &img)?;
+    check_camera(camera, w, hgt)?;
     let h = cfg.patch_half_px;
     // Each patch's predicted position: the prior's projection (or no motion), then one common
     // correction found by the coarse search, which absorbs the prior's error.
@@ -357,24 +383,35 @@ pub fn track(
     } else {
         cfg.search_px
     };
-    let shift = coarse_shift(key, &img.quarter(), &base, range)?;
+    let coarse_range = range.div_ceil(4).max(1);
+    // Smoothed only where the searches can reach: every prediction moved by up to the coarse
+    // range, with the coarse window, the fine search and Lucas–Kanade's drift around it.
+    let margin = (4 * (coarse_range + COARSE_HALF + 1) + h + cfg.refine_search_px + 4) as f64;
+    let Some(rect) = Rect::around(base.iter().flatten().map(|b| (b.x, b.y)), margin, w, hgt) else {
+        return Err(VisualFailure::OutOfRange {
+            shift_px: (4 * coarse_range) as f64,
+        });
+    };
+    let img = Image::smoothed(frame, cfg.smoothing_sigma_px, rect);
+    let shift = coarse_shift(key, &img.quarter(), &base, coarse_range)?;
     let predictions: Vec<Option<Vector2<f64>>> =
         base.iter().map(|b| b.map(|b| b + shift)).collect();
-    let rows = StripeRows::new(stripe, img.w);
+    let rows = StripeRows::new(stripe, w);
     let mut matches: Vec<(usize, Vector2<f64>)> = Vec::new();
     let mut inside = 0usize;
+    let mut scratch = MatchScratch::default();
     for (i, (p, pred)) in key.patches.iter().zip(&predictions).enumerate() {
         let Some(pred) = pred else { continue };
         let margin = (h + cfg.refine_search_px + 2) as f64;
         if pred.x < margin
             || pred.y < margin
-            || pred.x >= img.w as f64 - margin
-            || pred.y >= img.h as f64 - margin
+            || pred.x >= w as f64 - margin
+            || pred.y >= hgt as f64 - margin
         {
             continue;
         }
         inside += 1;
-        let Some(m) = match_patch(&img, p, pred, cfg) else {
+        let Some(m) = match_patch(&img, p, pred, cfg, &mut scratch) else {
             continue;
         };
         let (cu, cv) = (m.x.round() as usize, m.y.round() as usize);
@@ -429,19 +466,19 @@ pub fn track(
     })
 }
 
-fn check_camera(camera: &CameraModel, img: &Image) -> Result<(), VisualFailure> {
-    if camera.width as usize != img.w || camera.height as usize != img.h {
+fn check_camera(camera: &CameraModel, w: usize, h: usize) -> Result<(), VisualFailure> {
+    if camera.width as usize != w || camera.height as usize != h {
         return Err(VisualFailure::BadInput(format!(
             "camera model is {}×{}, frame {}×{}",
-            camera.width, camera.height, img.w, img.h
+            camera.width, camera.height, w, h
         )));
     }
     Ok(())
 }
 
 /// Angle in water between the rays of two neighbouring pixels at the image centre, rad.
-fn pixel_angle(camera: &CameraModel, img: &Image) -> Result<f64, VisualFailure> {
-    let (u, v) = (0.5 * img.w as f64, 0.5 * img.h as f64);
+fn pixel_angle(camera: &CameraModel, w: usize, h: usize) -> Result<f64, VisualFailure> {
+    let (u, v) = (0.5 * w as f64, 0.5 * h as f64);
     let a = camera.back_project(u, v);
     let b = camera.back_project(u + 1.0, v);
     match (a, b) {
@@ -452,125 +489,17 @@ fn pixel_angle(camera: &CameraModel, img: &Image) -> Result<f64, VisualFailure> 
     }
 }
 
-/// A gray image with bilinear sampling.
-#[derive(Debug, Clone)]
-struct Image {
-    w: usize,
-    h: usize,
-    px: Vec<f32>,
-}
-
-impl Image {
-    /// The frame smoothed by a Gaussian of `sigma` px (separable, borders clamped).
-    fn from_frame(f: &GrayFrame, sigma: f64) -> Result<Image, VisualFailure> {
-        let (w, h) = (f.width as usize, f.height as usize);
-        if w.checked_mul(h) != Some(f.pixels.len()) || w < 64 || h < 64 {
-            return Err(VisualFailure::BadInput(format!(
-                "frame {}×{} with {} pixels (at least 64×64 needed)",
-                w,
-                h,
-                f.pixels.len()
-            )));
-        }
-        let mut img = Image {
-            w,
-            h,
-            px: f.pixels.clone(),
-        };
-        if sigma > 0.0 {
-            img.smooth(sigma);
-        }
-        Ok(img)
-    }
-
-    fn smooth(&mut self, sigma: f64) {
-        let radius = (3.0 * sigma).ceil() as usize;
-        let kernel: Vec<f32> = {
-            let k: Vec<f64> = (0..=2 * radius)
-                .map(|i| {
-                    let x = i as f64 - radius as f64;
-                    (-x * x / (2.0 * sigma * sigma)).exp()
-                })
-                .collect();
-            let sum: f64 = k.iter().sum();
-            k.iter().map(|v| (v / sum) as f32).collect()
-        };
-        let (w, h) = (self.w, self.h);
-        let clamp = |i: isize, n: usize| i.clamp(0, n as isize - 1) as usize;
-        let mut tmp = vec![0.0f32; w * h];
-        for (r, row) in self.px.chunks_exact(w).enumerate() {
-            let out = &mut tmp[r * w..(r + 1) * w];
-            for (c, o) in out.iter_mut().enumerate() {
-                let mut acc = 0.0;
-                for (k, &kv) in kernel.iter().enumerate() {
-                    acc += kv * row[clamp(c as isize + k as isize - radius as isize, w)];
-                }
-                *o = acc;
-            }
-        }
-        for r in 0..h {
-            for c in 0..w {
-                let mut acc = 0.0;
-                for (k, &kv) in kernel.iter().enumerate() {
-                    acc += kv * tmp[clamp(r as isize + k as isize - radius as isize, h) * w + c];
-                }
-                self.px[r * w + c] = acc;
-            }
-        }
-    }
-
-    fn at(&self, u: usize, v: usize) -> f32 {
-        self.px[v * self.w + u]
-    }
-
-    /// Bilinear sample; callers keep (u, v) at least one pixel inside the image.
-    fn sample(&self, u: f64, v: f64) -> f32 {
-        let (u0, v0) = (u.floor(), v.floor());
-        let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
-        let (i, j) = (u0 as usize, v0 as usize);
-        let r0 = j * self.w + i;
-        let r1 = r0 + self.w;
-        let top = self.px[r0] + fu * (self.px[r0 + 1] - self.px[r0]);
-        let bottom = self.px[r1] + fu * (self.px[r1 + 1] - self.px[r1]);
-        top + fv * (bottom - top)
-    }
-
-    fn quarter(&self) -> Image {
-        let (w, h) = (self.w / 4, self.h / 4);
-        let mut px = vec![0.0f32; w * h];
-        for (j, row) in px.chunks_exact_mut(w).enumerate() {
-            for (i, out) in row.iter_mut().enumerate() {
-                let mut s = 0.0;
-                for dv in 0..4 {
-                    let r = (4 * j + dv) * self.w + 4 * i;
-                    s += self.px[r..r + 4].iter().sum::<f32>();
-                }
-                *out = s / 16.0;
-            }
-        }
-        Image { w, h, px }
-    }
-
-    /// Smaller eigenvalue of the mean structure tensor over the (2h+1)² window, DN².
-    fn min_eigen(&self, u: usize, v: usize, h: usize) -> f64 {
-        let (mut xx, mut yy, mut xy) = (0.0f64, 0.0f64, 0.0f64);
-        for r in v - h..=v + h {
-            for c in u - h..=u + h {
-                let gx = 0.5 * (self.at(c + 1, r) - self.at(c - 1, r)) as f64;
-                let gy = 0.5 * (self.at(c, r + 1) - self.at(c, r - 1)) as f64;
-                xx += gx * gx;
-                yy += gy * gy;
-                xy += gx * gy;
-            }
-        }
-        let n = ((2 * h + 1) * (2 * h + 1)) as f64;
-        let (a, b, c) = (xx / n, yy / n, xy / n);
-        0.5 * (a + b) - (0.25 * (a - b) * (a - b) + c * c).sqrt()
-    }
-}
-
 impl Patch {
-    fn new(img: &Image, u: usize, v: usize, h: usize, point: Point3<f64>) -> Option<Patch> {
+    /// The patch at (u, v) of the smoothed keyframe `img`, which covers it and one pixel
+    /// around; `coarse` is the keyframe's quarter-resolution image.
+    fn new(
+        img: &Image,
+        coarse: &Image,
+        u: usize,
+        v: usize,
+        h: usize,
+        point: Point3<f64>,
+    ) -> Option<Patch> {
         let side = 2 * h + 1;
         let mut template = Vec::with_capacity(side * side);
         let mut grad_u = Vec::with_capacity(side * side);
@@ -600,6 +529,17 @@ impl Patch {
         if !conditioned || norm <= 0.0 {
             return None;
         }
+        let (cu, cv, ch) = ((u / 4) as i64, (v / 4) as i64, COARSE_HALF as i64);
+        let coarse = coarse.covers(cu, cv, ch).then(|| {
+            let mut t: Vec<f32> = (-ch..=ch)
+                .flat_map(|dv| (-ch..=ch).map(move |du| (du, dv)))
+                .map(|(du, dv)| coarse.at((cu + du) as usize, (cv + dv) as usize))
+                .collect();
+            let m = t.iter().sum::<f32>() / t.len() as f32;
+            t.iter_mut().for_each(|x| *x -= m);
+            let norm2 = t.iter().map(|&x| (x * x) as f64).sum::<f64>();
+            (t, norm2)
+        });
         Some(Patch {
             u,
             v,
@@ -609,54 +549,17 @@ impl Patch {
             grad_v,
             hessian_inv: [[c / det, -b / det], [-b / det, a / det]],
             template_norm: norm,
+            coarse,
         })
     }
+}
 
-    /// NCC of the template with the window centred on the pixel (u, v), which the caller keeps
-    /// h pixels inside the image.
-    fn ncc_at_pixel(&self, img: &Image, u: usize, v: usize, h: usize) -> f64 {
-        let side = 2 * h + 1;
-        let (mut sx, mut sxx, mut sxt) = (0.0f32, 0.0f32, 0.0f32);
-        for r in 0..side {
-            let row = &img.px[(v + r - h) * img.w + u - h..][..side];
-            let trow = &self.template[r * side..(r + 1) * side];
-            for (&x, &t) in row.iter().zip(trow) {
-                sx += x;
-                sxx += x * x;
-                sxt += x * t;
-            }
-        }
-        let n = (side * side) as f32;
-        // The template's mean is zero, so Σ(x − x̄)t = Σ x t.
-        let var = (sxx - sx * sx / n) as f64;
-        if var <= 0.0 {
-            return -1.0;
-        }
-        sxt as f64 / (var.sqrt() * self.template_norm)
-    }
-
-    /// Normalised cross-correlation of the template with the image window centred at (u, v),
-    /// sampled bilinearly, and the window's mean-removed pixels.
-    fn ncc_at(&self, img: &Image, u: f64, v: f64, h: usize, window: &mut Vec<f32>) -> f64 {
-        window.clear();
-        let hf = h as f64;
-        for r in 0..=2 * h {
-            for c in 0..=2 * h {
-                window.push(img.sample(u - hf + c as f64, v - hf + r as f64));
-            }
-        }
-        let mean = window.iter().sum::<f32>() / window.len() as f32;
-        window.iter_mut().for_each(|x| *x -= mean);
-        let (mut dot, mut nn) = (0.0f64, 0.0f64);
-        for (&x, &t) in window.iter().zip(&self.template) {
-            dot += (x * t) as f64;
-            nn += (x * x) as f64;
-        }
-        if nn <= 0.0 {
-            return -1.0;
-        }
-        dot / (nn.sqrt() * self.template_norm)
-    }
+/// Per-call buffers of [`match_patch`], reused across the patches of a frame.
+#[derive(Default)]
+struct MatchScratch {
+    ncc: NccScratch,
+    surface: Vec<f64>,
+    window: Vec<f32>,
 }
 
 /// Integer NCC search around the prediction, then inverse-compositional Lucas–Kanade on the
@@ -666,47 +569,52 @@ fn match_patch(
     p: &Patch,
     pred: &Vector2<f64>,
     cfg: &VisualConfig,
+    scratch: &mut MatchScratch,
 ) -> Option<Vector2<f64>> {
     let h = cfg.patch_half_px;
-    let r = cfg.refine_search_px as i64;
-    let mut window = Vec::with_capacity((2 * h + 1) * (2 * h + 1));
+    let side = 2 * h + 1;
+    let r = cfg.refine_search_px;
     // The integer search runs on whole pixels (no interpolation): the sub-pixel part of the
     // prediction is recovered by Lucas–Kanade.
     let (pu, pv) = (pred.x.round() as i64, pred.y.round() as i64);
+    let norm2 = p.template_norm * p.template_norm;
+    let surface = &mut scratch.surface;
+    ncc_surface(
+        img,
+        &p.template,
+        norm2,
+        side,
+        (pu, pv),
+        r,
+        &mut scratch.ncc,
+        surface,
+    )?;
+    let n = 2 * r + 1;
     let (mut best, mut best_at) = (f64::MIN, *pred);
-    for dv in -r..=r {
-        for du in -r..=r {
-            let (u, v) = (pu + du, pv + dv);
-            let s = p.ncc_at_pixel(img, u as usize, v as usize, h);
-            if s > best {
-                best = s;
-                best_at = Vector2::new(u as f64, v as f64);
-            }
+    for (k, &s) in surface.iter().enumerate() {
+        if s > best {
+            best = s;
+            best_at = Vector2::new(
+                (pu + (k % n) as i64 - r as i64) as f64,
+                (pv + (k / n) as i64 - r as i64) as f64,
+            );
         }
     }
+    let window = &mut scratch.window;
     let mut at = best_at;
-    let lo = (h + 1) as f64;
-    let (hi_u, hi_v) = ((img.w - h - 2) as f64, (img.h - h - 2) as f64);
     for _ in 0..cfg.lk_iterations {
-        if at.x < lo || at.y < lo || at.x > hi_u || at.y > hi_v {
-            return None;
-        }
-        p.ncc_at(img, at.x, at.y, h, &mut window);
-        let wn = window
-            .iter()
-            .map(|&x| (x as f64) * (x as f64))
-            .sum::<f64>()
-            .sqrt();
+        img.window(at.x, at.y, h, window)?;
+        let wn = centre(window);
         if wn <= 0.0 {
             return None;
         }
+        // Gain and offset normalised residual, in place.
         let gain = (p.template_norm / wn) as f32;
-        let (mut bu, mut bv) = (0.0f64, 0.0f64);
-        for (k, &x) in window.iter().enumerate() {
-            let e = (x * gain - p.template[k]) as f64;
-            bu += p.grad_u[k] as f64 * e;
-            bv += p.grad_v[k] as f64 * e;
+        for (x, &t) in window.iter_mut().zip(&p.template) {
+            *x = *x * gain - t;
         }
+        let bu = dot(&p.grad_u, window) as f64;
+        let bv = dot(&p.grad_v, window) as f64;
         let du = p.hessian_inv[0][0] * bu + p.hessian_inv[0][1] * bv;
         let dv = p.hessian_inv[1][0] * bu + p.hessian_inv[1][1] * bv;
         // Inverse compositional: the template moved by (du, dv), so the image point moves back.
@@ -715,94 +623,94 @@ fn match_patch(
             break;
         }
     }
-    if at.x < lo || at.y < lo || at.x > hi_u || at.y > hi_v {
+    img.window(at.x, at.y, h, window)?;
+    let wn = centre(window);
+    if wn <= 0.0 {
         return None;
     }
-    let score = p.ncc_at(img, at.x, at.y, h, &mut window);
+    let score = dot(window, &p.template) as f64 / (wn * p.template_norm);
     ((at - best_at).norm() <= 1.5 && score >= cfg.min_ncc).then_some(at)
+}
+
+/// Removes the mean from `x`; returns the root of the centred Σx².
+fn centre(x: &mut [f32]) -> f64 {
+    let mean = x.iter().sum::<f32>() / x.len().max(1) as f32;
+    x.iter_mut().for_each(|v| *v -= mean);
+    (dot(x, x) as f64).sqrt()
 }
 
 /// The correction to the predicted positions common to the whole band, found at quarter
 /// resolution: every patch's centre 5×5 compared at its prediction plus each candidate shift
-/// within ± `range_px`, the summed NCC maximised. A best shift on the border of the search
+/// within ± `r` cells, the summed NCC maximised. A best shift on the border of the search
 /// means the motion is out of range.
 fn coarse_shift(
     key: &Keyframe,
     img: &Image,
     predicted: &[Option<Vector2<f64>>],
-    range_px: usize,
+    r: usize,
 ) -> Result<Vector2<f64>, VisualFailure> {
-    let r = range_px.div_ceil(4).max(1) as i64;
-    let k = &key.coarse;
-    let hw = 2i64;
+    let ri = r as i64;
+    let ch = COARSE_HALF as i64;
     let fits = |u: i64, v: i64, w: usize, h: usize| {
-        u - hw - r >= 0 && v - hw - r >= 0 && u + hw + r < w as i64 && v + hw + r < h as i64
+        u - ch - ri >= 0 && v - ch - ri >= 0 && u + ch + ri < w as i64 && v + ch + ri < h as i64
     };
-    let pairs: Vec<((i64, i64), (i64, i64))> = key
-        .patches
-        .iter()
-        .zip(predicted)
-        .filter_map(|(p, q)| {
-            let q = q.as_ref()?;
-            let a = ((p.u / 4) as i64, (p.v / 4) as i64);
-            let b = ((q.x / 4.0).round() as i64, (q.y / 4.0).round() as i64);
-            (fits(a.0, a.1, k.w, k.h) && fits(b.0, b.1, img.w, img.h)).then_some((a, b))
-        })
-        .collect();
-    if pairs.is_empty() {
+    let (kw, kh) = (key.width / 4, key.height / 4);
+    let side = 2 * COARSE_HALF + 1;
+    let n = 2 * r + 1;
+    let mut total = vec![0.0f64; n * n];
+    let mut scratch = NccScratch::default();
+    let mut surface = Vec::with_capacity(n * n);
+    let mut pairs = 0usize;
+    for (p, q) in key.patches.iter().zip(predicted) {
+        let (Some(q), Some((template, norm2))) = (q, &p.coarse) else {
+            continue;
+        };
+        let a = ((p.u / 4) as i64, (p.v / 4) as i64);
+        let b = ((q.x / 4.0).round() as i64, (q.y / 4.0).round() as i64);
+        if !(fits(a.0, a.1, kw, kh) && fits(b.0, b.1, img.frame_w, img.frame_h)) {
+            continue;
+        }
+        if ncc_surface(
+            img,
+            template,
+            *norm2,
+            side,
+            b,
+            r,
+            &mut scratch,
+            &mut surface,
+        )
+        .is_none()
+        {
+            continue;
+        }
+        pairs += 1;
+        for (t, &s) in total.iter_mut().zip(&surface) {
+            if s.is_finite() {
+                *t += s;
+            }
+        }
+    }
+    if pairs == 0 {
         return Err(VisualFailure::OutOfRange {
             shift_px: (4 * r) as f64,
         });
     }
-    let templates: Vec<Vec<f32>> = pairs
-        .iter()
-        .map(|&((u, v), _)| {
-            let mut t: Vec<f32> = (-hw..=hw)
-                .flat_map(|dv| (-hw..=hw).map(move |du| (du, dv)))
-                .map(|(du, dv)| k.at((u + du) as usize, (v + dv) as usize))
-                .collect();
-            let m = t.iter().sum::<f32>() / t.len() as f32;
-            t.iter_mut().for_each(|x| *x -= m);
-            t
-        })
-        .collect();
-    let mut best = (f64::MIN, 0i64, 0i64);
-    let mut win = Vec::with_capacity(25);
-    for sv in -r..=r {
-        for su in -r..=r {
-            let mut total = 0.0;
-            for (&(_, (u, v)), t) in pairs.iter().zip(&templates) {
-                win.clear();
-                for dv in -hw..=hw {
-                    for du in -hw..=hw {
-                        win.push(img.at((u + su + du) as usize, (v + sv + dv) as usize));
-                    }
-                }
-                let m = win.iter().sum::<f32>() / win.len() as f32;
-                let (mut dot, mut a, mut b) = (0.0f32, 0.0f32, 0.0f32);
-                for (&x, &y) in win.iter().zip(t) {
-                    let x = x - m;
-                    dot += x * y;
-                    a += x * x;
-                    b += y * y;
-                }
-                if a > 0.0 && b > 0.0 {
-                    total += (dot / (a * b).sqrt()) as f64;
-                }
-            }
-            if total > best.0 {
-                best = (total, su, sv);
-            }
+    let (mut best, mut best_at) = (f64::MIN, (0i64, 0i64));
+    for (k, &t) in total.iter().enumerate() {
+        if t > best {
+            best = t;
+            best_at = ((k % n) as i64 - ri, (k / n) as i64 - ri);
         }
     }
-    if best.1.abs() == r || best.2.abs() == r {
+    if best_at.0.abs() == ri || best_at.1.abs() == ri {
         return Err(VisualFailure::OutOfRange {
             shift_px: (4 * r) as f64,
         });
     }
     // The rounding of each prediction to the quarter grid is undone per patch by the fine
     // search, which starts from prediction + this shift.
-    Ok(Vector2::new(4.0 * best.1 as f64, 4.0 * best.2 as f64))
+    Ok(Vector2::new(4.0 * best_at.0 as f64, 4.0 * best_at.1 as f64))
 }
 
 /// The stripe's centre row per image column, for masking.
