@@ -26,7 +26,8 @@ use crate::nav::types::VisualDisplacement;
 use crate::scan::StripePoint;
 use image::{dot, frame_size, ncc_surface, Image, NccScratch, Rect};
 use nalgebra::{
-    DMatrix, DVector, Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector2, Vector3,
+    Isometry3, Matrix2x4, Matrix3, Matrix4, Point3, Translation3, UnitQuaternion, Vector2, Vector3,
+    Vector4,
 };
 
 /// σ reported for a rotation component the solve does not estimate (pitch and roll): large enough that a filter gives the component no weight, finite
@@ -927,13 +928,26 @@ struct PoseSolution {
     inliers: usize,
 }
 
-/// T_from_to = base · (translation δt, rotation about the optical axis ψ); parameters are δt
-/// (m, in the from frame) then ψ (rad).
-fn pose_of(base: &Isometry3<f64>, x: &DVector<f64>) -> Isometry3<f64> {
+/// Pose parameters: δt (m, in the from frame) then ψ (rad).
+type Params = Vector4<f64>;
+
+/// T_from_to = base · (translation δt, rotation about the optical axis ψ).
+fn pose_of(base: &Isometry3<f64>, x: &Params) -> Isometry3<f64> {
     let omega = Vector3::new(0.0, 0.0, x[3]);
     let rotation = base.rotation * UnitQuaternion::from_scaled_axis(omega);
     let translation = base.translation.vector + Vector3::new(x[0], x[1], x[2]);
     Isometry3::from_parts(Translation3::from(translation), rotation)
+}
+
+fn residuals_into(
+    obs: &[Observation],
+    base: &Isometry3<f64>,
+    x: &Params,
+    out: &mut Vec<Vector2<f64>>,
+) {
+    let t = pose_of(base, x).inverse();
+    out.clear();
+    out.extend(obs.iter().map(|o| o.residual(&t)));
 }
 
 /// Robust Gauss–Newton on the point-to-ray residuals (numeric Jacobian), then the covariance
@@ -944,22 +958,22 @@ fn solve_pose(
     cfg: &VisualConfig,
 ) -> Result<PoseSolution, VisualFailure> {
     let n_par = 4;
-    let mut x = DVector::<f64>::zeros(n_par);
-    let residuals = |x: &DVector<f64>| -> Vec<Vector2<f64>> {
-        let t = pose_of(base, x).inverse();
-        obs.iter().map(|o| o.residual(&t)).collect()
-    };
+    let mut x = Params::zeros();
     let mut active = vec![true; obs.len()];
     let mut scale = f64::INFINITY;
-    let mut normal = DMatrix::<f64>::zeros(n_par, n_par);
+    let mut normal = Matrix4::<f64>::zeros();
+    let (mut r, mut jac) = (Vec::with_capacity(obs.len()), Vec::with_capacity(obs.len()));
+    let mut scratch = JacobianScratch::default();
+    let mut norms = Vec::with_capacity(obs.len());
     for iteration in 0..12 {
-        let r = residuals(&x);
-        let mut norms: Vec<f64> = r
-            .iter()
-            .zip(&active)
-            .filter(|(_, &a)| a)
-            .map(|(r, _)| r.norm())
-            .collect();
+        residuals_into(obs, base, &x, &mut r);
+        norms.clear();
+        norms.extend(
+            r.iter()
+                .zip(&active)
+                .filter(|(_, &a)| a)
+                .map(|(r, _)| r.norm()),
+        );
         // Median of a 2D Gaussian's norm is 1.1774 σ.
         let s = median(&mut norms).ok_or(VisualFailure::Degenerate)? / 1.1774;
         scale = s.max(1e-9);
@@ -968,28 +982,22 @@ fn solve_pose(
                 *a = ri.norm() <= cfg.outlier_k * scale;
             }
         }
-        let jac = numeric_jacobian(&residuals, &x, obs.len());
-        normal = DMatrix::<f64>::zeros(n_par, n_par);
-        let mut rhs = DVector::<f64>::zeros(n_par);
-        for (i, ri) in r.iter().enumerate() {
-            if !active[i] {
-                continue;
-            }
+        numeric_jacobian(obs, base, &x, &mut scratch, &mut jac);
+        normal = Matrix4::zeros();
+        let mut rhs = Params::zeros();
+        for ((ri, ji), _) in r.iter().zip(&jac).zip(&active).filter(|(_, &a)| a) {
             let w = huber_weight(ri.norm() / scale, cfg.huber_k);
-            for c in 0..2 {
-                let row = jac.row(2 * i + c);
-                normal += w * row.transpose() * row;
-                rhs += w * row.transpose() * ri[c];
-            }
+            normal += w * ji.transpose() * ji;
+            rhs += w * ji.transpose() * ri;
         }
-        let chol = normal.clone().cholesky().ok_or(VisualFailure::Degenerate)?;
+        let chol = normal.cholesky().ok_or(VisualFailure::Degenerate)?;
         let step = chol.solve(&rhs);
-        x -= &step;
+        x -= step;
         if step.iter().all(|s| s.abs() < 1e-9) && iteration >= 4 {
             break;
         }
     }
-    let r = residuals(&x);
+    residuals_into(obs, base, &x, &mut r);
     let inliers: Vec<usize> = (0..obs.len())
         .filter(|&i| active[i] && r[i].norm() <= cfg.outlier_k * scale)
         .collect();
@@ -1000,7 +1008,7 @@ fn solve_pose(
     let sigma2 = inliers.iter().map(|&i| r[i].norm_squared()).sum::<f64>() / dof as f64;
     // Conditioning check in units of the parameters: a near-singular normal matrix means the
     // points do not pin the pose down (all patches in one small cluster).
-    let eig = normal.clone().symmetric_eigen();
+    let eig = normal.symmetric_eigen();
     let (emin, emax) = eig
         .eigenvalues
         .iter()
@@ -1027,27 +1035,34 @@ fn solve_pose(
     })
 }
 
+#[derive(Default)]
+struct JacobianScratch {
+    plus: Vec<Vector2<f64>>,
+    minus: Vec<Vector2<f64>>,
+}
+
+/// Central differences of every residual with respect to the four parameters.
 fn numeric_jacobian(
-    f: &dyn Fn(&DVector<f64>) -> Vec<Vector2<f64>>,
-    x: &DVector<f64>,
-    n_obs: usize,
-) -> DMatrix<f64> {
-    let mut jac = DMatrix::<f64>::zeros(2 * n_obs, x.len());
+    obs: &[Observation],
+    base: &Isometry3<f64>,
+    x: &Params,
+    scratch: &mut JacobianScratch,
+    jac: &mut Vec<Matrix2x4<f64>>,
+) {
+    jac.clear();
+    jac.resize(obs.len(), Matrix2x4::zeros());
     // 1 µm and 1 µrad: far below the motion, far above rounding at these magnitudes.
     let h = 1e-6;
-    for k in 0..x.len() {
-        let mut xp = x.clone();
-        let mut xm = x.clone();
+    for k in 0..4 {
+        let (mut xp, mut xm) = (*x, *x);
         xp[k] += h;
         xm[k] -= h;
-        let (rp, rm) = (f(&xp), f(&xm));
-        for i in 0..n_obs {
-            let d = (rp[i] - rm[i]) / (2.0 * h);
-            jac[(2 * i, k)] = d.x;
-            jac[(2 * i + 1, k)] = d.y;
+        residuals_into(obs, base, &xp, &mut scratch.plus);
+        residuals_into(obs, base, &xm, &mut scratch.minus);
+        for ((j, rp), rm) in jac.iter_mut().zip(&scratch.plus).zip(&scratch.minus) {
+            j.set_column(k, &((rp - rm) / (2.0 * h)));
         }
     }
-    jac
 }
 
 fn huber_weight(z: f64, k: f64) -> f64 {
