@@ -1,6 +1,7 @@
 //! Image-aided odometry cost (`cargo bench --bench visual`): ms per keyframe and per tracked
 //! frame at 640×480 on one thread, on frames of simulated pipeline A (10 fps, 10 mm/s), with
-//! and without a motion prior. Prints markdown.
+//! and without a motion prior. Prints markdown. Each figure is the fastest of several batches:
+//! the machine is shared, and a batch slowed by another process says nothing about the code.
 use nalgebra::Isometry3;
 use std::hint::black_box;
 use std::time::Instant;
@@ -49,28 +50,35 @@ fn main() {
         .build()
         .expect("pool");
     pool.install(|| {
-        let reps = 20;
-        let t0 = Instant::now();
-        for _ in 0..reps {
+        let (batches, reps) = (5, 10);
+        let fastest_ms = |run: &dyn Fn()| {
+            (0..batches)
+                .map(|_| {
+                    let t0 = Instant::now();
+                    for _ in 0..reps {
+                        run();
+                    }
+                    t0.elapsed().as_secs_f64() * 1e3 / (reps * pairs.len()) as f64
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let key_ms = fastest_ms(&|| {
             for ((f, s, _), _) in &pairs {
                 black_box(Keyframe::new(f, s, &camera, &plane, &cfg).expect("keyframe"));
             }
-        }
-        let key_ms = t0.elapsed().as_secs_f64() * 1e3 / (reps * pairs.len()) as f64;
+        });
         let keys: Vec<_> = pairs
             .iter()
             .map(|((f, s, _), _)| Keyframe::new(f, s, &camera, &plane, &cfg).expect("keyframe"))
             .collect();
         let row = |label: &str, with_prior: bool| {
-            let t0 = Instant::now();
-            for _ in 0..reps {
+            let ms = fastest_ms(&|| {
                 for (key, ((_, _, pa), (f, s, pb))) in keys.iter().zip(&pairs) {
                     let prior: Isometry3<f64> = pa.inverse() * pb;
                     let prior = with_prior.then_some(&prior);
                     black_box(track(key, f, s, &camera, prior, &cfg).expect("track"));
                 }
-            }
-            let ms = t0.elapsed().as_secs_f64() * 1e3 / (reps * pairs.len()) as f64;
+            });
             println!("| track {label} | {ms:.2} |");
         };
         println!("| 640×480, one thread | ms |\n|---|---|");
