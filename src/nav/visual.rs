@@ -435,11 +435,13 @@ pub fn track(
         .iter()
         .filter_map(|(i, m)| {
             let ray = camera.back_project(m.x, m.y)?;
-            Some(Observation::new(key.patches[*i].point, ray))
+            let p = &key.patches[*i];
+            Some(Observation::new(p.point, (p.u, p.v), ray))
         })
         .collect();
     let base = prior.copied().unwrap_or_else(Isometry3::identity);
-    let mut solution = solve_pose(&observations, &base, cfg)?;
+    let reach = 2 * h + (3.0 * cfg.smoothing_sigma_px).ceil() as usize;
+    let mut solution = solve_pose(&observations, &base, reach, cfg)?;
     if prior.is_none() {
         // Nothing else knows the tilt: held at zero, the vehicle's sway over the interval
         // moves the image like a lateral translation of depth × tilt, which the residuals
@@ -888,6 +890,8 @@ fn project(camera: &CameraModel, p: &Point3<f64>, start: (f64, f64)) -> Option<V
 /// A keyframe point and the ray it was seen on in the later frame.
 struct Observation {
     point: Point3<f64>,
+    /// The patch's centre in the keyframe, px (which patches share pixels).
+    key_px: (usize, usize),
     origin: Point3<f64>,
     dir: Vector3<f64>,
     e1: Vector3<f64>,
@@ -895,7 +899,7 @@ struct Observation {
 }
 
 impl Observation {
-    fn new(point: Point3<f64>, ray: Ray) -> Observation {
+    fn new(point: Point3<f64>, key_px: (usize, usize), ray: Ray) -> Observation {
         let d = ray.dir.normalize();
         let helper = if d.x.abs() < 0.9 {
             Vector3::x()
@@ -906,6 +910,7 @@ impl Observation {
         let e2 = d.cross(&e1);
         Observation {
             point,
+            key_px,
             origin: ray.origin,
             dir: d,
             e1,
@@ -955,6 +960,7 @@ fn residuals_into(
 fn solve_pose(
     obs: &[Observation],
     base: &Isometry3<f64>,
+    neighbour_px: usize,
     cfg: &VisualConfig,
 ) -> Result<PoseSolution, VisualFailure> {
     let n_par = 4;
@@ -1017,7 +1023,8 @@ fn solve_pose(
     if !constrained {
         return Err(VisualFailure::Degenerate);
     }
-    let cov = normal.try_inverse().ok_or(VisualFailure::Degenerate)? * sigma2;
+    let inflation = correlation_inflation(obs, &r, &inliers, neighbour_px);
+    let cov = normal.try_inverse().ok_or(VisualFailure::Degenerate)? * (sigma2 * inflation);
     let pose = pose_of(base, &x);
     let t = pose.translation.vector;
     let mut translation_cov = cov.fixed_view::<3, 3>(0, 0).into_owned();
@@ -1033,6 +1040,35 @@ fn solve_pose(
         rotation_sigma,
         inliers: inliers.len(),
     })
+}
+
+/// Variance inflation for residuals that are correlated between neighbouring patches (their
+/// windows, after smoothing, share pixels and so noise and texture): the design effect
+/// 1 + ρ̂·2P/N of N inliers with P neighbour pairs of mean residual correlation ρ̂, which the
+/// residuals themselves estimate. Never below 1: an estimated anti-correlation is noise.
+fn correlation_inflation(
+    obs: &[Observation],
+    r: &[Vector2<f64>],
+    inliers: &[usize],
+    neighbour_px: usize,
+) -> f64 {
+    let n = inliers.len();
+    let power = inliers.iter().map(|&i| r[i].norm_squared()).sum::<f64>() / n.max(1) as f64;
+    let (mut pairs, mut cross) = (0usize, 0.0f64);
+    for (k, &i) in inliers.iter().enumerate() {
+        for &j in &inliers[k + 1..] {
+            let (a, b) = (obs[i].key_px, obs[j].key_px);
+            if a.0.abs_diff(b.0) <= neighbour_px && a.1.abs_diff(b.1) <= neighbour_px {
+                pairs += 1;
+                cross += r[i].dot(&r[j]);
+            }
+        }
+    }
+    if pairs == 0 || power <= 0.0 {
+        return 1.0;
+    }
+    let rho = cross / pairs as f64 / power;
+    (1.0 + rho * 2.0 * pairs as f64 / n as f64).max(1.0)
 }
 
 #[derive(Default)]
