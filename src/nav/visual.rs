@@ -956,7 +956,8 @@ fn residuals_into(
 }
 
 /// Robust Gauss–Newton on the point-to-ray residuals (numeric Jacobian), then the covariance
-/// from the inliers' residual scale and the Jacobian, plus the depth-scale term.
+/// from the inliers' residual scale and the Jacobian, inflated for residuals correlated between
+/// patches within `neighbour_px` of each other in the keyframe, plus the depth-scale term.
 fn solve_pose(
     obs: &[Observation],
     base: &Isometry3<f64>,
