@@ -5,10 +5,10 @@ use crate::error::{Error, Result};
 use crate::log::{LogReader, MessageKind};
 use crate::nav::fusion::{fuse, DvlHealth, FilterStats, FusionConfig, FusionInputs, Method};
 use crate::nav::metrics::{compare, TrajectoryErrors};
+use crate::nav::{DvlSample, ImuSample, Pose};
 use crate::nav::sync::{
     dvl_from_messages, imu_from_messages, poses_from_messages, PoseTrack, StreamReport,
 };
-use crate::nav::{DvlSample, ImuSample, Pose};
 use crate::report::{write_trajectory_csv, TrajectorySample};
 use nalgebra::Isometry3;
 use serde::Serialize;
