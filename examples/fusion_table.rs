@@ -60,7 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut results: Vec<Vec<TrajectoryErrors>> = VARIANTS.iter().map(|_| Vec::new()).collect();
     for seed in 1..=seeds {
         let dir = work.join(format!("seed{seed}"));
-        if !dir.join("log.mcap").exists() {
+        if !dir.join("truth.json").exists() {
             simulate(&SimOptions::named("dvl-outage", seed), &dir, &mut |_, _| {})?;
         }
         let calib = dir.join("calib.json");

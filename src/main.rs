@@ -431,6 +431,29 @@ fn print_reconstruction(out: &pipeline::ReconstructOutcome) {
         r.motion.source,
         r.timings_s.total
     );
+    if let Some(n) = &r.motion.navigation {
+        let failures: usize = n.image_aid.failures.values().sum();
+        let dvl = n
+            .dvl
+            .as_ref()
+            .map(|d| {
+                format!(
+                    "DVL {} accepted, {} rejected, {} invalid, {:.1} s of outage",
+                    d.accepted, d.rejected, d.invalid, d.outage_s
+                )
+            })
+            .unwrap_or_else(|| "no DVL".into());
+        eprintln!(
+            "pose: {}{}; image aid {} ({} measurements used, {} gated out, {} frames without); {}",
+            n.method,
+            if n.bias_states { " + bias states" } else { "" },
+            if n.image_aid.enabled { "on" } else { "off" },
+            n.image_aid.used,
+            n.image_aid.rejected,
+            failures,
+            dvl
+        );
+    }
     match &r.pipe {
         Some(p) => {
             eprintln!(
@@ -722,20 +745,14 @@ fn run_demo(a: DemoArgs) -> Result<(), Error> {
     for w in &r.warnings {
         eprintln!("    warning: {w}");
     }
-    let truth = sim::Truth::load(&sim_dir.join("truth.json"))?;
-    let speed = truth.motion.speed_m_s.ok_or_else(|| {
-        Error::Internal("the demo scenario has no uniform speed in its truth".into())
-    })?;
     eprintln!(
-        "3/4 reconstructing {} with {} (uniform speed {:.4} m/s)",
+        "3/4 reconstructing {} with {} (pose: AEKF over IMU, DVL and image-aided velocity)",
         sim_dir.join("log.mcap").display(),
         calib_path.display(),
-        speed
     );
     let cfg = ReconstructConfig {
         calib: Some(calib_path.clone()),
         out_dir: rec_dir.clone(),
-        speed_m_s: Some(speed),
         ..ReconstructConfig::default()
     };
     let out = reconstruct_with_progress(&sim_dir.join("log.mcap"), &cfg)?;

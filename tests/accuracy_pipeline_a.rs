@@ -9,6 +9,7 @@ use std::sync::OnceLock;
 use uwsld::calib::run::{calibrate, write_calibration, CalibrateConfig};
 use uwsld::calib::CalibrationFile;
 use uwsld::eval::{evaluate, Evaluation};
+use uwsld::fuse_run::{self, FuseRunConfig};
 use uwsld::pipeline::{reconstruct, ReconstructConfig};
 use uwsld::sim::{simulate, SimOptions, Truth};
 
@@ -157,8 +158,11 @@ fn pipeline_a_variable_speed_with_the_default_fusion() {
         ..ReconstructConfig::default()
     };
     reconstruct(&dir.path().join("log.mcap"), &cfg, &mut |_| {}).expect("reconstruct");
-    let without = evaluate(&dir.path().join("no_image_aid"), &dir.path().join("truth.json"))
-        .expect("evaluate");
+    let without = evaluate(
+        &dir.path().join("no_image_aid"),
+        &dir.path().join("truth.json"),
+    )
+    .expect("evaluate");
     let text_without = describe(&without);
     eprintln!("pipeline-a-variable, IMU + DVL only:\n{text_without}");
     let l = fused.length.as_ref().expect("length");
@@ -170,5 +174,39 @@ fn pipeline_a_variable_speed_with_the_default_fusion() {
         assert!(s.error_mm.abs() <= SEGMENT_TARGET_MM, "{}: {text}", s.name);
     }
     // The images must be what holds the length: without them the DVL's noise shows.
-    assert!(l.error_mm.abs() < l0.error_mm.abs(), "{text}\n{text_without}");
+    assert!(
+        l.error_mm.abs() < l0.error_mm.abs(),
+        "{text}\n{text_without}"
+    );
+
+    // The fused trajectory against /ground_truth/pose: the issue's 0.2 % of the distance
+    // travelled, as the RMSE of the position error (the maximum is reported).
+    let fuse_cfg = FuseRunConfig {
+        calib: Some(dir.path().join("calib.json")),
+        out_dir: dir.path().join("fuse"),
+        ..FuseRunConfig::default()
+    };
+    let fused_track = fuse_run::run(&dir.path().join("log.mcap"), &fuse_cfg).expect("fuse");
+    let e = fused_track
+        .errors
+        .expect("the simulated log has ground truth");
+    let pct = |m: f64| 100.0 * m / e.distance_m;
+    eprintln!(
+        "fused trajectory over {:.3} m: RMSE {:.3} mm ({:.3} %), final {:.3} mm ({:.3} %), max \
+         {:.3} mm ({:.3} %); after rigid alignment max {:.3} mm ({:.3} %)",
+        e.distance_m,
+        e.position_rmse_m() * 1e3,
+        pct(e.position_rmse_m()),
+        e.final_error_m * 1e3,
+        pct(e.final_error_m),
+        e.max_error_m * 1e3,
+        pct(e.max_error_m),
+        e.aligned.max_error_m * 1e3,
+        pct(e.aligned.max_error_m)
+    );
+    assert!(
+        pct(e.position_rmse_m()) <= 0.2,
+        "RMSE {:.3} %",
+        pct(e.position_rmse_m())
+    );
 }

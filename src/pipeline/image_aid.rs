@@ -7,10 +7,13 @@ use crate::nav::sync::PoseTrack;
 use crate::nav::visual::{needs_keyframe, track, Keyframe, VisualConfig};
 use crate::nav::VisualDisplacement;
 use crate::scan::{triangulate, StripePoint};
-use nalgebra::{Isometry3, Matrix3x2, Translation3};
+use nalgebra::{Isometry3, Matrix3x2, Translation3, Vector3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::sync::Arc;
+
+/// The images' own velocity predicts the next frames' translation for this long, s.
+const VISUAL_VELOCITY_MAX_AGE_S: f64 = 10.0;
 
 /// A decoded frame with its stripe, kept for the image aid while its batch is processed.
 pub(crate) struct AidFrame {
@@ -34,6 +37,10 @@ pub(crate) struct ImageAid<'a> {
     /// The keyframe and the mean depth of its stripe (camera z, m).
     key: Option<(Arc<Keyframe>, f64)>,
     frames_since_key: usize,
+    /// Camera velocity (camera frame, m/s) and camera stamp of the latest measurement: the
+    /// translation prior. The image-free fusion's translation is only the fallback, since during
+    /// a DVL outage it drifts by metres and would send the search out of range.
+    visual_velocity: Option<(Vector3<f64>, i64)>,
     pub measurements: Vec<VisualDisplacement>,
     /// Frames without a measurement, by reason (`VisualFailure::kind`).
     pub failures: BTreeMap<String, usize>,
@@ -57,6 +64,7 @@ impl<'a> ImageAid<'a> {
             offset_ns: (time_offset_camera_imu_s * 1e9).round() as i64,
             key: None,
             frames_since_key: 0,
+            visual_velocity: None,
             measurements: Vec::new(),
             failures: BTreeMap::new(),
         }
@@ -70,9 +78,20 @@ impl<'a> ImageAid<'a> {
         )
     }
 
-    /// Predicted T_from_to of the camera between two camera stamps.
+    /// Predicted T_from_to of the camera between two camera stamps: the gyro's relative
+    /// rotation, and the images' own recent velocity for the translation when there is one.
     fn predicted(&self, from_ns: i64, to_ns: i64) -> Option<Isometry3<f64>> {
-        Some(self.camera_pose(from_ns)?.inverse() * self.camera_pose(to_ns)?)
+        let fused = self.camera_pose(from_ns)?.inverse() * self.camera_pose(to_ns)?;
+        match self.visual_velocity {
+            Some((v, at)) if (to_ns - at).abs() as f64 * 1e-9 <= VISUAL_VELOCITY_MAX_AGE_S => {
+                let dt = (to_ns - from_ns) as f64 * 1e-9;
+                Some(Isometry3::from_parts(
+                    Translation3::from(v * dt),
+                    fused.rotation,
+                ))
+            }
+            _ => Some(fused),
+        }
     }
 
     fn count(&mut self, kind: &str) {
@@ -120,7 +139,13 @@ impl<'a> ImageAid<'a> {
             .collect();
         for r in results {
             match r {
-                Ok(m) => self.measurements.push(m),
+                Ok(m) => {
+                    let dt = (m.to_ns - m.from_ns) as f64 * 1e-9;
+                    if dt > 0.0 {
+                        self.visual_velocity = Some((m.translation_m / dt, m.to_ns));
+                    }
+                    self.measurements.push(m)
+                }
                 Err(e) => self.count(e.kind()),
             }
         }
