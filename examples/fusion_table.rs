@@ -25,13 +25,13 @@ const VARIANTS: [Variant; 5] = [
         image_aid: false,
     },
     Variant {
-        name: "EKF",
+        name: "EKF (9 states, as the paper)",
         method: Method::Ekf,
         bias_states: false,
         image_aid: false,
     },
     Variant {
-        name: "AEKF (Algorithm 2)",
+        name: "AEKF (Algorithm 2, 9 states)",
         method: Method::Aekf,
         bias_states: false,
         image_aid: false,
@@ -119,7 +119,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         println!();
     }
-    println!("| estimator | max error / distance | after rigid alignment | RMSE AEKF/EKF x, y, z |\n|---|---|---|---|");
+    println!(
+        "| estimator | RMSE / distance | max error / distance | max after rigid alignment | \
+         RMSE vs EKF x, y, z |\n|---|---|---|---|---|"
+    );
     for (v, es) in VARIANTS.iter().zip(&results) {
         let ratio: Vec<String> = (0..3)
             .map(|k| {
@@ -130,8 +133,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             })
             .collect();
         println!(
-            "| {} | {:.3} % | {:.3} % | {} |",
+            "| {} | {:.3} % | {:.3} % | {:.3} % | {} |",
             v.name,
+            mean(es, &|e| 100.0 * e.position_rmse_m() / e.distance_m),
             mean(es, &|e| 100.0 * e.max_error_m / e.distance_m),
             mean(es, &|e| 100.0 * e.aligned.max_error_m / e.distance_m),
             ratio.join(", ")

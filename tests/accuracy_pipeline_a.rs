@@ -103,20 +103,23 @@ fn pipeline_a_with_known_speed_meets_the_paper_targets() {
 }
 
 #[test]
-fn pipeline_a_with_dvl_speed_reports_its_figures() {
-    // The DVL's 1 mm/s noise integrates to ~1 % along-track error at these speeds (design,
-    // sensor table); the fusion issue closes that gap. Here the figures are reported, and only
-    // what must hold regardless of along-track scale is asserted.
+fn pipeline_a_with_the_default_fusion_meets_the_length_targets() {
+    // Without --speed: the AEKF with bias states and image aid (the default estimator). The
+    // level frame carries the fusion's small constant tilt (an unobservable horizontal
+    // accelerometer bias), which raises the surface RMSE against the sim's level truth but
+    // moves the cloud rigidly, so only lengths and the cross-section are asserted.
     let (dir, _) = shared_log();
-    let e = run(dir.path(), None, "dvl");
+    let e = run(dir.path(), None, "fused");
     let text = describe(&e);
-    eprintln!("DVL speed:\n{text}");
+    eprintln!("default fusion (AEKF + bias states + image aid):\n{text}");
     let d = e.diameter.as_ref().expect("diameter");
-    // The cross-section does not depend on along-track motion.
     assert!(d.relative_error_pct.abs() <= 0.5, "{text}");
     let l = e.length.as_ref().expect("length");
-    // A DVL scale error of more than 5 % would mean a wrong frame or sign, not noise.
-    assert!(l.relative_error_pct.abs() <= 5.0, "{text}");
+    assert!(l.relative_error_pct.abs() <= LENGTH_TARGET_PCT, "{text}");
+    assert_eq!(e.segments.len(), 5, "{text}");
+    for s in &e.segments {
+        assert!(s.error_mm.abs() <= SEGMENT_TARGET_MM, "{}: {text}", s.name);
+    }
 }
 
 /// Pipeline A with the variable speed of paper 7.1 (3 mm/s, then irregular fluctuation) and a
