@@ -31,19 +31,22 @@ fn simulate_pipeline_a(dir: &Path, seed: u64) -> Truth {
 const LENGTH_TARGET_PCT: f64 = 0.1;
 const SEGMENT_TARGET_MM: f64 = 0.5;
 
+/// `uwsld calibrate DIR/calib --out DIR/calib.json`: the estimated calibration every run here
+/// reconstructs with.
+fn calibrate_from_views(dir: &Path) -> uwsld::calib::run::CalibrateOutcome {
+    let outcome = calibrate(&dir.join("calib"), &CalibrateConfig::default(), &mut |_| {})
+        .expect("calibrate from the simulated views");
+    write_calibration(&outcome.calibration, &dir.join("calib.json")).unwrap();
+    outcome
+}
+
 /// One simulated log shared by the tests of this file (simulation dominates their cost).
 fn shared_log() -> &'static (tempfile::TempDir, Truth) {
     static LOG: OnceLock<(tempfile::TempDir, Truth)> = OnceLock::new();
     LOG.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap();
         let truth = simulate_pipeline_a(dir.path(), 11);
-        let outcome = calibrate(
-            &dir.path().join("calib"),
-            &CalibrateConfig::default(),
-            &mut |_| {},
-        )
-        .expect("calibrate from the simulated views");
-        write_calibration(&outcome.calibration, &dir.path().join("calib.json")).unwrap();
+        let outcome = calibrate_from_views(dir.path());
         let true_calib = CalibrationFile::load(&dir.path().join("truth_calib.json")).unwrap();
         eprintln!(
             "estimated calibration: {} views, RMS {:.4} px; against truth {:?}",
@@ -135,13 +138,7 @@ fn variable_log() -> &'static (tempfile::TempDir, Truth) {
             ..SimOptions::named("pipeline-a-variable", 21)
         };
         simulate(&opts, dir.path(), &mut |_, _| {}).expect("simulate pipeline-a-variable");
-        let outcome = calibrate(
-            &dir.path().join("calib"),
-            &CalibrateConfig::default(),
-            &mut |_| {},
-        )
-        .expect("calibrate from the simulated views");
-        write_calibration(&outcome.calibration, &dir.path().join("calib.json")).unwrap();
+        calibrate_from_views(dir.path());
         let truth = Truth::load(&dir.path().join("truth.json")).unwrap();
         (dir, truth)
     })

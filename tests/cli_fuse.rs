@@ -1,17 +1,7 @@
 //! `uwsld fuse` on the committed simulated log (testdata/tiny, with ground truth).
-use std::process::Command;
-
-fn uwsld(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_uwsld"))
-        .args(args)
-        .output()
-        .expect("run uwsld");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+#[path = "support/cli.rs"]
+mod cli;
+use cli::uwsld;
 
 const LOG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/testdata/tiny/log.mcap");
 const CALIB: &str = concat!(

@@ -381,6 +381,15 @@ fn dvl_health(timeline: Vec<DvlEvent>, start_ns: i64, end_ns: i64, outage_s: f64
     }
 }
 
+/// Status of a ping outside the span the filter ran over: a valid one counts as rejected.
+fn unweighed_status(ping: &DvlSample) -> DvlStatus {
+    if ping.velocity.is_some() {
+        DvlStatus::Rejected
+    } else {
+        DvlStatus::Invalid
+    }
+}
+
 /// Per-axis σ of a ping: the message's when it gives one, else the datasheet model.
 fn dvl_sigma(ping: &DvlSample, v: &Vector3<f64>, cfg: &FusionConfig) -> f64 {
     ping.sigma_m_s

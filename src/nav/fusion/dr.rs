@@ -58,11 +58,7 @@ pub(super) fn run(inputs: &FusionInputs, cfg: &FusionConfig) -> FusionOutcome {
     for d in &inputs.dvl[..next_ping] {
         timeline.push(DvlEvent {
             stamp_ns: d.stamp_ns,
-            status: if d.velocity.is_some() {
-                DvlStatus::Rejected
-            } else {
-                DvlStatus::Invalid
-            },
+            status: super::unweighed_status(d),
         });
     }
     let mut last_fix: Option<(i64, Vector3<f64>, Vector3<f64>)> = None;
@@ -132,11 +128,7 @@ pub(super) fn run(inputs: &FusionInputs, cfg: &FusionConfig) -> FusionOutcome {
     for d in &inputs.dvl[next_ping..] {
         timeline.push(DvlEvent {
             stamp_ns: d.stamp_ns,
-            status: if d.velocity.is_some() {
-                DvlStatus::Rejected
-            } else {
-                DvlStatus::Invalid
-            },
+            status: super::unweighed_status(d),
         });
     }
     let health = dvl_health(timeline, t0, t_end, cfg.outage_s);

@@ -523,11 +523,7 @@ pub(super) fn run(
         if d.stamp_ns < t0 || d.stamp_ns > t_end {
             timeline.push(DvlEvent {
                 stamp_ns: d.stamp_ns,
-                status: if d.velocity.is_some() {
-                    DvlStatus::Rejected
-                } else {
-                    DvlStatus::Invalid
-                },
+                status: super::unweighed_status(d),
             });
         } else {
             events.push((d.stamp_ns, EventKind::Dvl(i)));
