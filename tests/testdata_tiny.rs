@@ -154,3 +154,64 @@ fn info_lists_topics_rates_and_span() {
         "{text}"
     );
 }
+
+/// The committed log with the scene's texture removed (everything but a few rows around each
+/// column's stripe set to one grey level): the image aid must say why it measured nothing and
+/// the pose must come from the IMU and DVL, not fail.
+#[test]
+fn textureless_frames_fall_back_to_imu_and_dvl_and_say_so() {
+    use uwsld::log::{LogReader, LogWriter, Message, WriterOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let flat = dir.path().join("flat.mcap");
+    let reader = LogReader::open(testdata().join("log.mcap")).unwrap();
+    let mut writer = LogWriter::create(&flat, WriterOptions::default()).unwrap();
+    let mut ids = std::collections::HashMap::new();
+    for t in reader.topics() {
+        if let Some(kind) = t.kind {
+            ids.insert(t.topic.clone(), writer.add_topic(&t.topic, kind).unwrap());
+        }
+    }
+    let topics: Vec<&str> = ids.keys().map(|k| k.as_str()).collect();
+    for item in reader.messages(&topics) {
+        let item = item.unwrap();
+        let mut msg = item.msg;
+        if let Message::Image(img) = &mut msg {
+            let (w, h) = (img.width as usize, img.height as usize);
+            let mut out = vec![60u8; w * h];
+            for u in 0..w {
+                let peak = (0..h).max_by_key(|&v| img.data[v * w + u]).unwrap_or(0);
+                for v in peak.saturating_sub(3)..(peak + 4).min(h) {
+                    out[v * w + u] = img.data[v * w + u].max(60);
+                }
+            }
+            img.data = out;
+        }
+        writer
+            .write(ids[&item.topic], item.log_time_ns, &msg)
+            .unwrap();
+    }
+    writer.finish().unwrap();
+    let calib = estimated_calibration(dir.path());
+    let out = dir.path().join("out");
+    let (code, json, err) = uwsld(&[
+        "reconstruct",
+        flat.to_str().unwrap(),
+        "--calib",
+        calib.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let report: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let aid = &report["motion"]["navigation"]["image_aid"];
+    eprintln!("image aid on textureless frames: {aid}");
+    assert_eq!(aid["used"], 0, "{aid}");
+    let failures = aid["failures"].as_object().expect("failures by reason");
+    assert!(failures.keys().any(|k| k.contains("textureless")), "{aid}");
+    assert!(
+        err.contains("image aid gave no measurement"),
+        "the fallback must be named: {err}"
+    );
+    assert_eq!(report["motion"]["source"], "aekf");
+}
