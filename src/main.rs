@@ -36,9 +36,9 @@ enum Command {
     Simulate(SimulateArgs),
     /// Compare a reconstruction (its --out directory) with the simulator's truth.json.
     Evaluate(EvaluateArgs),
-    /// The pose stage alone: fuse IMU and DVL (dead reckoning, EKF or AEKF), write
-    /// trajectory.csv into --out, and print the stream health, DVL outages and, when the log
-    /// has /ground_truth/pose, the per-axis errors.
+    /// The pose stage alone: fuse IMU, DVL and image-aided velocity (dead reckoning, EKF or
+    /// AEKF), write trajectory.csv into --out, and print the stream health, DVL outages and,
+    /// when the log has /ground_truth/pose, the per-axis errors.
     Fuse(FuseArgs),
     /// Topics, types, message counts, rates, time span and gaps of a log (like `ros2 bag info`).
     Info(InfoArgs),
@@ -318,8 +318,9 @@ struct FuseArgs {
     /// Camera topic for the image aid, needed when the log has several image topics.
     #[arg(long, value_name = "TOPIC")]
     topic_camera: Option<String>,
-    /// Calibration file with T_imu_camera, T_camera_dvl and the camera-IMU time offset.
-    /// Without it the DVL frame is taken as the IMU frame.
+    /// Calibration file with T_imu_camera, T_camera_dvl and the camera-IMU time offset, and
+    /// the camera and light plane the image aid needs. Without it the DVL frame is taken as the
+    /// IMU frame and there is no image aid.
     #[arg(long)]
     calib: Option<PathBuf>,
     /// Output directory for trajectory.csv (created if missing).
