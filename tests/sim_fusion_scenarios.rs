@@ -3,12 +3,11 @@
 //! an independent strapdown integration of the IMU.
 use nalgebra::{Rotation3, Vector3};
 use std::path::Path;
-use uwsld::error::Result;
-use uwsld::log::{LogReader, LogWriter, Message, MessageKind, TopicId, WriterOptions};
+use uwsld::log::{LogReader, Message, MessageKind};
 use uwsld::sim::config::{DvlMessageType, DvlOutageMode};
 use uwsld::sim::motion::Trajectory;
 use uwsld::sim::sensors::{dvl_samples, imu_samples, sim_time, stamp_ns};
-use uwsld::sim::{plan, run_into, LogSink, Plan, SimOptions, Truth};
+use uwsld::sim::{plan, Plan, SimOptions, Truth};
 
 fn plan_of(scenario: &str, seed: u64) -> Plan {
     plan(&SimOptions::named(scenario, seed)).expect("plan")
@@ -273,29 +272,8 @@ fn older_scenarios_keep_constant_speed_and_a_steady_dvl() {
     assert!(var.motion.sway_deg.iter().all(|&a| (a - 0.1).abs() < 1e-12));
 }
 
-struct McapSink {
-    writer: LogWriter,
-    ids: Vec<TopicId>,
-}
-
-impl LogSink for McapSink {
-    fn add_topic(&mut self, topic: &str, kind: MessageKind) -> Result<usize> {
-        self.ids.push(self.writer.add_topic(topic, kind)?);
-        Ok(self.ids.len() - 1)
-    }
-    fn write(&mut self, topic: usize, log_time_ns: i64, msg: &Message) -> Result<()> {
-        self.writer.write(self.ids[topic], log_time_ns, msg)
-    }
-}
-
 fn write_log(p: &Plan, path: &Path) -> Truth {
-    let mut sink = McapSink {
-        writer: LogWriter::create(path, WriterOptions { big_endian: false }).unwrap(),
-        ids: Vec::new(),
-    };
-    let truth = run_into(p, &mut sink, &mut |_, _| {}).unwrap();
-    sink.writer.finish().unwrap();
-    truth
+    uwsld::sim::write_log(p, path, &mut |_, _| {}).unwrap()
 }
 
 fn tiny_outage(seed: u64) -> SimOptions {

@@ -7,7 +7,7 @@ use crate::fuse_run::{read_nav_streams, Mounting, NavStreams};
 use crate::log::{LogReader, MessageKind};
 use crate::nav::fusion::{fuse, FusionInputs, FusionOutcome};
 use crate::nav::sync::{PoseTrack, StreamReport};
-use crate::nav::{AnchoredMotion, MotionModel, Pose, VisualDisplacement};
+use crate::nav::{Pose, UniformMotion, VisualDisplacement};
 use crate::report::{DvlHealthReport, HealthRun, ImageAidReport, NavigationReport, StreamHealth};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
@@ -112,8 +112,8 @@ pub(crate) fn build_motion(
     warnings: &mut Vec<String>,
 ) -> Result<FrameMotion> {
     match plan {
-        MotionPlan::Uniform { speed_m_s } => Ok(FrameMotion::Anchored(AnchoredMotion {
-            model: MotionModel::uniform(speed_m_s),
+        MotionPlan::Uniform { speed_m_s } => Ok(FrameMotion::Uniform(UniformMotion {
+            speed_m_s,
             t0_ns: first_camera_stamp_ns,
         })),
         MotionPlan::Fused(plan) => {
@@ -164,13 +164,12 @@ fn pose_clamped(track: &PoseTrack, stamp_ns: i64) -> Option<Pose> {
     if let Some(p) = track.at(stamp_ns) {
         return Some(p);
     }
-    let (first, last) = track.span_ns()?;
+    let (first, _) = track.span_ns()?;
     let end = if stamp_ns < first {
         track.poses.first()?
     } else {
         track.poses.last()?
     };
-    let _ = last;
     let dt = (stamp_ns - end.stamp_ns) as f64 * 1e-9;
     Some(Pose {
         stamp_ns,
@@ -182,7 +181,7 @@ fn pose_clamped(track: &PoseTrack, stamp_ns: i64) -> Option<Pose> {
 /// Where the base was at each camera stamp, as the motion stage produced it.
 pub(crate) enum FrameMotion {
     /// Translation only at constant attitude (known uniform speed).
-    Anchored(AnchoredMotion),
+    Uniform(UniformMotion),
     /// The fused track (IMU clock), re-anchored at the first camera frame.
     Fused {
         track: PoseTrack,
@@ -198,7 +197,7 @@ impl FrameMotion {
     /// T_world_base at a camera stamp.
     pub fn pose_at(&self, camera_stamp_ns: i64) -> Isometry3<f64> {
         match self {
-            FrameMotion::Anchored(m) => Isometry3::from_parts(
+            FrameMotion::Uniform(m) => Isometry3::from_parts(
                 Translation3::from(m.position_at(camera_stamp_ns)),
                 UnitQuaternion::identity(),
             ),
@@ -220,7 +219,7 @@ impl FrameMotion {
     /// World-frame velocity of the base at a camera stamp.
     pub fn velocity_at(&self, camera_stamp_ns: i64) -> Vector3<f64> {
         match self {
-            FrameMotion::Anchored(m) => m.velocity_at(camera_stamp_ns),
+            FrameMotion::Uniform(m) => m.velocity(),
             FrameMotion::Fused {
                 track,
                 t_world_fused,
@@ -235,21 +234,21 @@ impl FrameMotion {
     /// The `source` column of trajectory.csv and `motion.source` of the report.
     pub fn source(&self) -> &'static str {
         match self {
-            FrameMotion::Anchored(m) => m.model.source().as_str(),
+            FrameMotion::Uniform(_) => "speed",
             FrameMotion::Fused { method, .. } => method,
         }
     }
 
     pub fn outage_s(&self) -> Option<f64> {
         match self {
-            FrameMotion::Anchored(m) => m.model.outage_s(),
+            FrameMotion::Uniform(_) => None,
             FrameMotion::Fused { outage_s, .. } => Some(*outage_s),
         }
     }
 
     pub fn navigation(&self) -> Option<NavigationReport> {
         match self {
-            FrameMotion::Anchored(_) => None,
+            FrameMotion::Uniform(_) => None,
             FrameMotion::Fused { navigation, .. } => Some((**navigation).clone()),
         }
     }

@@ -798,13 +798,7 @@ pub fn simulate(
     std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
     let log_path = out_dir.join("log.mcap");
     let truth_path = out_dir.join("truth.json");
-    // The writer renames its temporary file into place only on finish.
-    let mut sink = McapSink {
-        writer: LogWriter::create(&log_path, WriterOptions { big_endian: false })?,
-        ids: Vec::new(),
-    };
-    let truth = run_into(&plan, &mut sink, progress)?;
-    sink.writer.finish()?;
+    let truth = write_log(&plan, &log_path, progress)?;
     truth.save(&truth_path)?;
     truth.calibration.save(&calib_path)?;
     let set = board::write_calibration_set(&plan.cfg, &plan.cam, opts.seed, &calib_dir, progress)?;
@@ -818,6 +812,22 @@ pub fn simulate(
         calib_views: set.views,
         laser_views: set.laser_views,
     })
+}
+
+/// Runs `plan` into an MCAP log at `path` (the writer renames its temporary file into place only
+/// on finish) and returns the truth.
+pub fn write_log(
+    plan: &Plan,
+    path: &Path,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Truth> {
+    let mut sink = McapSink {
+        writer: LogWriter::create(path, WriterOptions { big_endian: false })?,
+        ids: Vec::new(),
+    };
+    let truth = run_into(plan, &mut sink, progress)?;
+    sink.writer.finish()?;
+    Ok(truth)
 }
 
 struct McapSink {
