@@ -50,14 +50,48 @@ pub struct FlatPort {
     pub n_water: f64,
 }
 
+/// The laser sheet. A fixed laser has only `plane`. A rotating one turns `plane` about `axis`
+/// by the sheet angle, which is the servo reading plus `angle_offset_rad` (the encoder's zero
+/// is wherever the servo's maker put it, not where the sheet was calibrated).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct LaserCalib {
-    /// Light plane a x + b y + c z + d = 0 in the camera frame at servo angle 0; (a, b, c) unit, d in m.
+    /// Light plane a x + b y + c z + d = 0 in the camera frame at sheet angle 0 (servo reading
+    /// = −`angle_offset_rad`); (a, b, c) unit, d in m.
     pub plane: [f64; 4],
+    /// The servo's rotation axis in the camera frame; None for a fixed laser.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub axis: Option<Axis>,
+    /// Added to a servo reading to give the sheet angle about `axis` from `plane`, rad.
     #[serde(default)]
     pub angle_offset_rad: f64,
+    /// Servo readings [min, max] the calibration views covered, rad; planes outside it are
+    /// extrapolated.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibrated_range_rad: Option<[f64; 2]>,
+}
+
+impl LaserCalib {
+    /// The light plane at servo reading `reading_rad` (paper eqs. 13–14, with the axis allowed
+    /// off the plane): the sheet is turned about the axis line, so its normal turns by Rodrigues'
+    /// rotation and its distance from the axis line is kept. A fixed laser (no axis) gives
+    /// `plane` at any reading. Normalised like `plane`: unit normal, d ≤ 0.
+    pub fn plane_at(&self, reading_rad: f64) -> [f64; 4] {
+        let Some(axis) = &self.axis else {
+            return self.plane;
+        };
+        let d = nalgebra::Vector3::from(axis.direction);
+        let Some(d) = nalgebra::Unit::try_new(d, 1e-12) else {
+            return self.plane;
+        };
+        let rot = Rotation3::from_axis_angle(&d, reading_rad + self.angle_offset_rad);
+        let n0 = nalgebra::Vector3::new(self.plane[0], self.plane[1], self.plane[2]);
+        let p = nalgebra::Vector3::from(axis.point);
+        let n = rot * n0;
+        // Points y of the plane move to p + R (y − p); n·(p + R(y − p)) = n0·(y − p) + n·p.
+        let offset = self.plane[3] + n0.dot(&p) - n.dot(&p);
+        let s = if offset > 0.0 { -1.0 } else { 1.0 };
+        [s * n.x, s * n.y, s * n.z, s * offset]
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -211,6 +245,28 @@ impl CalibrationFile {
                     "laser.plane",
                     "normal (a, b, c) must be a finite unit vector",
                 );
+            }
+            if let Some(a) = &l.axis {
+                let n = a.direction.iter().map(|v| v * v).sum::<f64>().sqrt();
+                if !a.point.iter().chain(&a.direction).all(|v| v.is_finite())
+                    || (n - 1.0).abs() > 1e-3
+                {
+                    return bad(
+                        "laser.axis",
+                        "point must be finite and direction a finite unit vector",
+                    );
+                }
+            }
+            if !l.angle_offset_rad.is_finite() {
+                return bad("laser.angle_offset_rad", "must be finite");
+            }
+            if let Some([lo, hi]) = l.calibrated_range_rad {
+                if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                    return bad(
+                        "laser.calibrated_range_rad",
+                        "must be two finite angles [min, max] with min <= max",
+                    );
+                }
             }
         }
         if let Some(why) = self.extrinsics.as_ref().and_then(Extrinsics::problem) {

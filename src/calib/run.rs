@@ -407,6 +407,7 @@ pub fn calibrate(
             // A fixed laser; the rotation axis is the rotating-laser calibration's job.
             axis: None,
             angle_offset_rad: 0.0,
+            calibrated_range_rad: None,
         });
         laser_fit = Some(fit);
     }

@@ -476,6 +476,7 @@ pub fn calibration_of(cfg: &ScenarioConfig, cam: &CameraModel) -> CalibrationFil
                 direction: [1.0, 0.0, 0.0],
             }),
             angle_offset_rad: 0.0,
+            calibrated_range_rad: None,
         }),
         extrinsics: Some(Extrinsics {
             t_imu_camera: crate::calib::row_major_from_rigid(&t_bc),
