@@ -13,7 +13,10 @@
 //! adds no visible error while the subsamples cost no ray tracing.
 //!
 //! Files (in `DIR/calib/`): `board.json`, `port.json`, `view_NN.png`, `laser_NN.png`,
-//! `laser_NN_board.png` and `corners_truth.json` ([`CalibTruth`]).
+//! `laser_NN_board.png` and `corners_truth.json` ([`CalibTruth`]). A rotating laser's session
+//! (several servo angles, `calib.laser_angles_deg`) adds `angles.csv` (the encoder reading of
+//! each laser view) and `laser_session.mcap` (the same views as a calibration log with the
+//! servo's JointState, [`laser_session`]).
 use nalgebra::{Matrix3, Point3, Rotation3, Unit, Vector3};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
@@ -161,7 +164,12 @@ pub struct LaserViewTruth {
     pub corners: Vec<CornerTruth>,
     pub corners_inside: usize,
     pub tilt_deg: f64,
+    /// The true sheet angle φ, rad.
     pub servo_angle_rad: f64,
+    /// The encoder reading angles.csv gives for this view (φ − zero offset, noisy and
+    /// quantised, averaged at rest); absent in a fixed-laser session.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub servo_reading_rad: Option<f64>,
     /// The sheet's centre plane a x + b y + c z + d = 0, camera frame (as in calib.json).
     pub laser_plane: [f64; 4],
     /// Ends of the stripe's centre line across the squares, board frame (x, y), m.
@@ -932,6 +940,8 @@ pub struct PlannedLaserView {
     pub noise_seed_on: u64,
     pub noise_seed_off: u64,
     pub stripe_board_m: [[f64; 2]; 2],
+    /// The true sheet angle φ of the view, rad.
+    pub sheet_angle_rad: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -941,6 +951,114 @@ pub struct CalibPlan {
 }
 
 const ATTEMPTS: usize = 600;
+
+/// The sheet angles φ of the laser views, rad: the configured list, or the fixed angle alone.
+pub fn laser_angles_rad(cfg: &ScenarioConfig) -> Vec<f64> {
+    if cfg.calib.laser_angles_deg.is_empty() {
+        vec![cfg.laser.servo_angle_deg.to_radians()]
+    } else {
+        cfg.calib
+            .laser_angles_deg
+            .iter()
+            .map(|a| a.to_radians())
+            .collect()
+    }
+}
+
+/// The multi-angle session as `laser_session.mcap` records it: per laser view (in plan order)
+/// the sim times of its laser-off and laser-on frames and the reading angles.csv gives, and the
+/// servo's JointState stream over the whole session.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaserSession {
+    /// (laser-off, laser-on) sim times per laser view, s.
+    pub frame_times_s: Vec<(f64, f64)>,
+    /// The mean reading over `session_reading_window_s` around each view, rad.
+    pub readings_rad: Vec<f64>,
+    pub joint_states: Vec<crate::log::msg::JointStateMsg>,
+    /// The servo's true sheet angle as a function of session time: knots (t, φ), linear between.
+    pub angle_knots: Vec<(f64, f64)>,
+}
+
+impl LaserSession {
+    /// The true sheet angle at session time t, rad.
+    pub fn angle(&self, t: f64) -> f64 {
+        let k = &self.angle_knots;
+        match k.iter().position(|&(tk, _)| tk > t) {
+            None => k.last().map(|p| p.1).unwrap_or(0.0),
+            Some(0) => k[0].1,
+            Some(i) => {
+                let ((t0, a0), (t1, a1)) = (k[i - 1], k[i]);
+                a0 + (a1 - a0) * ((t - t0) / (t1 - t0).max(1e-12))
+            }
+        }
+    }
+}
+
+/// The session timeline of a plan's laser views: view k's laser-off frame at 1 s + k·spacing,
+/// its laser-on frame `session_on_delay_s` later; the servo rests at a view's angle from
+/// `session_rest_margin_s` before the first of its frames to as long after the last frame at
+/// that angle, and turns at constant speed in between. Readings from the seed's calibration
+/// servo stream.
+pub fn laser_session(cfg: &ScenarioConfig, views: &[PlannedLaserView], seed: u64) -> LaserSession {
+    let c = &cfg.calib;
+    let zero = cfg.servo.zero_offset_deg.to_radians();
+    let frame_times_s: Vec<(f64, f64)> = (0..views.len())
+        .map(|k| {
+            let t_off = 1.0 + k as f64 * c.session_view_spacing_s;
+            (t_off, t_off + c.session_on_delay_s)
+        })
+        .collect();
+    let mut angle_knots: Vec<(f64, f64)> = Vec::new();
+    for (v, &(t_off, t_on)) in views.iter().zip(&frame_times_s) {
+        let a = v.sheet_angle_rad;
+        let (rest_from, rest_to) = (
+            t_off - c.session_rest_margin_s,
+            t_on + c.session_rest_margin_s,
+        );
+        match angle_knots.last_mut() {
+            Some(last) if last.1 == a => last.0 = rest_to,
+            _ => {
+                angle_knots.push((rest_from, a));
+                angle_knots.push((rest_to, a));
+            }
+        }
+    }
+    let t_end = frame_times_s.last().map(|f| f.1 + 1.0).unwrap_or(1.0);
+    let mut session = LaserSession {
+        frame_times_s,
+        readings_rad: Vec::new(),
+        joint_states: Vec::new(),
+        angle_knots,
+    };
+    let mut rng = noise::rng_for(seed, noise::stream::CALIB_SERVO, 0);
+    let joint_states = super::sensors::servo_readings(
+        &cfg.servo,
+        |t| session.angle(t) - zero,
+        |_| 0.0,
+        0.0,
+        t_end,
+        &mut rng,
+    );
+    let half = 0.5 * c.session_reading_window_s;
+    session.readings_rad = session
+        .frame_times_s
+        .iter()
+        .map(|&(t_off, t_on)| {
+            let mid = 0.5 * (t_off + t_on);
+            let inside: Vec<f64> = joint_states
+                .iter()
+                .filter(|m| {
+                    let t = super::sensors::sim_time(m.header.stamp_ns);
+                    (t - mid).abs() <= half + 1e-9
+                })
+                .filter_map(|m| m.position.first().copied())
+                .collect();
+            inside.iter().sum::<f64>() / inside.len().max(1) as f64
+        })
+        .collect();
+    session.joint_states = joint_states;
+    session
+}
 
 /// The stripe's centre line across the squares in board coordinates, if it crosses them.
 fn stripe_segment(board: &BoardSpec, abc: [f64; 3]) -> Option<[[f64; 2]; 2]> {
@@ -1114,103 +1232,185 @@ fn plan_with(cfg: &ScenarioConfig, cam: &CameraModel, seed: u64, relax: f64) -> 
         });
     }
 
-    let sheet = LaserSheet::from_config(cfg, 0.0);
-    let mut laser_views = Vec::with_capacity(c.laser_views);
-    for k in 0..c.laser_views {
-        let mut rng = noise::rng_for(seed, noise::stream::CALIB_POSE, 1000 + k as u64);
-        // Distances stratified over the fill range, so the stripe sweeps the depths the plane
-        // fit needs.
-        let strat = (k as f64 + 0.5) / c.laser_views as f64;
-        let mut found = None;
-        for _ in 0..ATTEMPTS {
-            let fill = c.fill[0]
-                + (c.fill[1] - c.fill[0])
-                    * (strat + (rng.random::<f64>() - 0.5) * 0.5 / c.laser_views as f64)
-                        .clamp(0.0, 1.0);
-            let spread = (0.5 + k as f64 * 0.618_033_988_749_895).fract();
-            let tilt = (c.laser_tilt_deg[0]
-                + (c.laser_tilt_deg[1] - c.laser_tilt_deg[0])
-                    * (spread + (rng.random::<f64>() - 0.5) * 0.1).clamp(0.0, 1.0))
-            .to_radians();
-            let azimuth = (k as f64 * 137.507_764).to_radians()
-                + (rng.random::<f64>() * 40.0 - 20.0).to_radians();
-            let roll = (rng.random::<f64>() * 2.0 - 1.0) * c.max_roll_deg.to_radians();
-            let r = orientation(tilt, azimuth, roll);
-            let (u01, v01) = (rng.random::<f64>(), rng.random::<f64>());
-            // Aim the board centre near the image row where the sheet crosses its depth.
-            let Some(probe) = search.pose(&r, fill, Placement::Whole, u01, 0.5, None) else {
-                continue;
-            };
-            let z = probe.to_camera(&board.centre().into()).z;
-            let sn = sheet.normal;
-            let e = sheet.emitter;
-            if sn.y.abs() < 1e-9 {
-                continue;
+    let angles = laser_angles_rad(cfg);
+    let multi = angles.len() > 1;
+    let mut laser_views = Vec::with_capacity(c.laser_views * angles.len());
+    for (j, &sheet_angle_rad) in angles.iter().enumerate() {
+        let sheet = LaserSheet::from_config(cfg, sheet_angle_rad);
+        for i in 0..c.laser_views {
+            let k = j * c.laser_views + i;
+            let mut rng = noise::rng_for(seed, noise::stream::CALIB_POSE, 1000 + k as u64);
+            // One angle: distances stratified over the fill range, so the stripe sweeps the depths
+            // the plane fit needs. Several: any distance where the stripe is in view (near the ends
+            // of a sweep only far boards show it); the tilts differ, so the stripes span the sheet.
+            let strat = (i as f64 + 0.5) / c.laser_views as f64;
+            let mut found = None;
+            for _ in 0..ATTEMPTS {
+                let fill = if multi {
+                    uniform(&mut rng, c.laser_fill)
+                } else {
+                    c.laser_fill[0]
+                        + (c.laser_fill[1] - c.laser_fill[0])
+                            * (strat + (rng.random::<f64>() - 0.5) * 0.5 / c.laser_views as f64)
+                                .clamp(0.0, 1.0)
+                };
+                let spread = (0.5 + k as f64 * 0.618_033_988_749_895).fract();
+                let tilt = (c.laser_tilt_deg[0]
+                    + (c.laser_tilt_deg[1] - c.laser_tilt_deg[0])
+                        * (spread + (rng.random::<f64>() - 0.5) * 0.1).clamp(0.0, 1.0))
+                .to_radians();
+                let azimuth = (k as f64 * 137.507_764).to_radians()
+                    + (rng.random::<f64>() * 40.0 - 20.0).to_radians();
+                let roll = (rng.random::<f64>() * 2.0 - 1.0) * c.max_roll_deg.to_radians();
+                let r = orientation(tilt, azimuth, roll);
+                let (u01, v01) = (rng.random::<f64>(), rng.random::<f64>());
+                // Aim the board centre near the image row where the sheet crosses its depth.
+                let Some(probe) = search.pose(&r, fill, Placement::Whole, u01, 0.5, None) else {
+                    continue;
+                };
+                let z = probe.to_camera(&board.centre().into()).z;
+                let sn = sheet.normal;
+                let e = sheet.emitter;
+                if sn.y.abs() < 1e-9 {
+                    continue;
+                }
+                let y = e.y + (-sn.z * (z - e.z) + sn.x * e.x) / sn.y;
+                let Some((_, v_sheet)) = cam.project(&Point3::new(0.0, y, z)) else {
+                    continue;
+                };
+                let Some(e0) = search.extent(&probe) else {
+                    continue;
+                };
+                let v_target = v_sheet + (v01 - 0.5) * 0.5 * (e0[3] - e0[2]);
+                let Some(p) = search.pose(&r, fill, Placement::Whole, u01, 0.5, Some(v_target))
+                else {
+                    continue;
+                };
+                if !search.accept(&p, Placement::Whole) {
+                    continue;
+                }
+                let (rm, t) = (p.rotation(), p.translation());
+                let nb = rm.column(2).into_owned();
+                // The emitter must light the face the camera sees.
+                if nb.dot(&(e.coords - t)) >= 0.0 {
+                    continue;
+                }
+                let abc = [
+                    sn.dot(&rm.column(0)),
+                    sn.dot(&rm.column(1)),
+                    sn.dot(&(t - e.coords)),
+                ];
+                let Some(seg) = stripe_segment(&board, abc) else {
+                    continue;
+                };
+                let len = (seg[0][0] - seg[1][0]).hypot(seg[0][1] - seg[1][1]);
+                let [x0, x1, _, _] = board.squares_rect();
+                if len < 0.5 * (x1 - x0) {
+                    continue;
+                }
+                found = Some((p, seg));
+                break;
             }
-            let y = e.y + (-sn.z * (z - e.z) + sn.x * e.x) / sn.y;
-            let Some((_, v_sheet)) = cam.project(&Point3::new(0.0, y, z)) else {
-                continue;
-            };
-            let Some(e0) = search.extent(&probe) else {
-                continue;
-            };
-            let v_target = v_sheet + (v01 - 0.5) * 0.5 * (e0[3] - e0[2]);
-            let Some(p) = search.pose(&r, fill, Placement::Whole, u01, 0.5, Some(v_target)) else {
-                continue;
-            };
-            if !search.accept(&p, Placement::Whole) {
-                continue;
-            }
-            let (rm, t) = (p.rotation(), p.translation());
-            let nb = rm.column(2).into_owned();
-            // The emitter must light the face the camera sees.
-            if nb.dot(&(e.coords - t)) >= 0.0 {
-                continue;
-            }
-            let abc = [
-                sn.dot(&rm.column(0)),
-                sn.dot(&rm.column(1)),
-                sn.dot(&(t - e.coords)),
-            ];
-            let Some(seg) = stripe_segment(&board, abc) else {
-                continue;
-            };
-            let len = (seg[0][0] - seg[1][0]).hypot(seg[0][1] - seg[1][1]);
-            let [x0, x1, _, _] = board.squares_rect();
-            if len < 0.5 * (x1 - x0) {
-                continue;
-            }
-            found = Some((p, seg));
-            break;
+            let (pose, seg) = found.ok_or_else(|| {
+                Error::Internal(format!(
+                    "no board pose for laser_{k:02}.png shows the stripe across a whole board"
+                ))
+            })?;
+            let centre = pose.to_camera(&board.centre().into());
+            let id = 1000 + k as u64;
+            let jitter_seed = noise::mix(seed, noise::mix(noise::stream::CALIB_JITTER, id));
+            let mut off = lighting(cfg, &mut rng, &centre.coords, jitter_seed);
+            off.pose = Some(pose);
+            let mut on = off.clone();
+            // The tank lights dimmed for the laser: ambient and its backscatter drop together.
+            let dim = c.laser_ambient_white_dn / off.white_dn;
+            on.white_dn = c.laser_ambient_white_dn;
+            on.backscatter_dn *= dim;
+            on.laser = Some((sheet, cfg.laser.stripe_peak_dn));
+            on.jitter_seed = noise::mix(jitter_seed, 1);
+            laser_views.push(PlannedLaserView {
+                name: format!("laser_{k:02}.png"),
+                board_image: format!("laser_{k:02}_board.png"),
+                laser_on: on,
+                laser_off: off,
+                noise_seed_on: noise::mix(seed, id),
+                noise_seed_off: noise::mix(seed, id + 1000),
+                stripe_board_m: seg,
+                sheet_angle_rad,
+            });
         }
-        let (pose, seg) = found.ok_or_else(|| {
-            Error::Internal(format!(
-                "no board pose for laser_{k:02}.png shows the stripe across a whole board"
-            ))
-        })?;
-        let centre = pose.to_camera(&board.centre().into());
-        let id = 1000 + k as u64;
-        let jitter_seed = noise::mix(seed, noise::mix(noise::stream::CALIB_JITTER, id));
-        let mut off = lighting(cfg, &mut rng, &centre.coords, jitter_seed);
-        off.pose = Some(pose);
-        let mut on = off.clone();
-        // The tank lights dimmed for the laser: ambient and its backscatter drop together.
-        let dim = c.laser_ambient_white_dn / off.white_dn;
-        on.white_dn = c.laser_ambient_white_dn;
-        on.backscatter_dn *= dim;
-        on.laser = Some((sheet, cfg.laser.stripe_peak_dn));
-        on.jitter_seed = noise::mix(jitter_seed, 1);
-        laser_views.push(PlannedLaserView {
-            name: format!("laser_{k:02}.png"),
-            board_image: format!("laser_{k:02}_board.png"),
-            laser_on: on,
-            laser_off: off,
-            noise_seed_on: noise::mix(seed, id),
-            noise_seed_off: noise::mix(seed, id + 1000),
-            stripe_board_m: seg,
-        });
     }
     Ok(CalibPlan { views, laser_views })
+}
+
+/// `angles.csv`: `file,angle_rad`, one row per laser view (the reading, not the true angle).
+fn write_angles_csv(path: &Path, views: &[PlannedLaserView], session: &LaserSession) -> Result<()> {
+    let mut text = String::from("file,angle_rad\n");
+    for (v, r) in views.iter().zip(&session.readings_rad) {
+        text.push_str(&format!("{},{r}\n", v.name));
+    }
+    crate::fsutil::write_atomic(path, text.as_bytes())
+}
+
+/// `laser_session.mcap`: per laser view its laser-off then laser-on image on
+/// `/camera/image_raw` (mono8; stamps on the camera clock, t_imu = stamp + the camera–IMU
+/// offset, as in the scenario's log) and the servo's `/laser/joint_states` throughout.
+/// `images` holds each view's laser-on then laser-off image, in plan order.
+fn write_session_log(
+    path: &Path,
+    cfg: &ScenarioConfig,
+    cam: &CameraModel,
+    session: &LaserSession,
+    images: &[Vec<u8>],
+) -> Result<()> {
+    use crate::log::msg::{Header, ImageMsg, Message, MessageKind};
+    use crate::log::{LogWriter, WriterOptions};
+    let mut writer = LogWriter::create(path, WriterOptions { big_endian: false })?;
+    let image_topic = writer.add_topic("/camera/image_raw", MessageKind::Image)?;
+    let servo_topic = writer.add_topic("/laser/joint_states", MessageKind::JointState)?;
+    let offset = cfg.camera.time_offset_camera_imu_s;
+    let mut frames: Vec<(i64, &Vec<u8>)> = Vec::with_capacity(images.len());
+    for (k, &(t_off, t_on)) in session.frame_times_s.iter().enumerate() {
+        let (Some(on), Some(off)) = (images.get(2 * k), images.get(2 * k + 1)) else {
+            return Err(Error::Internal(format!(
+                "{}: laser view {k} has no images",
+                path.display()
+            )));
+        };
+        frames.push((super::sensors::stamp_ns(t_off - offset), off));
+        frames.push((super::sensors::stamp_ns(t_on - offset), on));
+    }
+    let mut next = 0;
+    let write_image = |writer: &mut LogWriter, stamp: i64, data: &Vec<u8>| {
+        let msg = Message::Image(ImageMsg {
+            header: Header {
+                stamp_ns: stamp,
+                frame_id: "camera_optical_frame".into(),
+            },
+            height: cam.height,
+            width: cam.width,
+            encoding: "mono8".into(),
+            is_bigendian: false,
+            step: cam.width,
+            data: data.clone(),
+        });
+        writer.write(image_topic, stamp, &msg)
+    };
+    for js in &session.joint_states {
+        while next < frames.len() && frames[next].0 <= js.header.stamp_ns {
+            write_image(&mut writer, frames[next].0, frames[next].1)?;
+            next += 1;
+        }
+        writer.write(
+            servo_topic,
+            js.header.stamp_ns,
+            &Message::JointState(js.clone()),
+        )?;
+    }
+    for &(stamp, data) in &frames[next..] {
+        write_image(&mut writer, stamp, data)?;
+    }
+    writer.finish()
 }
 
 /// What [`write_calibration_set`] wrote.
@@ -1279,19 +1479,33 @@ pub fn write_calibration_set(
         jobs.push((&l.name, &l.laser_on, l.noise_seed_on));
         jobs.push((&l.board_image, &l.laser_off, l.noise_seed_off));
     }
+    let multi = laser_angles_rad(cfg).len() > 1;
+    // A multi-angle session also goes into laser_session.mcap: its laser images are kept.
+    let mut kept: Vec<Vec<u8>> = Vec::new();
     let batch = (rayon::current_num_threads() * 2).max(2);
-    for chunk in jobs.chunks(batch) {
+    for (c, chunk) in jobs.chunks(batch).enumerate() {
         use rayon::prelude::*;
-        chunk
+        let images = chunk
             .par_iter()
             .map(|&(name, scene, noise_seed)| {
                 let path = dir.join(name);
                 let img = renderer.render(scene, noise_seed);
-                crate::fsutil::write_atomic(&path, &png_bytes(&path, &img, w, h)?)
+                crate::fsutil::write_atomic(&path, &png_bytes(&path, &img, w, h)?)?;
+                Ok(img)
             })
-            .collect::<Result<Vec<()>>>()?;
+            .collect::<Result<Vec<Vec<u8>>>>()?;
+        for (j, img) in images.into_iter().enumerate() {
+            if multi && c * batch + j >= plan.views.len() {
+                kept.push(img);
+            }
+        }
         done += chunk.len();
         progress(done, total);
+    }
+    let session = multi.then(|| laser_session(cfg, &plan.laser_views, seed));
+    if let Some(session) = &session {
+        write_angles_csv(&dir.join("angles.csv"), &plan.laser_views, session)?;
+        write_session_log(&dir.join("laser_session.mcap"), cfg, cam, session, &kept)?;
     }
     let mut views = Vec::with_capacity(plan.views.len());
     for v in &plan.views {
@@ -1311,9 +1525,8 @@ pub fn write_calibration_set(
             blur_px: v.scene.blur_px,
         });
     }
-    let plane = LaserSheet::from_config(cfg, 0.0).plane();
     let mut laser_views = Vec::with_capacity(plan.laser_views.len());
-    for l in &plan.laser_views {
+    for (k, l) in plan.laser_views.iter().enumerate() {
         let Some(pose) = l.laser_on.pose else {
             return Err(Error::Internal(format!("{} has no board pose", l.name)));
         };
@@ -1325,8 +1538,11 @@ pub fn write_calibration_set(
             corners_inside: corners.iter().filter(|c| c.inside).count(),
             corners,
             tilt_deg: tilt_deg(&pose),
-            servo_angle_rad: 0.0,
-            laser_plane: plane,
+            servo_angle_rad: l.sheet_angle_rad,
+            servo_reading_rad: session
+                .as_ref()
+                .and_then(|s| s.readings_rad.get(k).copied()),
+            laser_plane: LaserSheet::from_config(cfg, l.sheet_angle_rad).plane(),
             stripe_board_m: l.stripe_board_m,
             blur_px: l.laser_on.blur_px,
         });

@@ -208,6 +208,25 @@ pub struct ServoConfig {
     /// Encoder resolution: 2π / 2^bits per step.
     pub bits: u32,
     pub latency_s: f64,
+    /// The encoder's zero: a reading is the sheet angle φ(t − latency) minus this (plus noise,
+    /// quantised), so calib.json's `angle_offset_rad` is this in radians. Degrees.
+    pub zero_offset_deg: f64,
+    /// `None`: the servo holds `laser.servo_angle_deg` for the whole run.
+    pub sweep: Option<SweepConfig>,
+}
+
+/// A triangle-wave sweep of the sheet angle: from `from_deg` to `to_deg` and back at a constant
+/// rate, resting `hold_s` at each end ([`super::servo::ServoMotion`]).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SweepConfig {
+    /// Sheet angles (not readings) of the two ends, degrees; the run starts at rest at `from_deg`.
+    pub from_deg: f64,
+    pub to_deg: f64,
+    pub rate_deg_s: f64,
+    pub hold_s: f64,
+    /// One-way passes; a stationary run lasts exactly these. `None`: back and forth for as long
+    /// as the motion lasts.
+    pub passes: Option<u32>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -242,8 +261,15 @@ pub struct CalibViewsConfig {
     /// Whole-board views turned by about 90° and 180° about the board normal (the rest stay
     /// within ±`max_roll_deg`).
     pub turned_views: usize,
-    /// Board poses with the laser sheet on (each also rendered with the laser off).
+    /// Board poses with the laser sheet on (each also rendered with the laser off), per servo
+    /// angle.
     pub laser_views: usize,
+    /// Sheet angles φ of the laser views, degrees; empty: the scenario's fixed
+    /// `laser.servo_angle_deg` alone (no angles.csv, no laser_session.mcap).
+    pub laser_angles_deg: Vec<f64>,
+    /// Board size in the image of the laser views (as `fill`). A sweeping sheet reaches the
+    /// image edge only far from the camera, so rotating scenarios allow smaller boards.
+    pub laser_fill: [f64; 2],
     /// Board tilt (angle between its normal and the optical axis) of the whole-board views.
     pub max_tilt_deg: f64,
     pub max_roll_deg: f64,
@@ -273,6 +299,29 @@ pub struct CalibViewsConfig {
     pub backscatter_scale: [f64; 2],
     /// Laser views: the ambient light is dimmed so that white reads this, DN.
     pub laser_ambient_white_dn: f64,
+    /// `laser_session.mcap`: laser views this far apart, s; each view's laser-off frame, then
+    /// its laser-on frame `session_on_delay_s` later.
+    pub session_view_spacing_s: f64,
+    pub session_on_delay_s: f64,
+    /// The servo rests at a view's angle from this long before its laser-off frame to this long
+    /// after its laser-on frame, and turns to the next angle in between, s.
+    pub session_rest_margin_s: f64,
+    /// angles.csv holds the mean of the readings over this window, centred between a view's two
+    /// frames (a user averaging the encoder while the servo rests), s.
+    pub session_reading_window_s: f64,
+}
+
+/// `n` angles evenly from `from − margin` to `to + margin` (degrees), so the calibrated range
+/// holds the sweep's ends with the readings' noise around them.
+pub fn spread_deg(from: f64, to: f64, n: usize, margin: f64) -> Vec<f64> {
+    let (lo, hi) = (from.min(to) - margin, from.max(to) + margin);
+    match n {
+        0 => Vec::new(),
+        1 => vec![0.5 * (lo + hi)],
+        _ => (0..n)
+            .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
+            .collect(),
+    }
 }
 
 pub const SCENARIOS: &[&str] = &[
@@ -282,6 +331,8 @@ pub const SCENARIOS: &[&str] = &[
     "demo",
     "tiny",
     "checkerboard-water",
+    "pipeline-a-tr",
+    "laser-rotation-calib",
 ];
 
 impl ScenarioConfig {
@@ -406,6 +457,8 @@ impl ScenarioConfig {
                 noise_deg: 0.05,
                 bits: 12,
                 latency_s: 8e-3,
+                zero_offset_deg: 0.0,
+                sweep: None,
             },
             render: RenderConfig {
                 supersample: 4,
@@ -442,6 +495,12 @@ impl ScenarioConfig {
                 diffuse_fraction: [0.25, 0.5],
                 backscatter_scale: [0.6, 1.2],
                 laser_ambient_white_dn: 50.0,
+                laser_angles_deg: Vec::new(),
+                laser_fill: [0.35, 0.65],
+                session_view_spacing_s: 2.0,
+                session_on_delay_s: 0.5,
+                session_rest_margin_s: 0.4,
+                session_reading_window_s: 1.0,
             },
         }
     }
@@ -487,6 +546,7 @@ impl ScenarioConfig {
         c.calib.board_rows = 4;
         c.calib.square_m = 0.015;
         c.calib.fill = [0.45, 0.7];
+        c.calib.laser_fill = c.calib.fill;
         c.calib.max_tilt_deg = 45.0;
         c.calib.laser_tilt_deg = [10.0, 35.0];
         c
@@ -519,6 +579,36 @@ impl ScenarioConfig {
         c
     }
 
+    /// Pipeline A in translation-rotation mode: the servo sweeps the sheet back and forth while
+    /// the vehicle moves at 3 mm/s. ±6° turns the stripe ±35 mm along the pipe top (0.33 m
+    /// away); at 1.2°/s the stripe moves at up to 7 mm/s against the ground, so with the 3 mm/s
+    /// of the vehicle neighbouring profiles are ≤ 0.35 mm apart at 30 fps.
+    pub fn pipeline_a_tr() -> Self {
+        let mut c = Self::pipeline_a();
+        c.name = "pipeline-a-tr".into();
+        c.servo.zero_offset_deg = 1.3;
+        c.servo.sweep = Some(SweepConfig {
+            from_deg: -6.0,
+            to_deg: 6.0,
+            rate_deg_s: 1.2,
+            hold_s: 0.3,
+            passes: None,
+        });
+        c.calib.laser_views = 3;
+        c.calib.laser_angles_deg = spread_deg(-6.0, 6.0, 7, 0.5);
+        c
+    }
+
+    /// The rotating laser's calibration session alone (pipeline-a-tr's camera, sweep and
+    /// 7 servo angles × 3 board poses): `DIR/calib/` with angles.csv and laser_session.mcap,
+    /// and truth_calib.json.
+    pub fn laser_rotation_calib() -> Self {
+        let mut c = Self::pipeline_a_tr();
+        c.name = "laser-rotation-calib".into();
+        c.calib.calibration_only = true;
+        c
+    }
+
     pub fn by_name(name: &str) -> Option<Self> {
         match name {
             "pipeline-a" => Some(Self::pipeline_a()),
@@ -527,6 +617,8 @@ impl ScenarioConfig {
             "demo" => Some(Self::demo()),
             "tiny" => Some(Self::tiny()),
             "checkerboard-water" => Some(Self::checkerboard_water()),
+            "pipeline-a-tr" => Some(Self::pipeline_a_tr()),
+            "laser-rotation-calib" => Some(Self::laser_rotation_calib()),
             _ => None,
         }
     }

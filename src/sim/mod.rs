@@ -26,6 +26,7 @@ pub mod optics;
 pub mod render;
 pub mod scene;
 pub mod sensors;
+pub mod servo;
 pub mod truth;
 
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -249,6 +250,8 @@ pub struct Plan {
     pub scene: Scene,
     pub cam: CameraModel,
     pub traj: motion::Trajectory,
+    /// The true sheet angle φ(t).
+    pub servo: servo::ServoMotion,
     pub t_base_dvl: Isometry3<f64>,
     pub frames: usize,
     /// Sim time of the first exposure and the end of all sensor streams, s.
@@ -295,27 +298,33 @@ pub fn plan(opts: &SimOptions) -> Result<Plan> {
     let cam = camera_model(&cfg);
     let m = &cfg.motion;
     let t_bc = render::t_base_camera(&cfg);
-    let sheet = render::LaserSheet::from_config(&cfg, cfg.laser.servo_angle_deg.to_radians());
+    let t_first = 0.2;
+    let servo_motion = servo::ServoMotion::from_config(&cfg, t_first);
     let base_z = m.camera_height_m - cfg.camera.t_base_camera_m[2];
     // Where the stripe meets the pipe axis line, relative to the base, for the lowest and
-    // highest surface heights: the run starts with the whole stripe before the pipe and ends
-    // with it past the far end.
+    // highest surface heights and the sheet at both ends of its sweep: the run starts with the
+    // whole stripe before the pipe and ends with it past the far end.
     let cam0 = Isometry3::translation(0.0, m.lateral_offset_m, base_z) * t_bc;
-    let e = cam0 * sheet.emitter;
-    let n = cam0.rotation * sheet.normal;
-    if n.x.abs() < 1e-6 {
-        return Err(Error::Usage(
-            "the laser sheet is parallel to the direction of travel".into(),
-        ));
-    }
     let top = spec.pipe.start[2] + scene_top_above_axis(&spec) + 0.005;
-    let stripe_x = |z: f64| e.x - (n.y * (0.0 - e.y) + n.z * (z - e.z)) / n.x;
-    let (a1, a2) = (stripe_x(-0.01), stripe_x(top));
-    let (a_lo, a_hi) = (a1.min(a2), a1.max(a2));
+    let (mut a_lo, mut a_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for angle in servo_motion.range() {
+        let sheet = render::LaserSheet::from_config(&cfg, angle);
+        let e = cam0 * sheet.emitter;
+        let n = cam0.rotation * sheet.normal;
+        if n.x.abs() < 1e-6 {
+            return Err(Error::Usage(
+                "the laser sheet is parallel to the direction of travel".into(),
+            ));
+        }
+        let stripe_x = |z: f64| e.x - (n.y * (0.0 - e.y) + n.z * (z - e.z)) / n.x;
+        for x in [stripe_x(-0.01), stripe_x(top)] {
+            a_lo = a_lo.min(x);
+            a_hi = a_hi.max(x);
+        }
+    }
     let length = scene.pipe_length();
     let x_start = -m.margin_m - a_hi;
     let x_end = length + m.margin_m - a_lo;
-    let t_first = 0.2;
     let speed_profile = m
         .speed_fluctuation
         .enabled
@@ -372,6 +381,7 @@ pub fn plan(opts: &SimOptions) -> Result<Plan> {
         scene,
         cam,
         traj,
+        servo: servo_motion,
         frames,
         t_first,
         t_end,
@@ -475,7 +485,7 @@ pub fn calibration_of(cfg: &ScenarioConfig, cam: &CameraModel) -> CalibrationFil
                 point: axis_p.coords.into(),
                 direction: [1.0, 0.0, 0.0],
             }),
-            angle_offset_rad: 0.0,
+            angle_offset_rad: cfg.servo.zero_offset_deg.to_radians(),
             calibrated_range_rad: None,
         }),
         extrinsics: Some(Extrinsics {
@@ -557,8 +567,22 @@ pub fn run_into(
         plan.t_end,
         seed,
     );
-    let servo_angle = cfg.laser.servo_angle_deg.to_radians();
-    let servo = sensors::servo_samples(&cfg.servo, |_| servo_angle, 0.0, plan.t_end, seed);
+    let zero = cfg.servo.zero_offset_deg.to_radians();
+    let servo = if plan.servo.is_fixed() && zero == 0.0 {
+        // The fixed laser's stream as it always was (velocity 0), so older logs keep their bytes.
+        let angle = plan.servo.from_rad;
+        sensors::servo_samples(&cfg.servo, |_| angle, 0.0, plan.t_end, seed)
+    } else {
+        let mut rng = noise::rng_for(seed, noise::stream::SERVO, 0);
+        sensors::servo_readings(
+            &cfg.servo,
+            |t| plan.servo.angle(t) - zero,
+            |t| plan.servo.rate(t),
+            0.0,
+            plan.t_end,
+            &mut rng,
+        )
+    };
     let gt = sensors::ground_truth_poses(&plan.traj, 100.0, 0.0, plan.t_end);
     let mut others: Vec<(i64, usize, Message)> = Vec::new();
     let first_stamp = cams.first().map(|c| c.1).unwrap_or(sensors::EPOCH_NS);
@@ -616,7 +640,10 @@ pub fn run_into(
         let idx: Vec<usize> = (chunk_start..(chunk_start + batch).min(total)).collect();
         let images: Vec<Vec<u8>> = idx
             .par_iter()
-            .map(|&i| renderer.render(&plan.traj.pose(cams[i].0), seed, i as u64))
+            .map(|&i| {
+                let t = cams[i].0;
+                renderer.render_at(&plan.traj.pose(t), plan.servo.angle(t), seed, i as u64)
+            })
             .collect();
         for (&i, data) in idx.iter().zip(images) {
             let stamp = cams[i].1;

@@ -20,6 +20,8 @@ pub mod stream {
     pub const SPEED: u64 = 11;
     /// DVL outage windows.
     pub const DVL_OUTAGE: u64 = 12;
+    /// The calibration session's servo readings (angles.csv, laser_session.mcap).
+    pub const CALIB_SERVO: u64 = 13;
 }
 
 pub fn splitmix64(mut z: u64) -> u64 {

@@ -8,7 +8,7 @@ use nalgebra::{Isometry3, Point3, Rotation3, Unit, Vector3};
 use rand::RngExt;
 use rand_distr::StandardNormal;
 
-use super::config::ScenarioConfig;
+use super::config::{LaserConfig, ScenarioConfig};
 use super::noise;
 use super::optics::CameraModel;
 use super::scene::{material, Hit, Scene};
@@ -36,8 +36,13 @@ pub struct LaserSheet {
 }
 
 impl LaserSheet {
+    /// The sheet at sheet angle `servo_angle_rad` (φ: its rotation about the servo axis from
+    /// the zero orientation; not an encoder reading).
     pub fn from_config(cfg: &ScenarioConfig, servo_angle_rad: f64) -> LaserSheet {
-        let l = &cfg.laser;
+        Self::from_laser(&cfg.laser, servo_angle_rad)
+    }
+
+    pub fn from_laser(l: &LaserConfig, servo_angle_rad: f64) -> LaserSheet {
         let e = Point3::from(l.emitter_camera_m);
         let aim = Point3::new(0.0, 0.0, l.cross_axis_z_m) - e;
         // Contains camera x and the aim direction.
@@ -119,7 +124,11 @@ pub struct Renderer<'a> {
     scene: &'a Scene,
     p: Params,
     t_base_cam: Isometry3<f64>,
+    laser: LaserConfig,
+    /// The sheet at the scenario's reference angle (the fixed angle, or the middle of the
+    /// sweep): the auto-exposure's and the band cache's.
     sheet: LaserSheet,
+    reference_angle_rad: f64,
     laser_level: f64,
     center: Vec<RayF>,
     /// Water-side angular size of each pixel, rad.
@@ -174,7 +183,11 @@ impl<'a> Renderer<'a> {
             edge_ss: cfg.render.edge_supersample.max(1) as usize,
             particles: cfg.water.particles_per_frame,
         };
-        let sheet = LaserSheet::from_config(cfg, cfg.laser.servo_angle_deg.to_radians());
+        let reference_angle_rad = match &cfg.servo.sweep {
+            None => cfg.laser.servo_angle_deg.to_radians(),
+            Some(s) => 0.5 * (s.from_deg + s.to_deg).to_radians(),
+        };
+        let sheet = LaserSheet::from_config(cfg, reference_angle_rad);
         let ray_of = |u: f64, v: f64| cam.pixel_ray(u, v);
         let mut center = vec![NO_RAY; w * h];
         let mut vignette = vec![0.0f32; w * h];
@@ -215,7 +228,9 @@ impl<'a> Renderer<'a> {
             scene,
             p,
             t_base_cam: t_base_camera(cfg),
+            laser: cfg.laser.clone(),
             sheet,
+            reference_angle_rad,
             laser_level: 0.0,
             center,
             ang,
@@ -226,7 +241,11 @@ impl<'a> Renderer<'a> {
             sand: None,
         };
         r.cache_edges();
-        r.cache_band(cfg);
+        // A sweeping sheet crosses most of the image: its band would hold nearly every pixel's
+        // subsample rays (hundreds of MB at full resolution), so they are traced per frame.
+        if cfg.servo.sweep.is_none() {
+            r.cache_band(cfg);
+        }
         r.laser_level = r.auto_exposure(cfg);
         r
     }
@@ -454,13 +473,19 @@ impl<'a> Renderer<'a> {
         ((cfg.laser.stripe_peak_dn - ambient).max(10.0)) / (per_level * blur).max(1e-12)
     }
 
-    fn frame(&self, pose_sim_base: &Isometry3<f64>) -> Frame {
+    /// The sheet angle `render` draws (the fixed angle or the middle of the sweep), rad.
+    pub fn reference_angle_rad(&self) -> f64 {
+        self.reference_angle_rad
+    }
+
+    fn frame(&self, pose_sim_base: &Isometry3<f64>, sheet_angle_rad: f64) -> Frame {
         let t = pose_sim_base * self.t_base_cam;
+        let sheet = LaserSheet::from_laser(&self.laser, sheet_angle_rad);
         Frame {
             rot: t.rotation.to_rotation_matrix(),
             tr: t.translation.vector,
-            emitter: t * self.sheet.emitter,
-            normal: t.rotation * self.sheet.normal,
+            emitter: t * sheet.emitter,
+            normal: t.rotation * sheet.normal,
         }
     }
 
@@ -587,14 +612,25 @@ impl<'a> Renderer<'a> {
             * (-self.p.atten * (s_q + r_q)).exp()
     }
 
-    /// Expected image (DN, before sensor noise), forward-scatter blur included.
+    /// Expected image (DN, before sensor noise) at the reference sheet angle, forward-scatter
+    /// blur included.
     pub fn render_radiance(
         &self,
         pose_sim_base: &Isometry3<f64>,
         particle_seed: Option<u64>,
     ) -> Vec<f32> {
+        self.render_radiance_at(pose_sim_base, self.reference_angle_rad, particle_seed)
+    }
+
+    /// Expected image with the sheet at `sheet_angle_rad` (φ at the exposure).
+    pub fn render_radiance_at(
+        &self,
+        pose_sim_base: &Isometry3<f64>,
+        sheet_angle_rad: f64,
+        particle_seed: Option<u64>,
+    ) -> Vec<f32> {
         let (w, h) = (self.cam.width as usize, self.cam.height as usize);
-        let f = self.frame(pose_sim_base);
+        let f = self.frame(pose_sim_base, sheet_angle_rad);
         let mut img = vec![0.0f32; w * h];
         let mut mat = vec![0u8; w * h];
         let mut near = vec![false; w * h];
@@ -726,9 +762,25 @@ impl<'a> Renderer<'a> {
         }
     }
 
-    /// One mono8 frame: expected image plus shot and read noise from the frame's own generator.
+    /// One mono8 frame at the reference sheet angle: expected image plus shot and read noise
+    /// from the frame's own generator.
     pub fn render(&self, pose_sim_base: &Isometry3<f64>, seed: u64, frame_index: u64) -> Vec<u8> {
-        let img = self.render_radiance(pose_sim_base, Some(noise::mix(seed, frame_index)));
+        self.render_at(pose_sim_base, self.reference_angle_rad, seed, frame_index)
+    }
+
+    /// One mono8 frame with the sheet at `sheet_angle_rad`.
+    pub fn render_at(
+        &self,
+        pose_sim_base: &Isometry3<f64>,
+        sheet_angle_rad: f64,
+        seed: u64,
+        frame_index: u64,
+    ) -> Vec<u8> {
+        let img = self.render_radiance_at(
+            pose_sim_base,
+            sheet_angle_rad,
+            Some(noise::mix(seed, frame_index)),
+        );
         let mut rng = noise::rng_for(seed, noise::stream::FRAME, frame_index);
         let gain = self.p.gain;
         let read2 = self.p.read_noise * self.p.read_noise;

@@ -305,18 +305,37 @@ pub fn servo_samples(
     seed: u64,
 ) -> Vec<JointStateMsg> {
     let mut rng = noise::rng_for(seed, noise::stream::SERVO, 0);
-    let step = std::f64::consts::TAU / f64::from(1u32 << cfg.bits.min(30));
+    servo_readings(cfg, angle_rad, |_| 0.0, t0, t1, &mut rng)
+}
+
+/// The encoder step, rad: 2π / 2^bits.
+pub fn servo_step_rad(cfg: &ServoConfig) -> f64 {
+    std::f64::consts::TAU / f64::from(1u32 << cfg.bits.min(30))
+}
+
+/// JointState readings at `rate_hz` on [t0, t1] (sim time): `reading(t − latency)` plus the
+/// encoder noise, quantised; `velocity[0]` is `rate(t − latency)` as a servo driver reports its
+/// commanded speed. `reading` is the angle the encoder measures (sheet angle minus its zero).
+pub fn servo_readings(
+    cfg: &ServoConfig,
+    reading: impl Fn(f64) -> f64,
+    rate: impl Fn(f64) -> f64,
+    t0: f64,
+    t1: f64,
+    rng: &mut ChaCha8Rng,
+) -> Vec<JointStateMsg> {
+    let step = servo_step_rad(cfg);
     let n0 = (t0 * cfg.rate_hz).ceil() as i64;
     let n1 = (t1 * cfg.rate_hz).floor() as i64;
     (n0..=n1)
         .map(|k| {
             let t = k as f64 / cfg.rate_hz;
-            let a = angle_rad(t - cfg.latency_s) + gauss(&mut rng) * cfg.noise_deg.to_radians();
+            let a = reading(t - cfg.latency_s) + gauss(rng) * cfg.noise_deg.to_radians();
             JointStateMsg {
                 header: header(stamp_ns(t), "laser_link"),
                 name: vec!["laser_servo".into()],
                 position: vec![(a / step).round() * step],
-                velocity: vec![0.0],
+                velocity: vec![rate(t - cfg.latency_s)],
                 effort: vec![],
             }
         })
