@@ -9,12 +9,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let cloud = read_ply(&std::path::Path::new(&args[1]).join("cloud.ply"))?;
     let truth = Truth::load(std::path::Path::new(&args[2]))?;
+    let truth_pipe = truth.pipe.as_ref().ok_or("the truth has no pipe")?;
     let edge: f64 = args[3].parse()?;
     let scene = truth.scene();
     let t = truth.t_sim_world();
     let rf = match args.get(4) {
         Some(r) => r.parse()?,
-        None => 0.5 * truth.pipe.flange_diameter_mm,
+        None => 0.5 * truth_pipe.flange_diameter_mm,
     };
     // frame -> (n, sum off, min off, max off, sum dr, sum intensity, n_face)
     let mut by: BTreeMap<u32, Vec<(f64, f64, f64)>> = BTreeMap::new();

@@ -13,6 +13,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let cloud = read_ply(&std::path::Path::new(&args[1]).join("cloud.ply"))?;
     let truth = Truth::load(std::path::Path::new(&args[2]))?;
+    let truth_pipe = truth.pipe.as_ref().ok_or("the truth has no pipe")?;
     let scene = truth.scene();
     let t = truth.t_sim_world();
     let pts: Vec<(f64, f64, f64, u32)> = cloud
@@ -28,9 +29,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             )
         })
         .collect();
-    let segs = &truth.pipe.segments;
-    let rs = 0.5 * truth.pipe.diameter_mm;
-    let rf = 0.5 * truth.pipe.flange_diameter_mm;
+    let segs = &truth_pipe.segments;
+    let rs = 0.5 * truth_pipe.diameter_mm;
+    let rf = 0.5 * truth_pipe.flange_diameter_mm;
     let bin = 0.25;
     for s in segs.iter().filter(|s| s.kind == "flange") {
         for (edge, dir) in [(s.start_mm, -1.0), (s.start_mm + s.length_mm, 1.0)] {

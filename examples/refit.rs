@@ -9,6 +9,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let cloud = read_ply(&std::path::Path::new(&args[1]).join("cloud.ply"))?;
     let truth = Truth::load(std::path::Path::new(&args[2]))?;
+    let truth_pipe = truth.pipe.as_ref().ok_or("the truth has no pipe")?;
     let mut cfg = PipeFitConfig::default();
     if let Some(b) = args.get(3) {
         cfg.surface_band_mm = b.parse()?;
@@ -24,7 +25,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let p = m.axis.point + m.axis.direction * (mm * 1e-3);
         scene.to_local(&(t * p)).x * 1e3
     };
-    let segs = &truth.pipe.segments;
+    let segs = &truth_pipe.segments;
     for (s, ts) in m.segments.iter().zip(segs) {
         println!(
             "{:?} L {:8.3} (err {:+.3})  start {:9.3} (err {:+.3})  end {:9.3} (err {:+.3})",

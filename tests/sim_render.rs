@@ -24,7 +24,7 @@ fn time_for_stripe_at(p: &Plan, r: &Renderer, x: f64) -> f64 {
         let cam = p.traj.pose(t) * r.t_base_cam();
         let e = cam * r.sheet().emitter;
         let n = cam.rotation * r.sheet().normal;
-        let top = Point3::new(x, 0.0, p.spec.pipe.start[2] + 0.025);
+        let top = Point3::new(x, 0.0, p.spec.pipe.as_ref().unwrap().start[2] + 0.025);
         // Signed distance of the target to the sheet; move the vehicle to cancel it.
         let d = n.dot(&(top - e));
         t += d / (n.x * p.cfg.motion.speed_m_s);
@@ -62,7 +62,7 @@ fn stripe_is_rendered_where_the_forward_model_projects_it() {
         // The true stripe point on the pipe top: on the sheet, on the surface.
         let e = cam * r.sheet().emitter;
         let n = cam.rotation * r.sheet().normal;
-        let z_top = p.spec.pipe.start[2] + 0.025;
+        let z_top = p.spec.pipe.as_ref().unwrap().start[2] + 0.025;
         let xs = e.x - (n.y * (0.0 - e.y) + n.z * (z_top - e.z)) / n.x;
         let top = Point3::new(xs, 0.0, z_top);
         assert!(p.scene.surface_distance(top) < 1e-9);
@@ -178,7 +178,7 @@ fn surface_distance_is_zero_on_rendered_surface_points() {
         assert!(seen[m as usize] > 0, "no samples on material {m}: {seen:?}");
     }
     // Exact on the cylinder parts, and the dent is as deep as the truth says.
-    let z_axis = p.spec.pipe.start[2];
+    let z_axis = p.spec.pipe.as_ref().unwrap().start[2];
     let above = Point3::new(0.25, 0.0, z_axis + 0.025 + 0.01);
     assert!((p.scene.pipe_surface_distance(above) - 0.01).abs() < 1e-12);
     let beside = Point3::new(0.165, -0.06, z_axis);
@@ -265,9 +265,21 @@ fn same_seed_same_bytes_and_a_readable_log() {
     }
     assert_eq!(images, a.frames);
     let truth = Truth::load(&a_truth).unwrap();
-    assert_eq!(truth.pipe.length_mm, 500.0);
-    assert_eq!(truth.pipe.segments.len(), 5);
-    assert!((truth.pipe.segments.iter().map(|s| s.length_mm).sum::<f64>() - 500.0).abs() < 1e-9);
+    assert_eq!(truth.pipe.as_ref().unwrap().length_mm, 500.0);
+    assert_eq!(truth.pipe.as_ref().unwrap().segments.len(), 5);
+    assert!(
+        (truth
+            .pipe
+            .as_ref()
+            .unwrap()
+            .segments
+            .iter()
+            .map(|s| s.length_mm)
+            .sum::<f64>()
+            - 500.0)
+            .abs()
+            < 1e-9
+    );
     // The reconstruction's world origin is the base at the first camera stamp.
     let w = truth.t_sim_world();
     let base0 = truth.base_pose_at(truth.first_camera_stamp_ns);

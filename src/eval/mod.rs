@@ -100,7 +100,7 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
         .map(|c| {
             let p = t_sim_world * Point3::new(c.p[0] as f64, c.p[1] as f64, c.p[2] as f64);
             // The same minimum `surface_distance` takes, without evaluating the pipe twice.
-            let d_pipe = scene.pipe_surface_distance(p);
+            let d_pipe = scene.object_surface_distance(p);
             let d_all = d_pipe.min(scene.seabed_distance(p));
             (
                 d_all * 1e3,
@@ -109,13 +109,14 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
         })
         .unzip();
     let mut warnings = Vec::new();
-    let (diameter, length, segments) = match &pipe {
-        None => {
-            warnings.push("the report has no pipe model: only surface errors are evaluated".into());
+    let (diameter, length, segments) = match (&pipe, &truth.pipe) {
+        (None, _) | (_, None) => {
+            warnings.push(
+                "the report or the truth has no pipe: only surface errors are evaluated".into(),
+            );
             (None, None, Vec::new())
         }
-        Some(p) => {
-            let t = &truth.pipe;
+        (Some(p), Some(t)) => {
             let mut segs = Vec::new();
             if p.segments.len() == t.segments.len() {
                 for (i, (m, s)) in p.segments.iter().zip(&t.segments).enumerate() {

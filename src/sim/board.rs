@@ -1232,6 +1232,12 @@ fn plan_with(cfg: &ScenarioConfig, cam: &CameraModel, seed: u64, relax: f64) -> 
         });
     }
 
+    // The laser views' boards may be smaller (`laser_fill`) than the checkerboard views'.
+    let laser_cfg = CalibViewsConfig {
+        fill: c.laser_fill,
+        ..c.clone()
+    };
+    let laser_search = PoseSearch::new(cam, &laser_cfg, relax);
     let angles = laser_angles_rad(cfg);
     let multi = angles.len() > 1;
     let mut laser_views = Vec::with_capacity(c.laser_views * angles.len());
@@ -1265,7 +1271,8 @@ fn plan_with(cfg: &ScenarioConfig, cam: &CameraModel, seed: u64, relax: f64) -> 
                 let r = orientation(tilt, azimuth, roll);
                 let (u01, v01) = (rng.random::<f64>(), rng.random::<f64>());
                 // Aim the board centre near the image row where the sheet crosses its depth.
-                let Some(probe) = search.pose(&r, fill, Placement::Whole, u01, 0.5, None) else {
+                let Some(probe) = laser_search.pose(&r, fill, Placement::Whole, u01, 0.5, None)
+                else {
                     continue;
                 };
                 let z = probe.to_camera(&board.centre().into()).z;
@@ -1278,15 +1285,16 @@ fn plan_with(cfg: &ScenarioConfig, cam: &CameraModel, seed: u64, relax: f64) -> 
                 let Some((_, v_sheet)) = cam.project(&Point3::new(0.0, y, z)) else {
                     continue;
                 };
-                let Some(e0) = search.extent(&probe) else {
+                let Some(e0) = laser_search.extent(&probe) else {
                     continue;
                 };
                 let v_target = v_sheet + (v01 - 0.5) * 0.5 * (e0[3] - e0[2]);
-                let Some(p) = search.pose(&r, fill, Placement::Whole, u01, 0.5, Some(v_target))
+                let Some(p) =
+                    laser_search.pose(&r, fill, Placement::Whole, u01, 0.5, Some(v_target))
                 else {
                     continue;
                 };
-                if !search.accept(&p, Placement::Whole) {
+                if !laser_search.accept(&p, Placement::Whole) {
                     continue;
                 }
                 let (rm, t) = (p.rotation(), p.translation());

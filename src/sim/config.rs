@@ -3,6 +3,7 @@
 //! each number in one place.
 use serde::{Deserialize, Serialize};
 
+use super::block::TierSpec;
 use super::scene::{DefectKind, DefectSpec};
 
 /// Everything that defines one simulated run.
@@ -156,6 +157,40 @@ pub struct SceneConfig {
     /// Seabed relief as value-noise octaves [wavelength m, amplitude m].
     pub seabed_octaves: Vec<[f64; 2]>,
     pub seabed_grid_m: f64,
+    /// The stepped block instead of the pipe (`None`: the pipe).
+    pub block: Option<BlockConfig>,
+}
+
+/// The stepped calibration block (paper table 9). Its frame: u along the direction of travel,
+/// v across, z up from the floor; tiers stand on the floor.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct BlockConfig {
+    /// Tiers bottom to top, block frame, m.
+    pub tiers: Vec<TierSpec>,
+    /// The block's u axis from sim +x, degrees (the measurement must not assume 0).
+    pub yaw_deg: f64,
+    /// Sim x of the block's centre, m (its centre line is under the vehicle track, y = 0).
+    pub centre_x_m: f64,
+}
+
+impl BlockConfig {
+    /// Table 9's block: three 60 mm wide tiers, 200, 125 and 50 mm long, each 25 mm higher.
+    pub fn table9() -> BlockConfig {
+        let tier = |u0: f64, u1: f64, top: f64| TierSpec {
+            u: [u0 * 1e-3, u1 * 1e-3],
+            v: [-0.030, 0.030],
+            top_m: top * 1e-3,
+        };
+        BlockConfig {
+            tiers: vec![
+                tier(0.0, 200.0, 25.0),
+                tier(37.5, 162.5, 50.0),
+                tier(75.0, 125.0, 75.0),
+            ],
+            yaw_deg: 0.0,
+            centre_x_m: 0.1,
+        }
+    }
 }
 
 /// Kalibr IMU noise model (continuous-time densities).
@@ -333,7 +368,15 @@ pub const SCENARIOS: &[&str] = &[
     "checkerboard-water",
     "pipeline-a-tr",
     "laser-rotation-calib",
+    "block-rotation",
+    "block-translation",
+    "block-translation-rotation",
+    "block-translation-rotation-variable",
 ];
+
+/// block-rotation's sweep, sheet angles (degrees): from the stripe 10 mm beyond the block's far
+/// end on the floor to 10 mm beyond its near end (the camera 0.52 m up; docs/SIMULATOR.md).
+pub const BLOCK_SWEEP_DEG: (f64, f64) = (-4.8, 18.6);
 
 impl ScenarioConfig {
     /// Paper-faithful pipeline A (paper section 7): shallow tank, 3 mm/s, 30 fps.
@@ -426,6 +469,7 @@ impl ScenarioConfig {
                 ],
                 seabed_octaves: vec![[0.12, 1.6e-3], [0.05, 0.8e-3], [0.02, 0.35e-3]],
                 seabed_grid_m: 0.004,
+                block: None,
             },
             imu: ImuConfig {
                 rate_hz: 200.0,
@@ -609,6 +653,77 @@ impl ScenarioConfig {
         c
     }
 
+    /// What every block scenario shares: the table 9 block on a flat tank floor, the camera
+    /// 0.52 m above the floor (the in-water field of view along track, ±0.235·depth, then spans
+    /// ±122 mm there: the 200 mm block and 10 mm beyond each end), the rotating laser calibrated
+    /// at 7 servo angles over block-rotation's sweep, and a 1.3° encoder zero offset.
+    fn block_scene(name: &str) -> Self {
+        let mut c = Self::pipeline_a();
+        c.name = name.into();
+        c.scene.block = Some(BlockConfig::table9());
+        c.scene.defects = Vec::new();
+        // A flat floor: the sand texture without relief.
+        c.scene.seabed_octaves = Vec::new();
+        c.motion.camera_height_m = 0.52;
+        c.motion.lateral_offset_m = 0.0;
+        c.servo.zero_offset_deg = 1.3;
+        let (from, to) = BLOCK_SWEEP_DEG;
+        c.calib.laser_views = 3;
+        c.calib.laser_angles_deg = spread_deg(from, to, 7, 0.5);
+        // Near the sweep's ends the stripe is in view only beyond ~0.5 m: smaller boards.
+        c.calib.laser_fill = [0.15, 0.45];
+        c
+    }
+
+    /// Table 9, rotation mode: the platform holds still over the block's centre (no sway, no
+    /// wobble) while the servo sweeps the sheet once across the block and 10 mm beyond.
+    pub fn block_rotation() -> Self {
+        let mut c = Self::block_scene("block-rotation");
+        c.motion.speed_m_s = 0.0;
+        c.motion.sway_deg = [0.0; 3];
+        c.motion.wobble_m = [0.0; 3];
+        let (from, to) = BLOCK_SWEEP_DEG;
+        c.servo.sweep = Some(SweepConfig {
+            from_deg: from,
+            to_deg: to,
+            rate_deg_s: 1.2,
+            hold_s: 0.0,
+            passes: Some(1),
+        });
+        c
+    }
+
+    /// Table 9, translation mode: 3 mm/s over the block, the sheet fixed at 6° (reading 4.7°,
+    /// inside the calibrated range).
+    pub fn block_translation() -> Self {
+        let mut c = Self::block_scene("block-translation");
+        c.laser.servo_angle_deg = 6.0;
+        c
+    }
+
+    /// Table 9, translation-rotation mode: 3 mm/s and the sheet swept back and forth over
+    /// 0–12° at 1°/s (the stripe moves ≤ 11 mm/s on the floor: ≤ 0.5 mm between profiles at
+    /// 30 fps with the vehicle's 3 mm/s).
+    pub fn block_translation_rotation() -> Self {
+        let mut c = Self::block_scene("block-translation-rotation");
+        c.servo.sweep = Some(SweepConfig {
+            from_deg: 0.0,
+            to_deg: 12.0,
+            rate_deg_s: 1.0,
+            hold_s: 0.2,
+            passes: None,
+        });
+        c
+    }
+
+    /// As block-translation-rotation with pipeline-a-variable's speed fluctuation.
+    pub fn block_translation_rotation_variable() -> Self {
+        let mut c = Self::block_translation_rotation();
+        c.name = "block-translation-rotation-variable".into();
+        c.motion.speed_fluctuation.enabled = true;
+        c
+    }
+
     pub fn by_name(name: &str) -> Option<Self> {
         match name {
             "pipeline-a" => Some(Self::pipeline_a()),
@@ -618,6 +733,12 @@ impl ScenarioConfig {
             "tiny" => Some(Self::tiny()),
             "checkerboard-water" => Some(Self::checkerboard_water()),
             "pipeline-a-tr" => Some(Self::pipeline_a_tr()),
+            "block-rotation" => Some(Self::block_rotation()),
+            "block-translation" => Some(Self::block_translation()),
+            "block-translation-rotation" => Some(Self::block_translation_rotation()),
+            "block-translation-rotation-variable" => {
+                Some(Self::block_translation_rotation_variable())
+            }
             "laser-rotation-calib" => Some(Self::laser_rotation_calib()),
             _ => None,
         }

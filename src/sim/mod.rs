@@ -18,6 +18,7 @@
 //! `truth.json` ([`Truth`]), `truth_calib.json` (the true calibration) and `calib/`, the
 //! calibration session at the scenario's camera ([`board`]). A calibration-only scenario
 //! (`checkerboard-water`) writes only `calib/` and `truth_calib.json`.
+pub mod block;
 pub mod board;
 pub mod config;
 pub mod motion;
@@ -179,6 +180,10 @@ pub fn scene_spec(cfg: &ScenarioConfig, seed: u64) -> SceneSpec {
         x_range: [-0.45, 0.95],
         y_range: [-0.35, 0.35],
     };
+    let texture_seed = noise::mix(seed, noise::stream::SCENE + 100);
+    if let Some(b) = &sc.block {
+        return block_scene_spec(b, seabed, texture_seed);
+    }
     let (rp, rf) = (0.5 * sc.pipe_diameter_m, 0.5 * sc.flange_diameter_m);
     let mut segments = Vec::new();
     let mut x = 0.0;
@@ -200,20 +205,21 @@ pub fn scene_spec(cfg: &ScenarioConfig, seed: u64) -> SceneSpec {
         });
         x += sc.section_length_m;
     }
+    let mut pipe = PipeSpec {
+        start: [0.0, 0.0, 0.0],
+        direction: [1.0, 0.0, 0.0],
+        segments,
+    };
     let mut spec = SceneSpec {
-        pipe: PipeSpec {
-            start: [0.0, 0.0, 0.0],
-            direction: [1.0, 0.0, 0.0],
-            segments,
-        },
+        pipe: Some(pipe.clone()),
+        block: None,
         defects: sc.defects.clone(),
         seabed,
-        texture_seed: noise::mix(seed, noise::stream::SCENE + 100),
+        texture_seed,
     };
     // The pipe rests on whichever supports stand highest on the local sand.
     let probe = Scene::new(&spec);
-    let supports: Vec<(f64, f64)> = spec
-        .pipe
+    let supports: Vec<(f64, f64)> = pipe
         .segments
         .iter()
         .filter(|s| s.kind == SegmentKind::Flange)
@@ -238,8 +244,35 @@ pub fn scene_spec(cfg: &ScenarioConfig, seed: u64) -> SceneSpec {
                 + r
         })
         .fold(f64::MIN, f64::max);
-    spec.pipe.start = [0.0, 0.0, axis_z];
+    pipe.start = [0.0, 0.0, axis_z];
+    spec.pipe = Some(pipe);
     spec
+}
+
+/// The block scene: the block's centre at (`centre_x_m`, 0) on the floor, turned by its yaw.
+fn block_scene_spec(b: &config::BlockConfig, seabed: SeabedSpec, texture_seed: u64) -> SceneSpec {
+    let (mut u, mut v) = (
+        [f64::INFINITY, f64::NEG_INFINITY],
+        [f64::INFINITY, f64::NEG_INFINITY],
+    );
+    for t in &b.tiers {
+        u = [u[0].min(t.u[0]), u[1].max(t.u[1])];
+        v = [v[0].min(t.v[0]), v[1].max(t.v[1])];
+    }
+    let (uc, vc) = (0.5 * (u[0] + u[1]), 0.5 * (v[0] + v[1]));
+    let yaw = b.yaw_deg.to_radians();
+    let (s, c) = yaw.sin_cos();
+    SceneSpec {
+        pipe: None,
+        block: Some(block::BlockSpec {
+            origin: [b.centre_x_m - (c * uc - s * vc), -(s * uc + c * vc)],
+            yaw_rad: yaw,
+            tiers: b.tiers.clone(),
+        }),
+        defects: Vec::new(),
+        seabed,
+        texture_seed,
+    }
 }
 
 /// Everything derived from the options before any pixel is rendered.
@@ -305,7 +338,10 @@ pub fn plan(opts: &SimOptions) -> Result<Plan> {
     // highest surface heights and the sheet at both ends of its sweep: the run starts with the
     // whole stripe before the pipe and ends with it past the far end.
     let cam0 = Isometry3::translation(0.0, m.lateral_offset_m, base_z) * t_bc;
-    let top = spec.pipe.start[2] + scene_top_above_axis(&spec) + 0.005;
+    let top = match &spec.pipe {
+        Some(pipe) => pipe.start[2] + scene_top_above_axis(&spec) + 0.005,
+        None => scene.object_top_z() + 0.005,
+    };
     let (mut a_lo, mut a_hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for angle in servo_motion.range() {
         let sheet = render::LaserSheet::from_config(&cfg, angle);
@@ -322,9 +358,18 @@ pub fn plan(opts: &SimOptions) -> Result<Plan> {
             a_hi = a_hi.max(x);
         }
     }
-    let length = scene.pipe_length();
-    let x_start = -m.margin_m - a_hi;
-    let x_end = length + m.margin_m - a_lo;
+    let object_x = match scene.block() {
+        Some(b) => b.x_range(),
+        None => [0.0, scene.pipe_length()],
+    };
+    let stationary = m.speed_m_s == 0.0;
+    let x_start = if stationary {
+        // Over the object's centre: the camera (not the base) above it.
+        0.5 * (object_x[0] + object_x[1]) - cfg.camera.t_base_camera_m[0]
+    } else {
+        object_x[0] - m.margin_m - a_hi
+    };
+    let x_end = object_x[1] + m.margin_m - a_lo;
     let speed_profile = m
         .speed_fluctuation
         .enabled
@@ -336,6 +381,15 @@ pub fn plan(opts: &SimOptions) -> Result<Plan> {
         Some(s) => t + s.integral(t),
     };
     let duration = match &speed_profile {
+        _ if stationary => match servo_motion.end_s() {
+            Some(end) if !servo_motion.is_fixed() => end - t_first,
+            _ => {
+                return Err(Error::Usage(format!(
+                "scenario {}: a stationary platform needs a servo sweep with a number of passes",
+                cfg.name
+            )))
+            }
+        },
         None => (x_end - x_start) / m.speed_m_s,
         Some(s) => {
             let target = progress(t_first) + (x_end - x_start) / m.speed_m_s;
@@ -437,8 +491,8 @@ fn solve_increasing(f: impl Fn(f64) -> f64, target: f64, t0: f64, min_rate: f64)
 
 fn scene_top_above_axis(spec: &SceneSpec) -> f64 {
     spec.pipe
-        .segments
         .iter()
+        .flat_map(|p| &p.segments)
         .map(|s| s.radius_m)
         .fold(0.0, f64::max)
         + spec
@@ -698,36 +752,47 @@ fn build_truth(
     );
     let rp = 0.5 * cfg.scene.pipe_diameter_m;
     let cam_pos = (plan.traj.pose(plan.t_first) * renderer.t_base_cam()) * Point3::origin();
-    let segments = spec
-        .pipe
-        .segments
-        .iter()
-        .map(|s| truth::SegmentTruth {
-            kind: match s.kind {
-                SegmentKind::Section => "section".into(),
-                SegmentKind::Flange => "flange".into(),
+    let pipe = spec.pipe.as_ref().map(|pipe| {
+        let segments = pipe
+            .segments
+            .iter()
+            .map(|s| truth::SegmentTruth {
+                kind: match s.kind {
+                    SegmentKind::Section => "section".into(),
+                    SegmentKind::Flange => "flange".into(),
+                },
+                start_mm: s.start_m * 1e3,
+                length_mm: s.length_m * 1e3,
+                diameter_mm: 2e3 * s.radius_m,
+            })
+            .collect();
+        let section_states = pipe
+            .segments
+            .iter()
+            .filter(|s| s.kind == SegmentKind::Section)
+            .map(|s| {
+                // Lowest pipe point over the section against the sand under it.
+                let gap = (0..=20)
+                    .map(|k| {
+                        let x = s.start_m + s.length_m * k as f64 / 20.0;
+                        pipe.start[2] - s.radius_m - plan.scene.seabed_height(x, 0.0).0
+                    })
+                    .fold(f64::MAX, f64::min);
+                if gap > 1e-3 { "suspended" } else { "normal" }.to_string()
+            })
+            .collect();
+        truth::PipeTruth {
+            diameter_mm: 2e3 * rp,
+            flange_diameter_mm: cfg.scene.flange_diameter_m * 1e3,
+            length_mm: plan.scene.pipe_length() * 1e3,
+            axis: truth::AxisTruth {
+                point: pipe.start,
+                direction: pipe.direction,
             },
-            start_mm: s.start_m * 1e3,
-            length_mm: s.length_m * 1e3,
-            diameter_mm: 2e3 * s.radius_m,
-        })
-        .collect();
-    let section_states = spec
-        .pipe
-        .segments
-        .iter()
-        .filter(|s| s.kind == SegmentKind::Section)
-        .map(|s| {
-            // Lowest pipe point over the section against the sand under it.
-            let gap = (0..=20)
-                .map(|k| {
-                    let x = s.start_m + s.length_m * k as f64 / 20.0;
-                    spec.pipe.start[2] - s.radius_m - plan.scene.seabed_height(x, 0.0).0
-                })
-                .fold(f64::MAX, f64::min);
-            if gap > 1e-3 { "suspended" } else { "normal" }.to_string()
-        })
-        .collect();
+            segments,
+            section_states,
+        }
+    });
     let defects = spec
         .defects
         .iter()
@@ -746,7 +811,6 @@ fn build_truth(
             }
         })
         .collect();
-    let length = plan.scene.pipe_length();
     Truth {
         format: truth::TRUTH_FORMAT.into(),
         scenario: cfg.name.clone(),
@@ -759,17 +823,7 @@ fn build_truth(
             fps: Some(cfg.camera.fps),
             speed_m_s: Some(cfg.motion.speed_m_s),
         },
-        pipe: truth::PipeTruth {
-            diameter_mm: 2e3 * rp,
-            flange_diameter_mm: cfg.scene.flange_diameter_m * 1e3,
-            length_mm: length * 1e3,
-            axis: truth::AxisTruth {
-                point: spec.pipe.start,
-                direction: spec.pipe.direction,
-            },
-            segments,
-            section_states,
-        },
+        pipe,
         defects,
         motion: truth::MotionTruth {
             speed_m_s: plan
@@ -791,6 +845,36 @@ fn build_truth(
         first_camera_stamp_ns: first_stamp,
         epoch_ns: sensors::EPOCH_NS,
         laser_level: renderer.laser_level(),
+        mode: servo_era(cfg).then(|| imaging_mode(plan).into()),
+        servo: servo_era(cfg).then(|| truth::ServoTruth {
+            zero_offset_rad: cfg.servo.zero_offset_deg.to_radians(),
+            latency_s: cfg.servo.latency_s,
+            noise_rad: cfg.servo.noise_deg.to_radians(),
+            step_rad: sensors::servo_step_rad(&cfg.servo),
+            rate_hz: cfg.servo.rate_hz,
+            sweep: plan.servo.clone(),
+        }),
+        dimensions: spec
+            .block
+            .as_ref()
+            .map(truth::block_dimensions)
+            .unwrap_or_default(),
+    }
+}
+
+/// Whether a scenario has the rotating-laser era's truth fields (`mode`, `servo`): the fixed-laser
+/// pipe scenarios predate them, and their truth files keep their bytes.
+fn servo_era(cfg: &ScenarioConfig) -> bool {
+    cfg.servo.sweep.is_some() || cfg.servo.zero_offset_deg != 0.0 || cfg.scene.block.is_some()
+}
+
+/// "rotation" (stationary platform, sweeping servo), "translation" (fixed sheet) or
+/// "translation-rotation".
+pub fn imaging_mode(plan: &Plan) -> &'static str {
+    match (plan.cfg.motion.speed_m_s == 0.0, plan.servo.is_fixed()) {
+        (true, _) => "rotation",
+        (false, true) => "translation",
+        (false, false) => "translation-rotation",
     }
 }
 

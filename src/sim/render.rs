@@ -350,21 +350,9 @@ impl<'a> Renderer<'a> {
         let w = self.cam.width as usize;
         let s = self.p.ss;
         let spec = self.scene.spec();
-        let axis_z = spec.pipe.start[2];
-        let r_max = spec
-            .pipe
-            .segments
-            .iter()
-            .map(|g| g.radius_m)
-            .fold(0.0, f64::max)
-            + spec
-                .defects
-                .iter()
-                .map(|d| d.amplitude_m)
-                .fold(0.0, f64::max);
         let relief: f64 = spec.seabed.octaves.iter().map(|o| o[1].abs()).sum::<f64>() * 1.5 + 0.01;
         let height = cfg.motion.camera_height_m;
-        let z_near = (height - (axis_z + r_max) - relief).max(0.01);
+        let z_near = (height - self.scene.object_top_z() - relief).max(0.01);
         let z_far = height + relief;
         let sigma = self.sheet.sigma_at(z_far * 1.2);
         let n = self.sheet.normal;
@@ -412,17 +400,9 @@ impl<'a> Renderer<'a> {
     /// Pick the laser power so the stripe on the pipe top peaks near the target DN after blur,
     /// as a camera's exposure control would.
     fn auto_exposure(&self, cfg: &ScenarioConfig) -> f64 {
-        let spec = self.scene.spec();
-        let Some(sec) = spec
-            .pipe
-            .segments
-            .iter()
-            .find(|s| s.kind == super::scene::SegmentKind::Section)
-        else {
+        let Some((top, albedo, ks)) = exposure_target(self.scene) else {
             return 1.0;
         };
-        let top_local = Vector3::new(sec.start_m + 0.3 * sec.length_m, 0.0, sec.radius_m);
-        let top = self.scene.from_local(&top_local);
         let base0 = Isometry3::translation(
             0.0,
             cfg.motion.lateral_offset_m,
@@ -446,8 +426,6 @@ impl<'a> Renderer<'a> {
         let r_l = l.norm();
         let cos_l = (l / r_l).z.max(0.0);
         let c = self.p.atten;
-        let albedo = 0.42;
-        let ks = 0.15;
         let view = (cam.translation.vector - top.coords).normalize();
         let half = (l / r_l + view).normalize();
         let spec_term = ks * half.z.max(0.0).powi(40);
@@ -545,7 +523,7 @@ impl<'a> Renderer<'a> {
         let mut laser = 0.0;
         if delta.abs() < 7.0 * sigma {
             let cos_l = n.dot(&l);
-            if cos_l > 0.0 && !self.scene.pipe_blocks(&(hit.point + n * 1e-5), &f.emitter) {
+            if cos_l > 0.0 && !self.scene.occluded(&(hit.point + n * 1e-5), &f.emitter) {
                 let g = (-0.5 * (delta / sigma).powi(2)).exp();
                 let half = (l - d).normalize();
                 let spec = ks * n.dot(&half).max(0.0).powi(40);
@@ -793,6 +771,26 @@ impl<'a> Renderer<'a> {
             })
             .collect()
     }
+}
+
+/// Where the auto-exposure aims and the surface there (mean albedo, specular strength): the top
+/// of the first pipe section at 30 % of its length, or the middle of the block's first step.
+fn exposure_target(scene: &Scene) -> Option<(Point3<f64>, f64, f64)> {
+    let spec = scene.spec();
+    if let Some(pipe) = &spec.pipe {
+        let sec = pipe
+            .segments
+            .iter()
+            .find(|s| s.kind == super::scene::SegmentKind::Section)?;
+        let top_local = Vector3::new(sec.start_m + 0.3 * sec.length_m, 0.0, sec.radius_m);
+        return Some((scene.from_local(&top_local), 0.42, 0.15));
+    }
+    let block = spec.block.as_ref()?;
+    let first = block.tiers.first()?;
+    let step_end = block.tiers.get(1).map(|t| t.u[0]).unwrap_or(first.u[1]);
+    let u = 0.5 * (first.u[0] + step_end);
+    let v = 0.5 * (first.v[0] + first.v[1]);
+    Some((block.to_sim(&Vector3::new(u, v, first.top_m)), 0.55, 0.05))
 }
 
 /// Separable Gaussian blur with clamped borders, rows in parallel (each output pixel sums

@@ -1,10 +1,12 @@
 //! The analytic scene: a flanged pipe (surface of revolution about its axis, with smooth
-//! defects as radial displacements of its sections) resting on a smooth seabed height field.
+//! defects as radial displacements of its sections) resting on a smooth seabed height field, or
+//! the stepped calibration block ([`super::block`]) on a flat floor (a seabed without relief).
 //! One description (`SceneSpec`, stored in truth.json) rebuilds exactly the surface that was
 //! rendered, so evaluation measures against the same geometry the camera saw.
 use nalgebra::{Matrix3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use super::block::{BlockHit, BlockSpec};
 use super::noise;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -72,7 +74,12 @@ pub struct SeabedSpec {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SceneSpec {
-    pub pipe: PipeSpec,
+    /// `None` (and no field) in a block scene.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pipe: Option<PipeSpec>,
+    /// The stepped block; absent in a pipe scene.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub block: Option<BlockSpec>,
     pub defects: Vec<DefectSpec>,
     pub seabed: SeabedSpec,
     pub texture_seed: u64,
@@ -86,6 +93,13 @@ pub mod material {
     pub const FLANGE: u8 = 3;
     pub const FACE: u8 = 4;
     pub const GROWTH: u8 = 5;
+    /// Block faces: `BLOCK + 2·tier` for a tier's top, `+ 1` for its sides (one id per face
+    /// kind and tier, so every step edge is a silhouette to the renderer).
+    pub const BLOCK: u8 = 8;
+
+    pub fn is_block(m: u8) -> bool {
+        m >= BLOCK
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -362,7 +376,13 @@ const EPS_T: f64 = 1e-9;
 
 impl Scene {
     pub fn new(spec: &SceneSpec) -> Scene {
-        let dir = Vector3::from(spec.pipe.direction);
+        let no_pipe = PipeSpec {
+            start: [0.0; 3],
+            direction: [1.0, 0.0, 0.0],
+            segments: Vec::new(),
+        };
+        let pipe = spec.pipe.as_ref().unwrap_or(&no_pipe);
+        let dir = Vector3::from(pipe.direction);
         let xl = if dir.norm() > 1e-12 {
             dir.normalize()
         } else {
@@ -376,8 +396,7 @@ impl Scene {
         let zl = zl.normalize();
         let yl = zl.cross(&xl);
         let rot = Matrix3::from_columns(&[xl, yl, zl]);
-        let mut pieces: Vec<Piece> = spec
-            .pipe
+        let mut pieces: Vec<Piece> = pipe
             .segments
             .iter()
             .map(|s| Piece {
@@ -460,7 +479,7 @@ impl Scene {
         let r_max = pieces.iter().map(|p| p.r_hi).fold(0.0, f64::max);
         Scene {
             spec: spec.clone(),
-            origin: Point3::from(spec.pipe.start),
+            origin: Point3::from(pipe.start),
             rot,
             length,
             r_max,
@@ -599,7 +618,7 @@ impl Scene {
         t_max: f64,
     ) -> Option<LocalHit> {
         let a = d.y * d.y + d.z * d.z;
-        if a < 1e-18 {
+        if a < 1e-18 || self.pieces.is_empty() {
             return None;
         }
         let b = o.y * d.y + o.z * d.z;
@@ -765,6 +784,15 @@ impl Scene {
                 uv: (h.p.x, theta * self.pieces[0].radius),
             });
         }
+        if let Some(h) = self
+            .spec
+            .block
+            .as_ref()
+            .and_then(|b| b.intersect(origin, dir, EPS_T, t_lim))
+        {
+            t_lim = h.t;
+            best = Some(Self::block_hit(&h));
+        }
         if let Some((t, n)) = self.seabed.intersect(origin, dir, t_lim, seabed_hint) {
             if t < t_lim {
                 let p = origin + dir * t;
@@ -778,6 +806,54 @@ impl Scene {
             }
         }
         best
+    }
+
+    fn block_hit(h: &BlockHit) -> Hit {
+        Hit {
+            t: h.t,
+            point: h.point,
+            normal: h.normal,
+            material: material::BLOCK + 2 * h.tier.min(60) as u8 + u8::from(!h.top),
+            uv: h.uv,
+        }
+    }
+
+    pub fn block(&self) -> Option<&BlockSpec> {
+        self.spec.block.as_ref()
+    }
+
+    /// Whether the pipe or the block hides `to` from `from` (laser shadowing; the seabed's
+    /// relief cannot hide a point from an emitter 0.3 m above it).
+    pub fn occluded(&self, from: &Point3<f64>, to: &Point3<f64>) -> bool {
+        self.pipe_blocks(from, to) || self.block().is_some_and(|b| b.blocks(from, to))
+    }
+
+    /// Highest point of the object on the seabed (pipe top with its tallest defect, or the
+    /// block's top tier), sim z, m.
+    pub fn object_top_z(&self) -> f64 {
+        match (&self.spec.pipe, &self.spec.block) {
+            (Some(pipe), _) => {
+                let r_max = pipe.segments.iter().map(|g| g.radius_m).fold(0.0, f64::max)
+                    + self
+                        .spec
+                        .defects
+                        .iter()
+                        .map(|d| d.amplitude_m)
+                        .fold(0.0, f64::max);
+                pipe.start[2] + r_max
+            }
+            (None, Some(b)) => b.top_z(),
+            (None, None) => 0.0,
+        }
+    }
+
+    /// Distance from a point to the object on the seabed (pipe or block), m.
+    pub fn object_surface_distance(&self, p_sim: Point3<f64>) -> f64 {
+        let block = self
+            .block()
+            .map(|b| b.surface_distance(&p_sim))
+            .unwrap_or(f64::INFINITY);
+        self.pipe_surface_distance(p_sim).min(block)
     }
 
     /// Whether the pipe blocks the straight segment from `from` to `to` (laser shadowing; the
@@ -850,6 +926,24 @@ impl Scene {
                 let a = 0.3 + self.tex.fbm(4, u, v, &GROWTH, footprint);
                 (a.clamp(0.05, 0.95), 0.0)
             }
+            m if material::is_block(m) => {
+                // Machined and painted: a mottled finish with detail down to the sub-mm scale
+                // the image aid tracks, darker on the sides than on the tops.
+                const PAINT: [[f64; 2]; 5] = [
+                    [0.02, 0.06],
+                    [0.008, 0.06],
+                    [0.003, 0.06],
+                    [0.0015, 0.05],
+                    [0.0007, 0.04],
+                ];
+                let base = if (m - material::BLOCK) % 2 == 0 {
+                    0.55
+                } else {
+                    0.45
+                };
+                let a = base + self.tex.fbm(5, u, v, &PAINT, footprint);
+                (a.clamp(0.05, 0.95), 0.05)
+            }
             _ => (0.5, 0.2),
         }
     }
@@ -887,9 +981,9 @@ impl Scene {
         best
     }
 
-    /// Unsigned distance (m) from a point to the nearest true surface (pipe or seabed).
+    /// Unsigned distance (m) from a point to the nearest true surface (pipe or block, or seabed).
     pub fn surface_distance(&self, p_sim: Point3<f64>) -> f64 {
-        self.pipe_surface_distance(p_sim)
+        self.object_surface_distance(p_sim)
             .min(self.seabed.distance(&p_sim))
     }
 

@@ -4,9 +4,11 @@ use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+use super::block::{BlockSpec, TierSpec};
 use super::motion::Trajectory;
 use super::scene::{Scene, SceneSpec};
 use super::sensors::{DvlTruth, ImuTruth};
+use super::servo::ServoMotion;
 use super::SimOptions;
 use crate::calib::CalibrationFile;
 use crate::error::{Error, Result};
@@ -19,7 +21,9 @@ pub struct Truth {
     pub scenario: String,
     pub seed: u64,
     pub options: SimOptions,
-    pub pipe: PipeTruth,
+    /// Absent in a block scene.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pipe: Option<PipeTruth>,
     pub defects: Vec<DefectTruth>,
     pub motion: MotionTruth,
     pub world: WorldTruth,
@@ -39,6 +43,91 @@ pub struct Truth {
     /// Laser power the auto-exposure chose (renderer units: DN of a white surface facing the
     /// emitter at the reference range, on the sheet's centre plane, before attenuation).
     pub laser_level: f64,
+    /// "rotation" | "translation" | "translation-rotation"; absent in the fixed-laser pipe
+    /// scenarios (translation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mode: Option<String>,
+    /// The servo's encoder model and the true sweep; absent where `mode` is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub servo: Option<ServoTruth>,
+    /// The block's measurable dimensions (paper table 9); empty (absent) in a pipe scene.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub dimensions: Vec<DimensionTruth>,
+}
+
+/// The laser servo: readings are φ(t − latency_s) − zero_offset_rad + N(0, noise_rad²),
+/// quantised to step_rad, at rate_hz.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ServoTruth {
+    pub zero_offset_rad: f64,
+    pub latency_s: f64,
+    pub noise_rad: f64,
+    pub step_rad: f64,
+    pub rate_hz: f64,
+    /// The true sheet angle φ(t) (sim time).
+    pub sweep: ServoMotion,
+}
+
+/// One measurable dimension of the block (names and definitions: the issue-5 contract).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DimensionTruth {
+    pub name: String,
+    pub description: String,
+    pub truth_mm: f64,
+}
+
+/// Table 9's dimensions of a block: X1–X3 the widths (across, v) of the tiers' tops, Y1 and
+/// Y2 the length (along u) of tier 1's top along its left and right edge strips, Y3 the length
+/// of tier 3's top, Z1 tier 1's top above the floor, Z2 and Z3 each tier's top above the one
+/// below. A block with fewer than three tiers gives the dimensions its tiers have.
+pub fn block_dimensions(b: &BlockSpec) -> Vec<DimensionTruth> {
+    let mut out = Vec::new();
+    // Differences of millimetre values: 75 mm − 50 mm is 25 mm exactly, 0.075 m − 0.05 m is not.
+    let mut push = |name: &str, description: &str, mm: f64| {
+        out.push(DimensionTruth {
+            name: name.into(),
+            description: description.into(),
+            truth_mm: mm,
+        })
+    };
+    let width = |t: &TierSpec| t.v[1] * 1e3 - t.v[0] * 1e3;
+    let length = |t: &TierSpec| t.u[1] * 1e3 - t.u[0] * 1e3;
+    let t = &b.tiers;
+    if let Some(t1) = t.first() {
+        push("X1", "width of tier 1's top (across track)", width(t1));
+    }
+    if let Some(t2) = t.get(1) {
+        push("X2", "width of tier 2's top (across track)", width(t2));
+    }
+    if let Some(t3) = t.get(2) {
+        push("X3", "width of tier 3's top (across track)", width(t3));
+    }
+    if let Some(t1) = t.first() {
+        push(
+            "Y1",
+            "length of tier 1's top along its left side (v in [10, 25] mm)",
+            length(t1),
+        );
+        push(
+            "Y2",
+            "length of tier 1's top along its right side (v in [-25, -10] mm)",
+            length(t1),
+        );
+    }
+    if let Some(t3) = t.get(2) {
+        push("Y3", "length of tier 3's top (along track)", length(t3));
+    }
+    let mut below = 0.0;
+    for (i, tier) in t.iter().take(3).enumerate() {
+        let what = if i == 0 {
+            "tier 1's top above the floor".to_string()
+        } else {
+            format!("tier {}'s top above tier {}'s top", i + 1, i)
+        };
+        push(&format!("Z{}", i + 1), &what, tier.top_m * 1e3 - below);
+        below = tier.top_m * 1e3;
+    }
+    out
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
