@@ -624,9 +624,9 @@ impl ScenarioConfig {
     }
 
     /// Pipeline A in translation-rotation mode: the servo sweeps the sheet back and forth while
-    /// the vehicle moves at 3 mm/s. ±6° turns the stripe ±35 mm along the pipe top (0.33 m
-    /// away); at 1.2°/s the stripe moves at up to 7 mm/s against the ground, so with the 3 mm/s
-    /// of the vehicle neighbouring profiles are ≤ 0.35 mm apart at 30 fps.
+    /// the vehicle moves at 3 mm/s. ±6° turns the stripe about ±37 mm along the pipe top
+    /// (0.33 m away); at 1.2°/s it moves up to 9.3 mm/s on the seabed relative to the camera, so
+    /// with the vehicle's 3 mm/s neighbouring profiles are ≤ 0.41 mm apart at 30 fps.
     pub fn pipeline_a_tr() -> Self {
         let mut c = Self::pipeline_a();
         c.name = "pipeline-a-tr".into();
@@ -702,8 +702,8 @@ impl ScenarioConfig {
     }
 
     /// Table 9, translation-rotation mode: 3 mm/s and the sheet swept back and forth over
-    /// 0–12° at 1°/s (the stripe moves ≤ 11 mm/s on the floor: ≤ 0.5 mm between profiles at
-    /// 30 fps with the vehicle's 3 mm/s).
+    /// 0–12° at 1°/s (the stripe moves ≤ 10 mm/s on the floor relative to the camera: with the
+    /// vehicle's 3 mm/s ≤ 0.44 mm between profiles at 30 fps).
     pub fn block_translation_rotation() -> Self {
         let mut c = Self::block_scene("block-translation-rotation");
         c.servo.sweep = Some(SweepConfig {

@@ -1,6 +1,7 @@
 //! The simulator: the project's ground truth. It renders what a downward-looking camera behind a
-//! flat port sees of a laser sheet sweeping a flanged pipe on a sandy seabed, and what the IMU,
-//! DVL and laser servo report, from its own physics (exact flat-port refraction, Brown–Conrady
+//! flat port sees of a laser sheet sweeping a flanged pipe on a sandy seabed (or the stepped
+//! calibration block of the paper's table 9 on a flat floor, [`block`]), the sheet fixed or
+//! turned by the servo ([`servo`]), and what the IMU, DVL and laser servo report, from its own physics (exact flat-port refraction, Brown–Conrady
 //! distortion, sensor noise models), never from the reconstruction's code.
 //!
 //! Frames: sim world (z up, seabed mean at z = 0, pipe axis along +x at y = 0); `base` (REP-103,
