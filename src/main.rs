@@ -877,10 +877,55 @@ fn print_calibration(r: &uwsld::calib::run::CalibrationReport) {
         if r.converged { "" } else { ", NOT converged" }
     );
     if let Some(l) = &r.laser {
-        eprintln!(
-            "light plane [{:.6}, {:.6}, {:.6}, {:.6}] from {} points, RMS {:.3} mm",
-            l.plane[0], l.plane[1], l.plane[2], l.plane[3], l.points, l.rms_mm
-        );
+        match &l.rotation {
+            None => eprintln!(
+                "light plane [{:.6}, {:.6}, {:.6}, {:.6}] from {} points, RMS {:.3} mm",
+                l.plane[0], l.plane[1], l.plane[2], l.plane[3], l.points, l.rms_mm
+            ),
+            Some(rot) => {
+                eprintln!("rotating laser: {} servo readings", rot.angles.len());
+                for a in &rot.angles {
+                    let own = match (a.plane_rms_mm, a.model_vs_plane_deg, a.model_vs_plane_mm) {
+                        (Some(rms), Some(deg), Some(mm)) => format!(
+                            "own plane RMS {rms:.3} mm, model {deg:.4}° / {mm:.3} mm from it"
+                        ),
+                        _ => "a line only (joint fit)".to_string(),
+                    };
+                    eprintln!(
+                        "  reading {:+.4} rad ({:+.2}°): {} view(s), {} points, model RMS {:.3} mm, {own}",
+                        a.reading_rad,
+                        a.reading_rad.to_degrees(),
+                        a.views.len(),
+                        a.points,
+                        a.model_rms_mm
+                    );
+                }
+                let [dx, dy, dz] = rot.axis_direction;
+                let [px, py, pz] = rot.axis_point;
+                eprintln!(
+                    "axis direction [{dx:.6}, {dy:.6}, {dz:.6}] (± {:.4}° formal) through \
+                     [{:.2}, {:.2}, {:.2}] mm, {:.3} mm from the sheet{}; angle offset {:.5} rad",
+                    rot.axis_direction_sd_deg,
+                    px * 1e3,
+                    py * 1e3,
+                    pz * 1e3,
+                    rot.axis_distance_mm,
+                    if rot.axis_distance_observable {
+                        ""
+                    } else {
+                        " (assumed)"
+                    },
+                    rot.angle_offset_rad
+                );
+                eprintln!(
+                    "sheet model from {} points, RMS {:.3} mm, calibrated readings {:.4} .. {:.4} rad",
+                    l.points,
+                    l.rms_mm,
+                    rot.calibrated_range_rad[0],
+                    rot.calibrated_range_rad[1]
+                );
+            }
+        }
     }
     let g = &r.diagnostics;
     eprintln!(

@@ -7,7 +7,7 @@ use super::intrinsics::{
 };
 use super::laser::{fit_laser_plane, EstimatedCamera, LaserPlaneConfig, LaserPlaneFit};
 use super::views::{load_views, LogViewOptions, Skipped, View};
-use super::{CalibrationFile, CameraCalib, Extrinsics, FlatPort, LaserCalib, CALIBRATION_FORMAT};
+use super::{CalibrationFile, CameraCalib, Extrinsics, FlatPort, CALIBRATION_FORMAT};
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
@@ -402,13 +402,7 @@ pub fn calibrate(
         let fit = fit_laser_plane(&set.laser, &cam, &board, &cfg.detect, &cfg.laser)?;
         timings.insert("laser".to_string(), t.elapsed().as_secs_f64());
         warnings.extend(fit.warnings.iter().cloned());
-        laser = Some(LaserCalib {
-            plane: fit.plane,
-            // A fixed laser; the rotation axis is the rotating-laser calibration's job.
-            axis: None,
-            angle_offset_rad: 0.0,
-            calibrated_range_rad: None,
-        });
+        laser = Some(fit.laser.clone());
         laser_fit = Some(fit);
     }
     let extrinsics_path = cfg.extrinsics_from.clone().or_else(|| {

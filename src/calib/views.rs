@@ -52,6 +52,85 @@ pub struct LaserView {
     pub stripe: View,
     /// The same pose with the laser off, for finding the board without the stripe across it.
     pub board: Option<View>,
+    /// Servo reading the view was taken at, rad (`angles.csv`, or the log's JointState);
+    /// None for a fixed laser.
+    pub reading_rad: Option<f64>,
+}
+
+/// Per-view servo readings of a folder: `file,angle_rad`, one row per `laser_NN.png`.
+pub const ANGLES_FILE: &str = "angles.csv";
+
+/// Parse `angles.csv`: a `file,angle_rad` header, then one `name,reading` row per laser view.
+/// Every fault names the file and the line.
+pub fn parse_angles(path: &Path, text: &str) -> Result<BTreeMap<String, f64>> {
+    let mut rows = BTreeMap::new();
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let bad = |line: usize, why: String| Error::input(path, format!("line {}: {why}", line + 1));
+    match lines.next() {
+        Some((_, h)) if h.split(',').map(str::trim).eq(["file", "angle_rad"]) => {}
+        Some((i, h)) => {
+            return Err(bad(
+                i,
+                format!("header \"{}\", expected \"file,angle_rad\"", h.trim()),
+            ))
+        }
+        None => {
+            return Err(Error::input(
+                path,
+                "empty (expected a file,angle_rad header)",
+            ))
+        }
+    }
+    for (i, line) in lines {
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let [name, value] = fields[..] else {
+            return Err(bad(
+                i,
+                format!("\"{}\" is not two fields file,angle_rad", line.trim()),
+            ));
+        };
+        let reading: f64 = value
+            .parse()
+            .map_err(|_| bad(i, format!("angle \"{value}\" is not a number")))?;
+        if !reading.is_finite() {
+            return Err(bad(i, format!("angle {value} for {name} is not finite")));
+        }
+        if rows.insert(name.to_string(), reading).is_some() {
+            return Err(bad(i, format!("{name} has a second row")));
+        }
+    }
+    Ok(rows)
+}
+
+/// Give each laser view its reading from the folder's `angles.csv`, when there is one.
+fn attach_angles(dir: &Path, laser: &mut [LaserView]) -> Result<()> {
+    let path = dir.join(ANGLES_FILE);
+    if !path.exists() {
+        return Ok(());
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let rows = parse_angles(&path, &text)?;
+    let missing: Vec<&str> = laser
+        .iter()
+        .filter(|l| !rows.contains_key(&l.stripe.name))
+        .map(|l| l.stripe.name.as_str())
+        .collect();
+    if !missing.is_empty() {
+        return Err(Error::input(
+            &path,
+            format!(
+                "no row for laser view(s) {}: every laser_NN.png needs its servo reading",
+                missing.join(", ")
+            ),
+        ));
+    }
+    for l in laser.iter_mut() {
+        l.reading_rad = rows.get(&l.stripe.name).copied();
+    }
+    Ok(())
 }
 
 fn is_image(path: &Path) -> bool {
@@ -175,8 +254,13 @@ fn load_folder(dir: &Path, files: &[PathBuf]) -> Result<ViewSet> {
     }
     for stripe in stripes {
         let board = boards.remove(&stem_of(&stripe.name));
-        set.laser.push(LaserView { stripe, board });
+        set.laser.push(LaserView {
+            stripe,
+            board,
+            reading_rad: None,
+        });
     }
+    attach_angles(dir, &mut set.laser)?;
     check_sizes(&set)?;
     Ok(set)
 }

@@ -1,6 +1,6 @@
 //! An estimated calibration against the simulator's true one (`truth_calib.json`): what the
 //! calibration got wrong, in the units that matter downstream.
-use crate::calib::CalibrationFile;
+use crate::calib::{CalibrationFile, LaserCalib};
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -20,6 +20,109 @@ pub struct CalibrationErrors {
     /// Difference of the planes' distances from the camera centre, mm.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plane_offset_mm: Option<f64>,
+    /// The sheets compared at the same servo readings (a rotating laser: its calibrated
+    /// range; a fixed one: its plane), and the axes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub laser: Option<LaserErrors>,
+}
+
+/// One servo reading's sheet, estimated against true.
+#[derive(Debug, Clone, Serialize)]
+pub struct SheetError {
+    pub reading_rad: f64,
+    /// Angle between the normals, degrees.
+    pub normal_deg: f64,
+    /// Distance of the estimated sheet from where the true sheet crosses the optical axis
+    /// (the working depth), along the true normal, mm.
+    pub offset_mm: f64,
+    /// |d| estimated − |d| true: the sheets' distances from the camera centre, mm.
+    pub distance_diff_mm: f64,
+}
+
+/// A laser calibration against the truth, compared sheet by sheet at the same readings (the
+/// `plane` field alone means nothing: it trades off against `angle_offset_rad`).
+#[derive(Debug, Clone, Serialize)]
+pub struct LaserErrors {
+    pub sheets: Vec<SheetError>,
+    pub worst_normal_deg: f64,
+    pub worst_offset_mm: f64,
+    /// Angle between the axis directions, degrees (both lasers rotating).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub axis_direction_deg: Option<f64>,
+    /// Distance of the true axis line from the estimated one at the true axis point nearest
+    /// the camera, mm.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub axis_line_mm: Option<f64>,
+    /// Estimated minus true sheet angle at the same reading, measured about the true axis
+    /// between the sheet normals projected across it, degrees.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub angle_offset_deg: Option<f64>,
+}
+
+fn normal3(p: &[f64; 4]) -> Vector3<f64> {
+    Vector3::new(p[0], p[1], p[2])
+}
+
+fn sheet_error(reading: f64, est: &[f64; 4], truth: &[f64; 4]) -> SheetError {
+    let (ne, nt) = (normal3(est), normal3(truth));
+    let normal_deg = ne.cross(&nt).norm().atan2(ne.dot(&nt)).to_degrees();
+    // The working point: the true sheet on the optical axis, or its foot from the centre when
+    // the sheet runs along the axis.
+    let work = if nt.z.abs() > 1e-6 && -truth[3] / nt.z > 0.0 {
+        Vector3::new(0.0, 0.0, -truth[3] / nt.z)
+    } else {
+        -nt * truth[3]
+    };
+    SheetError {
+        reading_rad: reading,
+        normal_deg,
+        offset_mm: (ne.dot(&work) + est[3]).abs() * 1e3,
+        distance_diff_mm: (est[3].abs() - truth[3].abs()) * 1e3,
+    }
+}
+
+/// Compare two laser calibrations at the given servo readings.
+pub fn compare_laser(estimated: &LaserCalib, truth: &LaserCalib, readings: &[f64]) -> LaserErrors {
+    let sheets: Vec<SheetError> = readings
+        .iter()
+        .map(|&r| sheet_error(r, &estimated.plane_at(r), &truth.plane_at(r)))
+        .collect();
+    let worst_normal_deg = sheets.iter().map(|s| s.normal_deg).fold(0.0, f64::max);
+    let worst_offset_mm = sheets.iter().map(|s| s.offset_mm).fold(0.0, f64::max);
+    let (mut axis_direction_deg, mut axis_line_mm, mut angle_offset_deg) = (None, None, None);
+    if let (Some(ae), Some(at)) = (&estimated.axis, &truth.axis) {
+        let (de, dt) = (
+            Vector3::from(ae.direction).normalize(),
+            Vector3::from(at.direction).normalize(),
+        );
+        axis_direction_deg = Some(de.cross(&dt).norm().atan2(de.dot(&dt)).to_degrees());
+        let (pe, pt) = (Vector3::from(ae.point), Vector3::from(at.point));
+        let foot = pt - dt * pt.dot(&dt);
+        axis_line_mm = Some((foot - pe).cross(&de).norm() * 1e3);
+        if let Some(&r) = readings.first() {
+            let (ne, nt) = (normal3(&estimated.plane_at(r)), normal3(&truth.plane_at(r)));
+            let across = |n: Vector3<f64>| n - dt * n.dot(&dt);
+            let (a, b) = (across(ne), across(nt));
+            angle_offset_deg = Some(b.cross(&a).dot(&dt).atan2(a.dot(&b)).to_degrees());
+        }
+    }
+    LaserErrors {
+        sheets,
+        worst_normal_deg,
+        worst_offset_mm,
+        axis_direction_deg,
+        axis_line_mm,
+        angle_offset_deg,
+    }
+}
+
+/// The readings a laser calibration is judged at: its calibrated range in 7 steps, or reading
+/// 0 for a fixed laser.
+pub fn judged_readings(estimated: &LaserCalib) -> Vec<f64> {
+    match (estimated.axis.as_ref(), estimated.calibrated_range_rad) {
+        (Some(_), Some([lo, hi])) => (0..7).map(|k| lo + (hi - lo) * k as f64 / 6.0).collect(),
+        _ => vec![0.0],
+    }
 }
 
 fn pct(est: f64, truth: f64) -> f64 {
@@ -41,7 +144,19 @@ pub fn compare(estimated: &CalibrationFile, truth: &CalibrationFile) -> Calibrat
             max_disp = max_disp.max((back.x - u as f64).hypot(back.y - v as f64));
         }
     }
+    let laser = match (&estimated.laser, &truth.laser) {
+        (Some(a), Some(b)) => Some(compare_laser(a, b, &judged_readings(a))),
+        _ => None,
+    };
     let plane = match (&estimated.laser, &truth.laser) {
+        (Some(a), Some(b)) if a.axis.is_some() && b.axis.is_some() => {
+            laser.as_ref().and_then(|l| {
+                l.sheets
+                    .iter()
+                    .map(|s| (s.normal_deg, s.distance_diff_mm.abs()))
+                    .reduce(|x, y| (x.0.max(y.0), x.1.max(y.1)))
+            })
+        }
         (Some(a), Some(b)) => {
             let na = Vector3::new(a.plane[0], a.plane[1], a.plane[2]);
             let nb = Vector3::new(b.plane[0], b.plane[1], b.plane[2]);
@@ -61,5 +176,6 @@ pub fn compare(estimated: &CalibrationFile, truth: &CalibrationFile) -> Calibrat
         max_lens_displacement_px: max_disp,
         plane_normal_deg: plane.map(|p| p.0),
         plane_offset_mm: plane.map(|p| p.1),
+        laser,
     }
 }

@@ -1,0 +1,572 @@
+//! The rotating sheet: a servo axis line, the sheet at a reference reading, and the reading
+//! offset, estimated first from the per-angle light planes and then refined against every
+//! stripe point of every angle.
+//!
+//! Representation (see `docs/LASER-CALIBRATION.md`): `plane` and `angle_offset_rad` trade off,
+//! so the model stores as `plane` the sheet at the calibration reading nearest 0 and sets
+//! `angle_offset_rad` to minus that reading. `plane` is then a sheet the calibration saw, and
+//! `LaserCalib::plane_at` (the one function turning a reading into a plane) rotates it by the
+//! reading's difference from the reference.
+use crate::calib::file::{Axis, LaserCalib};
+use nalgebra::{Matrix3, SMatrix, SVector, Unit, Vector3};
+
+/// A light plane fitted to the stripe points of one servo reading.
+#[derive(Debug, Clone)]
+pub struct ReadingPlane {
+    pub reading_rad: f64,
+    /// a x + b y + c z + d = 0, unit normal, d < 0.
+    pub plane: [f64; 4],
+}
+
+/// A stripe point and the servo reading of its view.
+#[derive(Debug, Clone, Copy)]
+pub struct SheetPoint {
+    pub reading_rad: f64,
+    pub point: Vector3<f64>,
+}
+
+/// The sheet model the calibration writes: the axis line, the sheet at the reference reading
+/// and its distance from the axis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SheetModel {
+    /// Unit axis direction; the sheet turns positively about it as the reading grows.
+    pub direction: Vector3<f64>,
+    /// The axis line's point nearest the camera centre.
+    pub point: Vector3<f64>,
+    /// Unit normal of the sheet at `reference_reading_rad`.
+    pub normal: Vector3<f64>,
+    /// Signed distance of the axis line from the sheet: n·(x − point) + h = 0 on the sheet.
+    /// Zero when the axis lies in the sheet (the paper's assumption).
+    pub axis_distance_m: f64,
+    pub reference_reading_rad: f64,
+}
+
+impl SheetModel {
+    /// The model in `calib.json` form.
+    pub fn to_laser_calib(&self, calibrated_range_rad: Option<[f64; 2]>) -> LaserCalib {
+        let n = self.normal;
+        let mut plane = [n.x, n.y, n.z, self.axis_distance_m - n.dot(&self.point)];
+        if plane[3] > 0.0 {
+            plane = plane.map(|v| -v);
+        }
+        LaserCalib {
+            plane,
+            axis: Some(Axis {
+                point: self.point.into(),
+                direction: self.direction.into(),
+            }),
+            angle_offset_rad: -self.reference_reading_rad,
+            calibrated_range_rad,
+        }
+    }
+}
+
+/// Every default of the axis estimation in one place.
+#[derive(Debug, Clone)]
+pub struct AxisConfig {
+    /// Gauss–Newton iterations of the joint refinement at most. Default 30.
+    pub max_iterations: usize,
+    /// Huber threshold of the joint refinement, in robust sigmas of the point-to-plane
+    /// residuals: within it a point counts fully, beyond it linearly. Default 1.345 (95 %
+    /// efficiency on Gaussian residuals).
+    pub huber_sigma: f64,
+    /// Points beyond this many robust sigmas are left out of the refinement. Default 4.
+    pub outlier_sigma: f64,
+}
+
+impl Default for AxisConfig {
+    fn default() -> Self {
+        AxisConfig {
+            max_iterations: 30,
+            huber_sigma: 1.345,
+            outlier_sigma: 4.0,
+        }
+    }
+}
+
+/// Two unit vectors completing `v` to an orthonormal basis.
+fn tangent_basis(v: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let helper = if v.x.abs() < 0.6 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let t1 = v.cross(&helper).normalize();
+    (t1, v.cross(&t1))
+}
+
+fn normal_of(plane: &[f64; 4]) -> Vector3<f64> {
+    Vector3::new(plane[0], plane[1], plane[2])
+}
+
+/// The sheet model from the per-angle planes alone (no points).
+///
+/// The normals turn about the axis, so they lie on a cone about it; for the sweeps a servo
+/// makes (tens of degrees) the cone's opening is barely observable from the normals, so the
+/// start takes the axis perpendicular to all normals (smallest eigenvector of Σ n nᵀ; with two
+/// planes this is the paper's n₁ × n₂) and leaves the cone to the joint refinement. The axis
+/// line then keeps one distance from every plane: n_i·p + d_i = h, linear in (p ⊥ axis, h).
+/// With two planes that system has one unknown too many; the axis is put in both sheets
+/// (h = 0, the planes' intersection line), and `axis_distance_observable` is false.
+pub fn initial_model(planes: &[ReadingPlane]) -> Option<(SheetModel, bool)> {
+    if planes.len() < 2 {
+        return None;
+    }
+    let mut scatter = Matrix3::zeros();
+    for p in planes {
+        let n = normal_of(&p.plane);
+        scatter += n * n.transpose();
+    }
+    let eig = scatter.symmetric_eigen();
+    let smallest = (0..3).min_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]))?;
+    let mut direction: Vector3<f64> = eig.eigenvectors.column(smallest).into_owned();
+    let lo = planes
+        .iter()
+        .min_by(|a, b| a.reading_rad.total_cmp(&b.reading_rad))?;
+    let hi = planes
+        .iter()
+        .max_by(|a, b| a.reading_rad.total_cmp(&b.reading_rad))?;
+    if hi.reading_rad - lo.reading_rad <= 0.0 {
+        return None;
+    }
+    if normal_of(&lo.plane)
+        .cross(&normal_of(&hi.plane))
+        .dot(&direction)
+        < 0.0
+    {
+        direction = -direction;
+    }
+    let (e1, e2) = tangent_basis(&direction);
+    let observable = planes.len() >= 3;
+    let (point, h) = if observable {
+        let rows = planes.len();
+        let a = nalgebra::DMatrix::from_fn(rows, 3, |i, j| {
+            let n = normal_of(&planes[i].plane);
+            match j {
+                0 => n.dot(&e1),
+                1 => n.dot(&e2),
+                _ => -1.0,
+            }
+        });
+        let b = nalgebra::DVector::from_fn(rows, |i, _| -planes[i].plane[3]);
+        let x = a.svd(true, true).solve(&b, 1e-12).ok()?;
+        (e1 * x[0] + e2 * x[1], x[2])
+    } else {
+        let (n1, n2) = (normal_of(&lo.plane), normal_of(&hi.plane));
+        let m = Matrix3::from_rows(&[n1.transpose(), n2.transpose(), direction.transpose()]);
+        let p = m
+            .lu()
+            .solve(&Vector3::new(-lo.plane[3], -hi.plane[3], 0.0))?;
+        (p, 0.0)
+    };
+    let reference = planes
+        .iter()
+        .min_by(|a, b| a.reading_rad.abs().total_cmp(&b.reading_rad.abs()))?;
+    let model = SheetModel {
+        direction,
+        point,
+        normal: normal_of(&reference.plane),
+        axis_distance_m: h,
+        reference_reading_rad: reference.reading_rad,
+    };
+    model
+        .point
+        .iter()
+        .chain(model.direction.iter())
+        .all(|v| v.is_finite())
+        .then_some((model, observable))
+}
+
+/// What the joint refinement reached.
+#[derive(Debug, Clone)]
+pub struct Refined {
+    pub model: SheetModel,
+    /// Point-to-model residuals of every input point, m (outliers included).
+    pub residuals: Vec<f64>,
+    pub inlier: Vec<bool>,
+    pub iterations: usize,
+    pub converged: bool,
+    /// Formal 1-σ of the axis direction (the larger principal value), degrees. It assumes
+    /// independent point errors; a board pose's error moves all of its points together, so
+    /// the true spread is larger.
+    pub direction_sd_deg: f64,
+}
+
+const PARAMS: usize = 7;
+
+/// The model moved by a local step: axis direction (2), axis point across the axis (2),
+/// reference normal (2), axis distance (1).
+fn step(m: &SheetModel, delta: &SVector<f64, PARAMS>) -> SheetModel {
+    let (t1, t2) = tangent_basis(&m.direction);
+    let direction = (m.direction + t1 * delta[0] + t2 * delta[1]).normalize();
+    let moved = m.point + t1 * delta[2] + t2 * delta[3];
+    let point = moved - direction * moved.dot(&direction);
+    let (s1, s2) = tangent_basis(&m.normal);
+    let normal = (m.normal + s1 * delta[4] + s2 * delta[5]).normalize();
+    SheetModel {
+        direction,
+        point,
+        normal,
+        axis_distance_m: m.axis_distance_m + delta[6],
+        reference_reading_rad: m.reference_reading_rad,
+    }
+}
+
+/// Signed distance of each point from the model's sheet at its reading.
+fn residuals_of(m: &SheetModel, points: &[SheetPoint]) -> Vec<f64> {
+    let calib = m.to_laser_calib(None);
+    points
+        .iter()
+        .map(|p| {
+            let pl = calib.plane_at(p.reading_rad);
+            pl[0] * p.point.x + pl[1] * p.point.y + pl[2] * p.point.z + pl[3]
+        })
+        .collect()
+}
+
+fn robust_sigma(residuals: &[f64]) -> f64 {
+    let mut a: Vec<f64> = residuals.iter().map(|r| r.abs()).collect();
+    if a.is_empty() {
+        return 0.0;
+    }
+    let mid = a.len() / 2;
+    1.4826 * *a.select_nth_unstable_by(mid, f64::total_cmp).1
+}
+
+/// Refine the model against every stripe point (point-to-plane residuals, Huber-weighted
+/// Gauss–Newton with Levenberg damping). `fix_axis_distance` keeps h (two planes: the axis
+/// offset from the sheet is not observable).
+pub fn refine(
+    start: &SheetModel,
+    points: &[SheetPoint],
+    fix_axis_distance: bool,
+    cfg: &AxisConfig,
+) -> Refined {
+    let mut model = start.clone();
+    let mut res = residuals_of(&model, points);
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    let mut converged = false;
+    let active = if fix_axis_distance { 6 } else { PARAMS };
+    let mut normal_matrix = SMatrix::<f64, PARAMS, PARAMS>::zeros();
+    let weights_of = |res: &[f64]| -> Vec<f64> {
+        let sigma = robust_sigma(res).max(1e-9);
+        res.iter()
+            .map(|r| {
+                let a = r.abs() / sigma;
+                if a > cfg.outlier_sigma {
+                    0.0
+                } else if a > cfg.huber_sigma {
+                    cfg.huber_sigma / a
+                } else {
+                    1.0
+                }
+            })
+            .collect()
+    };
+    for _ in 0..cfg.max_iterations {
+        iterations += 1;
+        let w = weights_of(&res);
+        let cost = |r: &[f64]| -> f64 { r.iter().zip(&w).map(|(r, w)| w * r * r).sum() };
+        // Central differences: the residuals are smooth, and 7 parameters over a few
+        // thousand points cost milliseconds.
+        let h = 1e-7;
+        let mut jac = vec![[0.0; PARAMS]; points.len()];
+        for k in 0..active {
+            let mut delta = SVector::<f64, PARAMS>::zeros();
+            delta[k] = h;
+            let plus = residuals_of(&step(&model, &delta), points);
+            delta[k] = -h;
+            let minus = residuals_of(&step(&model, &delta), points);
+            for (i, row) in jac.iter_mut().enumerate() {
+                row[k] = (plus[i] - minus[i]) / (2.0 * h);
+            }
+        }
+        let mut jtj = SMatrix::<f64, PARAMS, PARAMS>::zeros();
+        let mut jtr = SVector::<f64, PARAMS>::zeros();
+        for ((row, r), w) in jac.iter().zip(&res).zip(&w) {
+            let j = SVector::<f64, PARAMS>::from_column_slice(row);
+            jtj += j * j.transpose() * *w;
+            jtr += j * (*w * r);
+        }
+        if fix_axis_distance {
+            jtj[(6, 6)] = 1.0;
+        }
+        normal_matrix = jtj;
+        let before = cost(&res);
+        let mut improved = false;
+        for _ in 0..10 {
+            let mut damped = jtj;
+            for k in 0..PARAMS {
+                damped[(k, k)] *= 1.0 + lambda;
+            }
+            let Some(delta) = damped.cholesky().map(|c| c.solve(&(-jtr))) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let candidate = step(&model, &delta);
+            let cand_res = residuals_of(&candidate, points);
+            if cost(&cand_res) <= before {
+                let small = delta.norm() < 1e-12;
+                model = candidate;
+                res = cand_res;
+                lambda = (lambda * 0.3).max(1e-9);
+                improved = true;
+                if small {
+                    converged = true;
+                }
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !improved || converged {
+            converged = true;
+            break;
+        }
+    }
+    let w = weights_of(&res);
+    let inlier: Vec<bool> = w.iter().map(|&w| w > 0.0).collect();
+    let used: Vec<f64> = res
+        .iter()
+        .zip(&inlier)
+        .filter(|(_, &i)| i)
+        .map(|(r, _)| *r)
+        .collect();
+    let dof = (used.len() as f64 - active as f64).max(1.0);
+    let variance = used.iter().map(|r| r * r).sum::<f64>() / dof;
+    let direction_sd_deg = normal_matrix
+        .try_inverse()
+        .map(|cov| {
+            let block = cov.fixed_view::<2, 2>(0, 0).into_owned() * variance;
+            block
+                .symmetric_eigen()
+                .eigenvalues
+                .max()
+                .max(0.0)
+                .sqrt()
+                .to_degrees()
+        })
+        .unwrap_or(f64::INFINITY);
+    Refined {
+        model,
+        residuals: res,
+        inlier,
+        iterations,
+        converged,
+        direction_sd_deg,
+    }
+}
+
+/// Angle between two axis directions, degrees.
+pub fn direction_angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    a.cross(b).norm().atan2(a.dot(b)).to_degrees()
+}
+
+/// Unit form of a direction, when it has one.
+pub fn unit(v: Vector3<f64>) -> Option<Vector3<f64>> {
+    Unit::try_new(v, 1e-12).map(|u| u.into_inner())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+
+    /// A sheet turned about a known axis: the truth the estimates are held to.
+    struct TrueSheet {
+        direction: Vector3<f64>,
+        point: Vector3<f64>,
+        normal0: Vector3<f64>,
+        emitter: Vector3<f64>,
+        zero_offset: f64,
+    }
+
+    impl TrueSheet {
+        fn example() -> Self {
+            // Close to the simulator's rig: emitter 0.1 m beside the camera, the sheet
+            // crossing the optical axis at 0.32 m, the axis 6 mm behind the emitter and tilted
+            // off camera x.
+            let emitter = Vector3::new(0.0, -0.10, 0.0);
+            let aim = Vector3::new(0.0, 0.0, 0.32) - emitter;
+            let direction = Vector3::new(1.0, 0.02, -0.03).normalize();
+            let normal0 = direction.cross(&aim).normalize();
+            TrueSheet {
+                direction,
+                point: emitter + Vector3::new(0.0, 0.0, -0.006),
+                normal0,
+                emitter,
+                zero_offset: 0.05,
+            }
+        }
+        fn plane(&self, reading: f64) -> [f64; 4] {
+            let rot = Rotation3::from_axis_angle(
+                &Unit::new_normalize(self.direction),
+                reading + self.zero_offset,
+            );
+            let n = rot * self.normal0;
+            let e = self.point + rot * (self.emitter - self.point);
+            let mut p = [n.x, n.y, n.z, -n.dot(&e)];
+            if p[3] > 0.0 {
+                p = p.map(|v| -v);
+            }
+            p
+        }
+    }
+
+    fn angle_deg(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+        direction_angle_deg(&normal_of(a), &normal_of(b))
+    }
+
+    /// Deterministic pseudo-noise in [-1, 1].
+    fn jitter(i: usize) -> f64 {
+        let x = ((i as f64 + 1.0) * 12.9898).sin() * 43_758.545_3;
+        2.0 * (x - x.floor()) - 1.0
+    }
+
+    /// Stripe points on the true sheet at `reading`, spread over depth and across the image,
+    /// pushed off it by up to `noise` m.
+    fn points_on(sheet: &TrueSheet, reading: f64, noise: f64, seed: usize) -> Vec<SheetPoint> {
+        let pl = sheet.plane(reading);
+        let n = normal_of(&pl);
+        let (u, v) = tangent_basis(&n);
+        let anchor = -n * pl[3];
+        (0..400)
+            .map(|i| {
+                let a = (i % 20) as f64 / 19.0 - 0.5;
+                let b = (i / 20) as f64 / 19.0 - 0.5;
+                let x = anchor + u * (0.2 * a) + v * (0.2 * b) + n * (noise * jitter(i + seed));
+                SheetPoint {
+                    reading_rad: reading,
+                    point: x,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn noise_free_planes_give_the_exact_axis() {
+        let truth = TrueSheet::example();
+        let readings = [-0.3, -0.2, -0.1, 0.02, 0.1, 0.2, 0.3];
+        let planes: Vec<ReadingPlane> = readings
+            .iter()
+            .map(|&r| ReadingPlane {
+                reading_rad: r,
+                plane: truth.plane(r),
+            })
+            .collect();
+        let (start, observable) = initial_model(&planes).unwrap();
+        assert!(observable);
+        assert_eq!(start.reference_reading_rad, 0.02);
+        let points: Vec<SheetPoint> = readings
+            .iter()
+            .enumerate()
+            .flat_map(|(k, &r)| points_on(&truth, r, 0.0, k * 1000))
+            .collect();
+        let fit = refine(&start, &points, false, &AxisConfig::default());
+        let calib = fit.model.to_laser_calib(None);
+        for r in [-0.35, -0.3, 0.0, 0.17, 0.3, 0.35] {
+            let (a, b) = (calib.plane_at(r), truth.plane(r));
+            assert!(
+                angle_deg(&a, &b) < 1e-6,
+                "reading {r}: {}°",
+                angle_deg(&a, &b)
+            );
+            assert!(
+                (a[3] - b[3]).abs() < 1e-9,
+                "reading {r}: offset {}",
+                a[3] - b[3]
+            );
+        }
+        let axis_err = direction_angle_deg(&fit.model.direction, &truth.direction);
+        assert!(axis_err < 1e-5, "axis direction off by {axis_err}°");
+        // The axis line: the true point lies on the estimated line.
+        let off = (truth.point - fit.model.point)
+            .cross(&fit.model.direction)
+            .norm();
+        assert!(off < 1e-7, "axis line {off} m from the true one");
+    }
+
+    #[test]
+    fn noisy_points_give_the_axis_within_the_target() {
+        let truth = TrueSheet::example();
+        let readings = [-0.3, -0.2, -0.1, 0.0, 0.1, 0.2, 0.3];
+        // Per-angle planes a little off (as from noisy views), and 40 µm point noise.
+        let planes: Vec<ReadingPlane> = readings
+            .iter()
+            .enumerate()
+            .map(|(k, &r)| {
+                let mut p = truth.plane(r);
+                p[0] += 2e-4 * jitter(k);
+                p[1] += 2e-4 * jitter(k + 50);
+                let n = normal_of(&p).norm();
+                p = p.map(|v| v / n);
+                p[3] += 5e-5 * jitter(k + 99);
+                ReadingPlane {
+                    reading_rad: r,
+                    plane: p,
+                }
+            })
+            .collect();
+        let (start, _) = initial_model(&planes).unwrap();
+        let points: Vec<SheetPoint> = readings
+            .iter()
+            .enumerate()
+            .flat_map(|(k, &r)| points_on(&truth, r, 4e-5, k * 1000))
+            .collect();
+        let fit = refine(&start, &points, false, &AxisConfig::default());
+        let calib = fit.model.to_laser_calib(None);
+        let mut worst: (f64, f64) = (0.0, 0.0);
+        for &r in &readings {
+            let (a, b) = (calib.plane_at(r), truth.plane(r));
+            worst.0 = worst.0.max(angle_deg(&a, &b));
+            worst.1 = worst.1.max((a[3] - b[3]).abs() * 1e3);
+        }
+        let axis_err = direction_angle_deg(&fit.model.direction, &truth.direction);
+        assert!(worst.0 < 0.05 && worst.1 < 0.1, "planes off by {worst:?}");
+        assert!(axis_err < 0.1, "axis off by {axis_err}°");
+        assert!(fit.direction_sd_deg.is_finite());
+    }
+
+    #[test]
+    fn two_planes_put_the_axis_on_their_intersection() {
+        let truth = TrueSheet::example();
+        let planes: Vec<ReadingPlane> = [-0.2, 0.2]
+            .iter()
+            .map(|&r| ReadingPlane {
+                reading_rad: r,
+                plane: truth.plane(r),
+            })
+            .collect();
+        let (m, observable) = initial_model(&planes).unwrap();
+        assert!(!observable);
+        assert_eq!(m.axis_distance_m, 0.0);
+        for p in &planes {
+            let n = normal_of(&p.plane);
+            // The axis line lies in both planes.
+            for s in [0.0, 0.1] {
+                let x = m.point + m.direction * s;
+                assert!((n.dot(&x) + p.plane[3]).abs() < 1e-12);
+            }
+        }
+        // Both planes are reproduced at their readings.
+        let calib = m.to_laser_calib(None);
+        for p in &planes {
+            let got = calib.plane_at(p.reading_rad);
+            assert!(angle_deg(&got, &p.plane) < 1e-9);
+            assert!((got[3] - p.plane[3]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn one_reading_gives_no_axis() {
+        let truth = TrueSheet::example();
+        let planes = vec![
+            ReadingPlane {
+                reading_rad: 0.1,
+                plane: truth.plane(0.1),
+            };
+            2
+        ];
+        assert!(initial_model(&planes).is_none());
+    }
+}

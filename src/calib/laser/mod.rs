@@ -1,0 +1,746 @@
+//! Light-plane calibration: the stripe on a board of known pose gives 3-D points on the light
+//! plane; a plane through the points of several board poses is the sheet. For a rotating laser
+//! the views are grouped by servo reading, a plane is fitted per reading, and the rotation axis
+//! and reading offset follow from all of them ([`axis`]).
+//!
+//! Each board pose comes from the estimated intrinsics (`estimate_board_pose`), and each stripe
+//! pixel is triangulated with the same camera model the reconstruction uses, so a calibration
+//! error shows here exactly as it will in the cloud.
+pub mod axis;
+
+use super::detect::{detect_board, BoardSpec, DetectConfig, DetectOutcome};
+use super::file::LaserCalib;
+use super::intrinsics::{estimate_board_pose, RayModel, ViewObservations};
+use super::views::LaserView;
+use crate::camera::{intersect_plane, CameraModel};
+use crate::error::{Error, Result};
+use crate::log::GrayFrame;
+use crate::scan::stripe::{extract_stripe, StripeConfig};
+use nalgebra::{Matrix3, Point2, Point3, Vector3};
+
+/// Every default of the light-plane fit in one place.
+#[derive(Debug, Clone)]
+pub struct LaserPlaneConfig {
+    /// Stripe extraction, as in the reconstruction (the same sub-pixel centre), on the
+    /// laser-on minus laser-off difference. Its peak threshold is lower than the
+    /// reconstruction's (10 against 25 DN): the difference holds no ambient texture, and on the
+    /// board's black squares the stripe is a tenth as bright.
+    pub stripe: StripeConfig,
+    /// Stripe points farther than this (in cells) outside the detected corner grid are dropped:
+    /// the board's outer squares are often cut by the frame or by shadow. Default 0.5 cell.
+    pub grid_margin_cells: f64,
+    /// Points farther from the plane than this many robust sigmas are dropped, then the plane
+    /// is refitted. Default 4.
+    pub outlier_sigma: f64,
+    /// Fewer stripe points than this on one board and the view is not used. Default 10.
+    pub min_points_per_view: usize,
+    /// Views whose servo readings lie within this of their neighbour's are one servo angle:
+    /// the readings of one resting angle differ by their noise (a mean of 50 readings, well
+    /// under 0.1°), a calibration's angles by degrees. Default 0.5° (8.7 mrad).
+    pub same_reading_rad: f64,
+    /// The rotation axis and the joint sheet refinement.
+    pub axis: axis::AxisConfig,
+}
+
+impl Default for LaserPlaneConfig {
+    fn default() -> Self {
+        LaserPlaneConfig {
+            stripe: StripeConfig {
+                min_peak_dn: 10.0,
+                ..StripeConfig::default()
+            },
+            grid_margin_cells: 0.5,
+            outlier_sigma: 4.0,
+            min_points_per_view: 10,
+            same_reading_rad: 0.5f64.to_radians(),
+            axis: axis::AxisConfig::default(),
+        }
+    }
+}
+
+/// How one laser view contributed.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LaserViewFit {
+    pub name: String,
+    /// Servo reading of the view, rad, when the input gives one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reading_rad: Option<f64>,
+    /// Stripe points on the board used in the fit (0 when the view was not used).
+    pub points: usize,
+    /// Reprojection RMS of the board pose, px.
+    pub board_rms_px: Option<f64>,
+    /// Why the view was not used.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub skipped: Option<String>,
+}
+
+/// The fitted light plane.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct LaserPlaneFit {
+    /// a x + b y + c z + d = 0 in the camera frame; (a, b, c) unit, d in m, d < 0 so the normal
+    /// points away from the camera side of the plane.
+    pub plane: [f64; 4],
+    /// RMS distance of the points from the plane (rotating: from the model's sheet at each
+    /// point's reading), mm.
+    pub rms_mm: f64,
+    pub points: usize,
+    pub outliers: usize,
+    pub views: Vec<LaserViewFit>,
+    /// What `calib.json` gets: the plane alone for a fixed laser, the sheet model for a
+    /// rotating one.
+    pub laser: LaserCalib,
+    /// Per-angle planes and the axis, when the views were taken at several servo readings.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotation: Option<RotationFit>,
+    pub warnings: Vec<String>,
+}
+
+/// The stripe alone: the laser-on image minus its laser-off twin, scaled to the laser-on
+/// image's ambient level. Without the twin the board's square edges, which run parallel to a
+/// stripe laid across the board, bend the extractor's local background.
+fn stripe_frame(view: &LaserView) -> GrayFrame {
+    let on = &view.stripe.image;
+    let pixels: Vec<f32> = match view
+        .board
+        .as_ref()
+        .filter(|b| b.image.dimensions() == on.dimensions())
+    {
+        Some(off) => {
+            let mut ratios: Vec<f32> = on
+                .as_raw()
+                .iter()
+                .zip(off.image.as_raw())
+                .filter(|(_, &b)| b > 30)
+                .map(|(&a, &b)| a as f32 / b as f32)
+                .collect();
+            // The stripe covers a few rows; the median ratio is the ambient scale.
+            let scale = if ratios.is_empty() {
+                1.0
+            } else {
+                let mid = ratios.len() / 2;
+                *ratios.select_nth_unstable_by(mid, f32::total_cmp).1
+            };
+            on.as_raw()
+                .iter()
+                .zip(off.image.as_raw())
+                .map(|(&a, &b)| (a as f32 - scale * b as f32).max(0.0))
+                .collect()
+        }
+        None => on.as_raw().iter().map(|&v| v as f32).collect(),
+    };
+    GrayFrame {
+        stamp_ns: 0,
+        width: on.width(),
+        height: on.height(),
+        pixels,
+        saturation: 255.0,
+    }
+}
+
+/// Is `p` inside the quadrilateral of the grid's outer corners (in order round it), allowing
+/// `margin_px` outside each edge?
+fn inside_grid(p: Point2<f64>, quad: &[Point2<f64>; 4], margin_px: f64) -> bool {
+    let twice_area: f64 = (0..4)
+        .map(|i| {
+            let (a, b) = (quad[i], quad[(i + 1) % 4]);
+            a.x * b.y - b.x * a.y
+        })
+        .sum();
+    let orientation = twice_area.signum();
+    (0..4).all(|i| {
+        let (a, b) = (quad[i], quad[(i + 1) % 4]);
+        let e = b - a;
+        let len = e.norm();
+        len > 0.0 && orientation * (e.x * (p.y - a.y) - e.y * (p.x - a.x)) / len >= -margin_px
+    })
+}
+
+fn plane_through(points: &[Point3<f64>]) -> Option<([f64; 4], [f64; 3])> {
+    let n = points.len() as f64;
+    let centroid = points
+        .iter()
+        .fold(Vector3::zeros(), |acc, p| acc + p.coords)
+        / n;
+    let mut cov = Matrix3::zeros();
+    for p in points {
+        let d = p.coords - centroid;
+        cov += d * d.transpose();
+    }
+    let eig = cov.symmetric_eigen();
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    let mut normal: Vector3<f64> = eig.eigenvectors.column(order[0]).into_owned();
+    let mut d = -normal.dot(&centroid);
+    if d > 0.0 {
+        normal = -normal;
+        d = -d;
+    }
+    let spread = [
+        eig.eigenvalues[order[0]].max(0.0) / n,
+        eig.eigenvalues[order[1]].max(0.0) / n,
+        eig.eigenvalues[order[2]].max(0.0) / n,
+    ];
+    normal
+        .iter()
+        .all(|v| v.is_finite())
+        .then_some(([normal.x, normal.y, normal.z, d], spread.map(f64::sqrt)))
+}
+
+/// The camera as this calibration estimated it: the model the reconstruction will use, and
+/// the lens parameters and ray model the board poses are solved with.
+pub struct EstimatedCamera<'a> {
+    pub model: &'a CameraModel,
+    pub k: [f64; 5],
+    pub dist: [f64; 5],
+    pub rays: &'a dyn RayModel,
+}
+
+/// One view's stripe on its board: what the plane fits and the cross-ratio method use.
+pub struct ViewStripe {
+    /// Stripe points on the board plane, camera frame, m.
+    pub points: Vec<Point3<f64>>,
+    /// The stripe's sub-pixel centres inside the board's corner grid, px.
+    pub pixels: Vec<Point2<f64>>,
+    pub detection: super::detect::BoardDetection,
+    /// Board to camera: rotation and translation from the estimated intrinsics.
+    pub rotation: Matrix3<f64>,
+    pub translation: Vector3<f64>,
+    pub board_rms_px: f64,
+}
+
+/// Detect the board, solve its pose and put the view's stripe on it.
+pub fn view_stripe(
+    view: &LaserView,
+    cam: &EstimatedCamera,
+    spec: &BoardSpec,
+    detect_cfg: &DetectConfig,
+    cfg: &LaserPlaneConfig,
+) -> std::result::Result<ViewStripe, String> {
+    let board_image = view.board.as_ref().unwrap_or(&view.stripe);
+    let detection = match detect_board(&board_image.image, spec, detect_cfg) {
+        DetectOutcome::Found(d) => d,
+        DetectOutcome::NotFound { .. } => {
+            return Err(format!("no {}x{} board found", spec.cols, spec.rows))
+        }
+    };
+    let obs = ViewObservations::from_detection(&board_image.name, &detection, spec);
+    let (rotation, translation, rms) =
+        estimate_board_pose(&cam.k, &cam.dist, cam.rays, &obs).map_err(|e| e.to_string())?;
+    let corner = |col: usize, row: usize| {
+        detection
+            .corners
+            .iter()
+            .find(|c| c.col == col && c.row == row)
+            .map(|c| Point2::new(c.px[0], c.px[1]))
+    };
+    let (lc, lr) = (spec.cols - 1, spec.rows - 1);
+    let quad = match (corner(0, 0), corner(lc, 0), corner(lc, lr), corner(0, lr)) {
+        (Some(a), Some(b), Some(c), Some(d)) => [a, b, c, d],
+        _ => return Err("the board's outer corners were not all found".into()),
+    };
+    let normal = rotation * Vector3::z();
+    let plane = [normal.x, normal.y, normal.z, -normal.dot(&translation)];
+    let margin_px = cfg.grid_margin_cells * detection.cell_px;
+    let (stripe, _) = extract_stripe(&stripe_frame(view), &cfg.stripe);
+    let pixels: Vec<Point2<f64>> = stripe
+        .iter()
+        .map(|s| Point2::new(s.u, s.v))
+        .filter(|p| inside_grid(*p, &quad, margin_px))
+        .collect();
+    let points: Vec<Point3<f64>> = pixels
+        .iter()
+        .filter_map(|p| cam.model.back_project(p.x, p.y))
+        .filter_map(|ray| intersect_plane(&ray, &plane, 0.05))
+        .collect();
+    Ok(ViewStripe {
+        points,
+        pixels,
+        detection,
+        rotation: *rotation.matrix(),
+        translation,
+        board_rms_px: rms,
+    })
+}
+
+/// A plane through points with outliers dropped.
+struct RobustPlane {
+    plane: [f64; 4],
+    /// Spread of the inliers along the normal, across the stripe, and along it, m.
+    spread: [f64; 3],
+    inliers: usize,
+    outliers: usize,
+}
+
+fn robust_plane(all: &[Point3<f64>], outlier_sigma: f64) -> Option<RobustPlane> {
+    if all.len() < 3 {
+        return None;
+    }
+    let (mut plane, _) = plane_through(all)?;
+    let mut inliers = all.to_vec();
+    for _ in 0..3 {
+        let dist_of =
+            |p: &Point3<f64>| (plane[0] * p.x + plane[1] * p.y + plane[2] * p.z + plane[3]).abs();
+        let mut d: Vec<f64> = all.iter().map(dist_of).collect();
+        d.sort_by(f64::total_cmp);
+        let sigma = 1.4826 * d[d.len() / 2];
+        let limit = (outlier_sigma * sigma).max(1e-7);
+        inliers = all
+            .iter()
+            .copied()
+            .filter(|p| dist_of(p) <= limit)
+            .collect();
+        match plane_through(&inliers) {
+            Some((p, _)) if inliers.len() >= 3 => plane = p,
+            _ => break,
+        }
+    }
+    let (_, spread) = plane_through(&inliers)?;
+    Some(RobustPlane {
+        plane,
+        spread,
+        inliers: inliers.len(),
+        outliers: all.len() - inliers.len(),
+    })
+}
+
+/// Points spread along one line only (all boards parallel, or one pose) leave a plane free to
+/// turn about that line.
+fn is_line(spread: &[f64; 3]) -> bool {
+    spread[1] < 5.0 * spread[0].max(1e-6) || spread[1] < 0.002
+}
+
+/// One servo reading's views and plane.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct AngleFit {
+    /// Mean reading of the views, rad.
+    pub reading_rad: f64,
+    pub views: Vec<String>,
+    /// Stripe points of the used views.
+    pub points: usize,
+    /// The plane of this reading alone; None when its points are one line (one board pose),
+    /// which then count only in the joint fit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plane: Option<[f64; 4]>,
+    /// RMS of the points about that plane, mm.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plane_rms_mm: Option<f64>,
+    /// RMS of the points (inliers) about the joint sheet model at their readings, mm.
+    pub model_rms_mm: f64,
+    /// The model's sheet at this reading against this reading's own plane: normal angle,
+    /// degrees, and offset at the points' centroid, mm.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_vs_plane_deg: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_vs_plane_mm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+}
+
+/// The rotating sheet's calibration.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RotationFit {
+    pub angles: Vec<AngleFit>,
+    pub axis_point: [f64; 3],
+    pub axis_direction: [f64; 3],
+    pub angle_offset_rad: f64,
+    pub calibrated_range_rad: [f64; 2],
+    /// Signed distance of the axis from the sheet, mm; 0 and not estimated with two planes.
+    pub axis_distance_mm: f64,
+    pub axis_distance_observable: bool,
+    /// Formal 1-σ of the axis direction from the joint fit, degrees (independent point errors
+    /// assumed, so a lower bound).
+    pub axis_direction_sd_deg: f64,
+    /// The axis from the per-angle planes alone, before the joint refinement.
+    pub initial_axis_direction: [f64; 3],
+    pub iterations: usize,
+    pub converged: bool,
+}
+
+/// Fit the light plane to the stripe views. A fixed laser (no readings, or one) needs at least
+/// two board poses that are not parallel, or the stripe points are one line and the plane is
+/// not determined. With views at several servo readings, a plane per reading, the rotation axis
+/// and the reading offset (see [`axis`]).
+pub fn fit_laser_plane(
+    views: &[LaserView],
+    cam: &EstimatedCamera,
+    spec: &BoardSpec,
+    detect_cfg: &DetectConfig,
+    cfg: &LaserPlaneConfig,
+) -> Result<LaserPlaneFit> {
+    let mut fits = Vec::new();
+    let mut used: Vec<(usize, Vec<Point3<f64>>)> = Vec::new();
+    for (index, view) in views.iter().enumerate() {
+        let name = view.stripe.name.clone();
+        match view_stripe(view, cam, spec, detect_cfg, cfg) {
+            Ok(vs) if vs.points.len() >= cfg.min_points_per_view => {
+                fits.push(LaserViewFit {
+                    name,
+                    reading_rad: view.reading_rad,
+                    points: vs.points.len(),
+                    board_rms_px: Some(vs.board_rms_px),
+                    skipped: None,
+                });
+                used.push((index, vs.points));
+            }
+            Ok(vs) => fits.push(LaserViewFit {
+                name,
+                reading_rad: view.reading_rad,
+                points: 0,
+                board_rms_px: Some(vs.board_rms_px),
+                skipped: Some(format!(
+                    "only {} stripe points on the board (need {}): no stripe on the board",
+                    vs.points.len(),
+                    cfg.min_points_per_view
+                )),
+            }),
+            Err(reason) => fits.push(LaserViewFit {
+                name,
+                reading_rad: view.reading_rad,
+                points: 0,
+                board_rms_px: None,
+                skipped: Some(reason),
+            }),
+        }
+    }
+    let mut warnings: Vec<String> = fits
+        .iter()
+        .filter_map(|f| {
+            f.skipped
+                .as_ref()
+                .map(|s| format!("laser view {} skipped: {s}", f.name))
+        })
+        .collect();
+    let skipped_list = || {
+        fits.iter()
+            .filter_map(|f| f.skipped.as_ref().map(|s| format!("{}: {s}", f.name)))
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
+    let every_view: Vec<(usize, Vec<Point3<f64>>)> =
+        (0..views.len()).map(|i| (i, Vec::new())).collect();
+    let readings_taken = group_readings(views, &every_view, cfg.same_reading_rad).len();
+    if readings_taken >= 2 {
+        let groups = group_readings(views, &used, cfg.same_reading_rad);
+        let rotation = fit_rotation(
+            views,
+            &used,
+            &groups,
+            readings_taken,
+            cfg,
+            &mut warnings,
+            &skipped_list(),
+        )?;
+        let (calib, rotation, rms, inliers, outliers) = rotation;
+        return Ok(LaserPlaneFit {
+            plane: calib.plane,
+            rms_mm: rms * 1e3,
+            points: inliers,
+            outliers,
+            views: fits,
+            laser: calib,
+            rotation: Some(rotation),
+            warnings,
+        });
+    }
+    if used.len() < 2 {
+        return Err(Error::input(
+            "laser views",
+            format!(
+                "the light plane needs the stripe on the board in at least 2 poses; {} of {} \
+                 laser view(s) were usable ({})",
+                used.len(),
+                views.len(),
+                skipped_list()
+            ),
+        ));
+    }
+    let all: Vec<Point3<f64>> = used.iter().flat_map(|(_, p)| p.iter().copied()).collect();
+    let fit = robust_plane(&all, cfg.outlier_sigma)
+        .ok_or_else(|| Error::Internal("light-plane fit did not converge".into()))?;
+    if is_line(&fit.spread) {
+        warnings.push(format!(
+            "the stripe points barely leave one line (spread across it {:.2} mm): the laser \
+             views need boards at different distances or tilts, so the light plane is unreliable",
+            fit.spread[1] * 1e3
+        ));
+    }
+    Ok(LaserPlaneFit {
+        plane: fit.plane,
+        rms_mm: fit.spread[0] * 1e3,
+        points: fit.inliers,
+        outliers: fit.outliers,
+        views: fits,
+        laser: LaserCalib {
+            plane: fit.plane,
+            axis: None,
+            angle_offset_rad: 0.0,
+            calibrated_range_rad: None,
+        },
+        rotation: None,
+        warnings,
+    })
+}
+
+/// Used views grouped by servo reading: sorted, and split wherever two neighbouring readings
+/// are more than `gap` apart. Views without a reading form no group.
+fn group_readings(
+    views: &[LaserView],
+    used: &[(usize, Vec<Point3<f64>>)],
+    gap: f64,
+) -> Vec<Vec<usize>> {
+    let mut with_reading: Vec<(f64, usize)> = used
+        .iter()
+        .enumerate()
+        .filter_map(|(k, (i, _))| views[*i].reading_rad.map(|r| (r, k)))
+        .collect();
+    with_reading.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let mut last = f64::NEG_INFINITY;
+    for (r, k) in with_reading {
+        match groups.last_mut() {
+            Some(g) if r - last <= gap => g.push(k),
+            _ => groups.push(vec![k]),
+        }
+        last = r;
+    }
+    groups
+}
+
+type RotationOutcome = (LaserCalib, RotationFit, f64, usize, usize);
+
+fn fit_rotation(
+    views: &[LaserView],
+    used: &[(usize, Vec<Point3<f64>>)],
+    groups: &[Vec<usize>],
+    readings_taken: usize,
+    cfg: &LaserPlaneConfig,
+    warnings: &mut Vec<String>,
+    skipped: &str,
+) -> Result<RotationOutcome> {
+    let reading_of = |k: usize| views[used[k].0].reading_rad.unwrap_or(0.0);
+    let name_of = |k: usize| views[used[k].0].stripe.name.clone();
+    let mut angles = Vec::with_capacity(groups.len());
+    let mut planes = Vec::new();
+    for g in groups {
+        let reading = g.iter().map(|&k| reading_of(k)).sum::<f64>() / g.len() as f64;
+        let pts: Vec<Point3<f64>> = g.iter().flat_map(|&k| used[k].1.iter().copied()).collect();
+        let names: Vec<String> = g.iter().map(|&k| name_of(k)).collect();
+        let fitted = if g.len() >= 2 {
+            robust_plane(&pts, cfg.outlier_sigma).filter(|f| !is_line(&f.spread))
+        } else {
+            None
+        };
+        let note = match (&fitted, g.len()) {
+            (Some(_), _) => None,
+            (None, 1) => Some(
+                "one board pose only: its stripe is a line, not a plane; its points count in \
+                 the joint fit only"
+                    .to_string(),
+            ),
+            (None, _) => Some(
+                "the boards' stripes are one line (parallel boards): no plane; the points count \
+                 in the joint fit only"
+                    .to_string(),
+            ),
+        };
+        if let Some(n) = &note {
+            warnings.push(format!(
+                "servo reading {:.4} rad ({}): {n}",
+                reading,
+                names.join(", ")
+            ));
+        }
+        if let Some(f) = &fitted {
+            planes.push(axis::ReadingPlane {
+                reading_rad: reading,
+                plane: f.plane,
+            });
+        }
+        angles.push(AngleFit {
+            reading_rad: reading,
+            views: names,
+            points: pts.len(),
+            plane: fitted.as_ref().map(|f| f.plane),
+            plane_rms_mm: fitted.as_ref().map(|f| f.spread[0] * 1e3),
+            model_rms_mm: 0.0,
+            model_vs_plane_deg: None,
+            model_vs_plane_mm: None,
+            note,
+        });
+    }
+    if planes.len() < 2 {
+        let per_angle: Vec<String> = angles
+            .iter()
+            .map(|a| {
+                format!(
+                    "reading {:.4} rad: {} ({})",
+                    a.reading_rad,
+                    a.views.join(", "),
+                    a.note.as_deref().unwrap_or("plane fitted")
+                )
+            })
+            .collect();
+        return Err(Error::input(
+            "laser views",
+            format!(
+                "the laser views were taken at {} servo readings, so the laser rotates, but only \
+                 {} light plane(s) could be fitted and the rotation axis needs at least 2 (each \
+                 reading needs the stripe on 2 or more boards at different distances or tilts): \
+                 {}{}",
+                readings_taken,
+                planes.len(),
+                per_angle.join("; "),
+                if skipped.is_empty() {
+                    String::new()
+                } else {
+                    format!("; skipped: {skipped}")
+                }
+            ),
+        ));
+    }
+    let (start, observable) = axis::initial_model(&planes)
+        .ok_or_else(|| Error::Internal("rotation axis: the planes do not determine it".into()))?;
+    if !observable {
+        warnings.push(
+            "two light planes only: the rotation axis is taken as their intersection line (the \
+             paper's assumption that the axis lies in the sheet); an axis offset from the sheet \
+             is not observable without a third servo reading"
+                .to_string(),
+        );
+    }
+    let mut sheet_points = Vec::new();
+    let mut group_of_point = Vec::new();
+    for (gi, g) in groups.iter().enumerate() {
+        for &k in g {
+            for p in &used[k].1 {
+                sheet_points.push(axis::SheetPoint {
+                    reading_rad: reading_of(k),
+                    point: p.coords,
+                });
+                group_of_point.push(gi);
+            }
+        }
+    }
+    let refined = axis::refine(&start, &sheet_points, !observable, &cfg.axis);
+    if !refined.converged {
+        warnings.push(format!(
+            "the joint sheet refinement did not converge in {} iterations",
+            refined.iterations
+        ));
+    }
+    let readings: Vec<f64> = used
+        .iter()
+        .filter_map(|(i, _)| views[*i].reading_rad)
+        .collect();
+    let range = [
+        readings.iter().copied().fold(f64::INFINITY, f64::min),
+        readings.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    ];
+    let calib = refined.model.to_laser_calib(Some(range));
+    for (gi, a) in angles.iter_mut().enumerate() {
+        let res: Vec<f64> = refined
+            .residuals
+            .iter()
+            .zip(&refined.inlier)
+            .zip(&group_of_point)
+            .filter(|((_, &inl), &g)| inl && g == gi)
+            .map(|((r, _), _)| *r)
+            .collect();
+        a.model_rms_mm = rms(&res) * 1e3;
+        if let Some(own) = a.plane {
+            let model = calib.plane_at(a.reading_rad);
+            let pts = groups[gi].iter().flat_map(|&k| used[k].1.iter());
+            let (sum, n) = pts.fold((Vector3::zeros(), 0usize), |(s, n), p| {
+                (s + p.coords, n + 1)
+            });
+            let centroid = sum / n.max(1) as f64;
+            let (nm, no) = (
+                Vector3::new(model[0], model[1], model[2]),
+                Vector3::new(own[0], own[1], own[2]),
+            );
+            a.model_vs_plane_deg = Some(axis::direction_angle_deg(&nm, &no));
+            // Where the model's sheet and this plane cross the ray to the points' centroid.
+            let along = |pl: &[f64; 4], n: &Vector3<f64>| -pl[3] / n.dot(&centroid.normalize());
+            a.model_vs_plane_mm = Some((along(&model, &nm) - along(&own, &no)).abs() * 1e3);
+        }
+    }
+    let inlier_res: Vec<f64> = refined
+        .residuals
+        .iter()
+        .zip(&refined.inlier)
+        .filter(|(_, &i)| i)
+        .map(|(r, _)| *r)
+        .collect();
+    let inliers = inlier_res.len();
+    let m = &refined.model;
+    let fit = RotationFit {
+        angles,
+        axis_point: m.point.into(),
+        axis_direction: m.direction.into(),
+        angle_offset_rad: calib.angle_offset_rad,
+        calibrated_range_rad: range,
+        axis_distance_mm: m.axis_distance_m * 1e3,
+        axis_distance_observable: observable,
+        axis_direction_sd_deg: refined.direction_sd_deg,
+        initial_axis_direction: start.direction.into(),
+        iterations: refined.iterations,
+        converged: refined.converged,
+    };
+    Ok((
+        calib,
+        fit,
+        rms(&inlier_res),
+        inliers,
+        sheet_points.len() - inliers,
+    ))
+}
+
+fn rms(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    (v.iter().map(|r| r * r).sum::<f64>() / v.len() as f64).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plane_through_recovers_an_analytic_plane() {
+        let n = Vector3::new(0.0, -0.95, 0.3).normalize();
+        let d = -0.1;
+        let u = n.cross(&Vector3::x()).normalize();
+        let v = n.cross(&u);
+        let origin = n * -d;
+        let pts: Vec<Point3<f64>> = (0..50)
+            .map(|i| {
+                let a = (i % 10) as f64 * 0.01;
+                let b = (i / 10) as f64 * 0.01;
+                Point3::from(origin + u * a + v * b)
+            })
+            .collect();
+        let (plane, spread) = plane_through(&pts).unwrap();
+        let got = Vector3::new(plane[0], plane[1], plane[2]);
+        assert!((got.dot(&n).abs() - 1.0).abs() < 1e-12);
+        assert!((plane[3].abs() - d.abs()).abs() < 1e-12);
+        assert!(spread[0] < 1e-12);
+        assert!(plane[3] < 0.0);
+    }
+
+    #[test]
+    fn grid_membership_follows_the_quad() {
+        let quad = [
+            Point2::new(10.0, 10.0),
+            Point2::new(50.0, 12.0),
+            Point2::new(48.0, 40.0),
+            Point2::new(12.0, 38.0),
+        ];
+        assert!(inside_grid(Point2::new(30.0, 25.0), &quad, 0.0));
+        assert!(!inside_grid(Point2::new(5.0, 25.0), &quad, 0.0));
+        assert!(inside_grid(Point2::new(8.0, 25.0), &quad, 5.0));
+        let reversed = [quad[3], quad[2], quad[1], quad[0]];
+        assert!(inside_grid(Point2::new(30.0, 25.0), &reversed, 0.0));
+        assert!(!inside_grid(Point2::new(60.0, 25.0), &reversed, 0.0));
+    }
+}
