@@ -305,3 +305,127 @@ fn calibrate_port_reproduces_the_papers_d0() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("n_glass"), "{err}");
 }
+
+/// The committed tiny scenario's calibration folder (one fixed laser angle, six laser views),
+/// copied so a test can change it.
+fn tiny_calib_copy(dir: &Path) -> std::path::PathBuf {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("testdata/tiny/calib");
+    let dst = dir.join("calib");
+    std::fs::create_dir_all(&dst).unwrap();
+    for e in std::fs::read_dir(&src).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, dst.join(p.file_name().unwrap())).unwrap();
+    }
+    dst
+}
+
+fn write_angles(dir: &Path, rows: &[(&str, &str)]) {
+    let mut text = String::from("file,angle_rad\n");
+    for (f, a) in rows {
+        text.push_str(&format!("{f},{a}\n"));
+    }
+    std::fs::write(dir.join("angles.csv"), text).unwrap();
+}
+
+fn calibrate_dir(dir: &Path) -> (i32, String, String, std::path::PathBuf) {
+    let out = dir.join("out.json");
+    let (code, stdout, err) = uwsld(&["calibrate", s(dir), "--out", s(&out), "--json"]);
+    (code, stdout, err, out)
+}
+
+#[test]
+fn angles_csv_faults_name_the_file_and_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tiny_calib_copy(tmp.path());
+    let all: Vec<String> = (0..6).map(|k| format!("laser_{k:02}.png")).collect();
+    // A laser view without a row.
+    let rows: Vec<(&str, &str)> = all[..5].iter().map(|f| (f.as_str(), "0.0")).collect();
+    write_angles(&dir, &rows);
+    let (code, _, err, out) = calibrate_dir(&dir);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("angles.csv") && err.contains("laser_05.png"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    // An unparsable angle on the third line, then a NaN on the fourth.
+    for (bad, line) in [("zero", "line 3"), ("NaN", "line 4")] {
+        let mut rows: Vec<(&str, &str)> = all.iter().map(|f| (f.as_str(), "0.0")).collect();
+        if bad == "zero" {
+            rows[1].1 = bad;
+        } else {
+            rows[2].1 = bad;
+        }
+        write_angles(&dir, &rows);
+        let (code, _, err, _) = calibrate_dir(&dir);
+        assert_eq!(code, 2, "{err}");
+        assert!(
+            err.contains("angles.csv") && err.contains(line),
+            "{bad}: {err}"
+        );
+    }
+    // A wrong header.
+    std::fs::write(dir.join("angles.csv"), "name,angle\nlaser_00.png,0\n").unwrap();
+    let (code, _, err, _) = calibrate_dir(&dir);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("angles.csv") && err.contains("line 1"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_rotating_laser_needs_two_planes_and_readings_that_match_the_views() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tiny_calib_copy(tmp.path());
+    // Every view at its own reading: no reading has two boards, so no plane at all.
+    let names: Vec<String> = (0..6).map(|k| format!("laser_{k:02}.png")).collect();
+    let angles = ["0.0", "0.1", "0.2", "0.3", "0.4", "0.5"];
+    let rows: Vec<(&str, &str)> = names.iter().map(String::as_str).zip(angles).collect();
+    write_angles(&dir, &rows);
+    let (code, _, err, out) = calibrate_dir(&dir);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("6 servo readings")
+            && err.contains("at least 2")
+            && err.contains("laser_03.png"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    // Two readings 5.7° apart over views of one fixed sheet: the planes do not turn.
+    let angles = ["0.0", "0.0", "0.0", "0.1", "0.1", "0.1"];
+    let rows: Vec<(&str, &str)> = names.iter().map(String::as_str).zip(angles).collect();
+    write_angles(&dir, &rows);
+    let (code, _, err, _) = calibrate_dir(&dir);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("do not match the views"), "{err}");
+}
+
+#[test]
+fn stripe_free_laser_views_are_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tiny_calib_copy(tmp.path());
+    // laser_02 loses its stripe: the laser-on image is its laser-off twin.
+    std::fs::copy(dir.join("laser_02_board.png"), dir.join("laser_02.png")).unwrap();
+    let (code, stdout, err, _) = calibrate_dir(&dir);
+    assert_eq!(code, 0, "{err}");
+    let report: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let warnings = report["warnings"].to_string();
+    assert!(
+        warnings.contains("laser_02.png") && warnings.contains("no stripe"),
+        "{warnings}"
+    );
+    // All of them stripe-free: an error naming each.
+    for k in 0..6 {
+        std::fs::copy(
+            dir.join(format!("laser_{k:02}_board.png")),
+            dir.join(format!("laser_{k:02}.png")),
+        )
+        .unwrap();
+    }
+    let (code, _, err, _) = calibrate_dir(&dir);
+    assert_eq!(code, 2, "{err}");
+    for k in 0..6 {
+        assert!(err.contains(&format!("laser_{k:02}.png")), "{err}");
+    }
+}

@@ -7,6 +7,7 @@
 //! pixel is triangulated with the same camera model the reconstruction uses, so a calibration
 //! error shows here exactly as it will in the cloud.
 pub mod axis;
+pub mod cross_ratio;
 
 use super::detect::{detect_board, BoardSpec, DetectConfig, DetectOutcome};
 use super::file::LaserCalib;
@@ -301,6 +302,14 @@ fn robust_plane(all: &[Point3<f64>], outlier_sigma: f64) -> Option<RobustPlane> 
         inliers: inliers.len(),
         outliers: all.len() - inliers.len(),
     })
+}
+
+/// A plane through points, outliers beyond `outlier_sigma` robust sigmas dropped: the plane
+/// and the inliers' RMS about it, m. None when the points are too few or one line.
+pub fn fit_plane(points: &[Point3<f64>], outlier_sigma: f64) -> Option<([f64; 4], f64)> {
+    robust_plane(points, outlier_sigma)
+        .filter(|f| !is_line(&f.spread))
+        .map(|f| (f.plane, f.spread[0]))
 }
 
 /// Points spread along one line only (all boards parallel, or one pose) leave a plane free to
@@ -598,6 +607,7 @@ fn fit_rotation(
             ),
         ));
     }
+    check_turn(&planes, &angles)?;
     let (start, observable) = axis::initial_model(&planes)
         .ok_or_else(|| Error::Internal("rotation axis: the planes do not determine it".into()))?;
     if !observable {
@@ -693,6 +703,44 @@ fn fit_rotation(
         inliers,
         sheet_points.len() - inliers,
     ))
+}
+
+/// The sheet must turn by what the readings say: planes that stay put (or turn much more or
+/// less) while the readings change mean the readings do not belong to the views.
+fn check_turn(planes: &[axis::ReadingPlane], angles: &[AngleFit]) -> Result<()> {
+    let by_reading =
+        |a: &&axis::ReadingPlane, b: &&axis::ReadingPlane| a.reading_rad.total_cmp(&b.reading_rad);
+    let (Some(lo), Some(hi)) = (
+        planes.iter().min_by(by_reading),
+        planes.iter().max_by(by_reading),
+    ) else {
+        return Ok(());
+    };
+    let normal = |p: &axis::ReadingPlane| Vector3::new(p.plane[0], p.plane[1], p.plane[2]);
+    let turned = axis::direction_angle_deg(&normal(lo), &normal(hi));
+    let span = (hi.reading_rad - lo.reading_rad).to_degrees();
+    if (turned - span).abs() > (0.2 * span).max(0.5) {
+        let names = |r: f64| {
+            angles
+                .iter()
+                .find(|a| a.reading_rad == r)
+                .map(|a| a.views.join(", "))
+                .unwrap_or_default()
+        };
+        return Err(Error::input(
+            "laser views",
+            format!(
+                "the light planes at servo readings {:.4} rad ({}) and {:.4} rad ({}) are \
+                 {turned:.2}° apart, but the readings differ by {span:.2}°: the readings do not \
+                 match the views (a wrong angles.csv or JointState, or a servo that did not move)",
+                lo.reading_rad,
+                names(lo.reading_rad),
+                hi.reading_rad,
+                names(hi.reading_rad)
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn rms(v: &[f64]) -> f64 {
