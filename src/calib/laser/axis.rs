@@ -64,8 +64,11 @@ impl SheetModel {
 /// Every default of the axis estimation in one place.
 #[derive(Debug, Clone)]
 pub struct AxisConfig {
-    /// Gauss–Newton iterations of the joint refinement at most. Default 30.
+    /// Levenberg–Marquardt iterations per weighting at most. Default 50.
     pub max_iterations: usize,
+    /// Rounds of Huber reweighting at most (each re-estimates the residuals' robust sigma).
+    /// Default 6.
+    pub reweightings: usize,
     /// Huber threshold of the joint refinement, in robust sigmas of the point-to-plane
     /// residuals: within it a point counts fully, beyond it linearly. Default 1.345 (95 %
     /// efficiency on Gaussian residuals).
@@ -77,7 +80,8 @@ pub struct AxisConfig {
 impl Default for AxisConfig {
     fn default() -> Self {
         AxisConfig {
-            max_iterations: 30,
+            max_iterations: 50,
+            reweightings: 6,
             huber_sigma: 1.345,
             outlier_sigma: 4.0,
         }
@@ -194,22 +198,51 @@ pub struct Refined {
 
 const PARAMS: usize = 7;
 
+/// Which of the model's freedoms the refinement may use.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Freedoms {
+    /// Estimate the axis distance h (needs three or more planes).
+    pub axis_distance: bool,
+    /// Let the sheet's normal leave the plane perpendicular to the axis (the normals then turn
+    /// on a cone, not a great circle). Off: the axis is parallel to the sheet, as the paper and
+    /// a line laser mounted square to its servo have it.
+    pub cone: bool,
+}
+
 /// The model moved by a local step: axis direction (2), axis point across the axis (2),
-/// reference normal (2), axis distance (1).
-fn step(m: &SheetModel, delta: &SVector<f64, PARAMS>) -> SheetModel {
+/// reference normal about the axis (1) and towards it (1), axis distance (1).
+fn step(m: &SheetModel, delta: &SVector<f64, PARAMS>, free: Freedoms) -> SheetModel {
     let (t1, t2) = tangent_basis(&m.direction);
     let direction = (m.direction + t1 * delta[0] + t2 * delta[1]).normalize();
     let moved = m.point + t1 * delta[2] + t2 * delta[3];
     let point = moved - direction * moved.dot(&direction);
-    let (s1, s2) = tangent_basis(&m.normal);
-    let normal = (m.normal + s1 * delta[4] + s2 * delta[5]).normalize();
+    let about = m.direction.cross(&m.normal);
+    let about = about
+        .try_normalize(1e-12)
+        .unwrap_or_else(|| tangent_basis(&m.normal).0);
+    let towards = m.normal.cross(&about);
+    let mut normal = m.normal + about * delta[4] + towards * delta[5];
+    if !free.cone {
+        normal -= direction * normal.dot(&direction);
+    }
     SheetModel {
         direction,
         point,
-        normal,
+        normal: normal.normalize(),
         axis_distance_m: m.axis_distance_m + delta[6],
         reference_reading_rad: m.reference_reading_rad,
     }
+}
+
+fn fixed_params(free: Freedoms) -> Vec<usize> {
+    let mut fixed = Vec::new();
+    if !free.cone {
+        fixed.push(5);
+    }
+    if !free.axis_distance {
+        fixed.push(6);
+    }
+    fixed
 }
 
 /// Signed distance of each point from the model's sheet at its reading.
@@ -233,98 +266,126 @@ fn robust_sigma(residuals: &[f64]) -> f64 {
     1.4826 * *a.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
-/// Refine the model against every stripe point (point-to-plane residuals, Huber-weighted
-/// Gauss–Newton with Levenberg damping). `fix_axis_distance` keeps h (two planes: the axis
-/// offset from the sheet is not observable).
+fn huber_weights(res: &[f64], cfg: &AxisConfig) -> Vec<f64> {
+    let sigma = robust_sigma(res).max(1e-9);
+    res.iter()
+        .map(|r| {
+            let a = r.abs() / sigma;
+            if a > cfg.outlier_sigma {
+                0.0
+            } else if a > cfg.huber_sigma {
+                cfg.huber_sigma / a
+            } else {
+                1.0
+            }
+        })
+        .collect()
+}
+
+/// Normal equations of the weighted residuals at `model` (central differences: the
+/// residuals are smooth, and 7 parameters over a few thousand points cost milliseconds).
+fn normal_equations(
+    model: &SheetModel,
+    points: &[SheetPoint],
+    res: &[f64],
+    w: &[f64],
+    free: Freedoms,
+) -> (SMatrix<f64, PARAMS, PARAMS>, SVector<f64, PARAMS>) {
+    let fixed = fixed_params(free);
+    let h = 1e-7;
+    let mut columns: Vec<Vec<f64>> = vec![vec![0.0; points.len()]; PARAMS];
+    for (k, column) in columns.iter_mut().enumerate() {
+        if fixed.contains(&k) {
+            continue;
+        }
+        let mut delta = SVector::<f64, PARAMS>::zeros();
+        delta[k] = h;
+        let plus = residuals_of(&step(model, &delta, free), points);
+        delta[k] = -h;
+        let minus = residuals_of(&step(model, &delta, free), points);
+        for (c, (p, m)) in column.iter_mut().zip(plus.iter().zip(&minus)) {
+            *c = (p - m) / (2.0 * h);
+        }
+    }
+    let mut jtj = SMatrix::<f64, PARAMS, PARAMS>::zeros();
+    let mut jtr = SVector::<f64, PARAMS>::zeros();
+    for i in 0..points.len() {
+        let j = SVector::<f64, PARAMS>::from_fn(|k, _| columns[k][i]);
+        jtj += j * j.transpose() * w[i];
+        jtr += j * (w[i] * res[i]);
+    }
+    for k in fixed {
+        jtj[(k, k)] = 1.0;
+        jtr[k] = 0.0;
+    }
+    (jtj, jtr)
+}
+
+/// Refine the model against every stripe point: point-to-plane residuals, Huber weights
+/// re-estimated in an outer loop, Levenberg–Marquardt at fixed weights inside it.
 pub fn refine(
     start: &SheetModel,
     points: &[SheetPoint],
-    fix_axis_distance: bool,
+    free: Freedoms,
     cfg: &AxisConfig,
 ) -> Refined {
     let mut model = start.clone();
+    if !free.cone {
+        model = step(&model, &SVector::zeros(), free);
+    }
     let mut res = residuals_of(&model, points);
-    let mut lambda = 1e-3;
     let mut iterations = 0;
     let mut converged = false;
-    let active = if fix_axis_distance { 6 } else { PARAMS };
-    let mut normal_matrix = SMatrix::<f64, PARAMS, PARAMS>::zeros();
-    let weights_of = |res: &[f64]| -> Vec<f64> {
-        let sigma = robust_sigma(res).max(1e-9);
-        res.iter()
-            .map(|r| {
-                let a = r.abs() / sigma;
-                if a > cfg.outlier_sigma {
-                    0.0
-                } else if a > cfg.huber_sigma {
-                    cfg.huber_sigma / a
-                } else {
-                    1.0
+    let cost = |r: &[f64], w: &[f64]| -> f64 { r.iter().zip(w).map(|(r, w)| w * r * r).sum() };
+    for _ in 0..cfg.reweightings {
+        let w = huber_weights(&res, cfg);
+        let mut lambda = 1e-3;
+        let mut settled = false;
+        let start_of_round = model.clone();
+        for _ in 0..cfg.max_iterations {
+            iterations += 1;
+            let (jtj, jtr) = normal_equations(&model, points, &res, &w, free);
+            let before = cost(&res, &w);
+            let mut improved = false;
+            for _ in 0..12 {
+                let mut damped = jtj;
+                for k in 0..PARAMS {
+                    damped[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
                 }
-            })
-            .collect()
-    };
-    for _ in 0..cfg.max_iterations {
-        iterations += 1;
-        let w = weights_of(&res);
-        let cost = |r: &[f64]| -> f64 { r.iter().zip(&w).map(|(r, w)| w * r * r).sum() };
-        // Central differences: the residuals are smooth, and 7 parameters over a few
-        // thousand points cost milliseconds.
-        let h = 1e-7;
-        let mut jac = vec![[0.0; PARAMS]; points.len()];
-        for k in 0..active {
-            let mut delta = SVector::<f64, PARAMS>::zeros();
-            delta[k] = h;
-            let plus = residuals_of(&step(&model, &delta), points);
-            delta[k] = -h;
-            let minus = residuals_of(&step(&model, &delta), points);
-            for (i, row) in jac.iter_mut().enumerate() {
-                row[k] = (plus[i] - minus[i]) / (2.0 * h);
-            }
-        }
-        let mut jtj = SMatrix::<f64, PARAMS, PARAMS>::zeros();
-        let mut jtr = SVector::<f64, PARAMS>::zeros();
-        for ((row, r), w) in jac.iter().zip(&res).zip(&w) {
-            let j = SVector::<f64, PARAMS>::from_column_slice(row);
-            jtj += j * j.transpose() * *w;
-            jtr += j * (*w * r);
-        }
-        if fix_axis_distance {
-            jtj[(6, 6)] = 1.0;
-        }
-        normal_matrix = jtj;
-        let before = cost(&res);
-        let mut improved = false;
-        for _ in 0..10 {
-            let mut damped = jtj;
-            for k in 0..PARAMS {
-                damped[(k, k)] *= 1.0 + lambda;
-            }
-            let Some(delta) = damped.cholesky().map(|c| c.solve(&(-jtr))) else {
+                let Some(delta) = damped.cholesky().map(|c| c.solve(&(-jtr))) else {
+                    lambda *= 10.0;
+                    continue;
+                };
+                let candidate = step(&model, &delta, free);
+                let cand_res = residuals_of(&candidate, points);
+                let after = cost(&cand_res, &w);
+                if after <= before {
+                    let gain = (before - after) / before.max(1e-300);
+                    model = candidate;
+                    res = cand_res;
+                    lambda = (lambda * 0.3).max(1e-12);
+                    improved = true;
+                    settled = gain < 1e-12 || delta.norm() < 1e-12;
+                    break;
+                }
                 lambda *= 10.0;
-                continue;
-            };
-            let candidate = step(&model, &delta);
-            let cand_res = residuals_of(&candidate, points);
-            if cost(&cand_res) <= before {
-                let small = delta.norm() < 1e-12;
-                model = candidate;
-                res = cand_res;
-                lambda = (lambda * 0.3).max(1e-9);
-                improved = true;
-                if small {
-                    converged = true;
-                }
+            }
+            if !improved || settled {
+                settled = true;
                 break;
             }
-            lambda *= 10.0;
         }
-        if !improved || converged {
+        // A round that no longer moves the model ends the reweighting.
+        let moved = direction_angle_deg(&model.direction, &start_of_round.direction)
+            + (model.point - start_of_round.point).norm() * 1e3
+            + direction_angle_deg(&model.normal, &start_of_round.normal);
+        if settled && moved < 1e-9 {
             converged = true;
             break;
         }
+        converged = settled;
     }
-    let w = weights_of(&res);
+    let w = huber_weights(&res, cfg);
     let inlier: Vec<bool> = w.iter().map(|&w| w > 0.0).collect();
     let used: Vec<f64> = res
         .iter()
@@ -332,9 +393,12 @@ pub fn refine(
         .filter(|(_, &i)| i)
         .map(|(r, _)| *r)
         .collect();
+    let active = PARAMS - fixed_params(free).len();
     let dof = (used.len() as f64 - active as f64).max(1.0);
     let variance = used.iter().map(|r| r * r).sum::<f64>() / dof;
-    let direction_sd_deg = normal_matrix
+    let unit_w: Vec<f64> = inlier.iter().map(|&i| if i { 1.0 } else { 0.0 }).collect();
+    let (jtj, _) = normal_equations(&model, points, &res, &unit_w, free);
+    let direction_sd_deg = jtj
         .try_inverse()
         .map(|cov| {
             let block = cov.fixed_view::<2, 2>(0, 0).into_owned() * variance;
@@ -443,6 +507,11 @@ mod tests {
             .collect()
     }
 
+    const FREE: Freedoms = Freedoms {
+        axis_distance: true,
+        cone: true,
+    };
+
     #[test]
     fn noise_free_planes_give_the_exact_axis() {
         let truth = TrueSheet::example();
@@ -462,7 +531,7 @@ mod tests {
             .enumerate()
             .flat_map(|(k, &r)| points_on(&truth, r, 0.0, k * 1000))
             .collect();
-        let fit = refine(&start, &points, false, &AxisConfig::default());
+        let fit = refine(&start, &points, FREE, &AxisConfig::default());
         let calib = fit.model.to_laser_calib(None);
         for r in [-0.35, -0.3, 0.0, 0.17, 0.3, 0.35] {
             let (a, b) = (calib.plane_at(r), truth.plane(r));
@@ -513,7 +582,7 @@ mod tests {
             .enumerate()
             .flat_map(|(k, &r)| points_on(&truth, r, 4e-5, k * 1000))
             .collect();
-        let fit = refine(&start, &points, false, &AxisConfig::default());
+        let fit = refine(&start, &points, FREE, &AxisConfig::default());
         let calib = fit.model.to_laser_calib(None);
         let mut worst: (f64, f64) = (0.0, 0.0);
         for &r in &readings {

@@ -41,6 +41,20 @@ pub struct LaserPlaneConfig {
     pub same_reading_rad: f64,
     /// The rotation axis and the joint sheet refinement.
     pub axis: axis::AxisConfig,
+    /// Let the sheet's normal tilt out of the plane perpendicular to the axis (see
+    /// [`axis::Freedoms::cone`]). Default false: over a servo sweep of ±6.5° that tilt moves
+    /// the sheets by (1 − cos 6.5°) = 0.6 % of itself, so the views cannot see it (freed, it
+    /// wandered 2.5° off on the simulated session, the planes unchanged); the axis is then
+    /// taken parallel to the sheet, as the paper takes it.
+    pub cone: bool,
+    /// Refine the sheet model on the per-reading planes (each stripe point moved onto its
+    /// reading's plane, so the planes count over the area their points cover) rather than on
+    /// the raw points. A board pose's error shifts all of that view's points together by up to
+    /// a few tenths of a mm; a reading's plane through three or more boards averages those
+    /// shifts, and on raw points the model follows each view's shift weighted by its point
+    /// count instead. Readings with a line only (one board) count with their raw points.
+    /// Default true.
+    pub refine_on_planes: bool,
 }
 
 impl Default for LaserPlaneConfig {
@@ -55,6 +69,8 @@ impl Default for LaserPlaneConfig {
             min_points_per_view: 10,
             same_reading_rad: 0.5f64.to_radians(),
             axis: axis::AxisConfig::default(),
+            cone: false,
+            refine_on_planes: true,
         }
     }
 }
@@ -622,16 +638,32 @@ fn fit_rotation(
     let mut group_of_point = Vec::new();
     for (gi, g) in groups.iter().enumerate() {
         for &k in g {
+            let own = angles[gi].plane.filter(|_| cfg.refine_on_planes);
             for p in &used[k].1 {
+                let point = match own {
+                    Some(pl) => {
+                        let n = Vector3::new(pl[0], pl[1], pl[2]);
+                        p.coords - n * (n.dot(&p.coords) + pl[3])
+                    }
+                    None => p.coords,
+                };
                 sheet_points.push(axis::SheetPoint {
                     reading_rad: reading_of(k),
-                    point: p.coords,
+                    point,
                 });
                 group_of_point.push(gi);
             }
         }
     }
-    let refined = axis::refine(&start, &sheet_points, !observable, &cfg.axis);
+    let refined = axis::refine(
+        &start,
+        &sheet_points,
+        axis::Freedoms {
+            axis_distance: observable,
+            cone: cfg.cone,
+        },
+        &cfg.axis,
+    );
     if !refined.converged {
         warnings.push(format!(
             "the joint sheet refinement did not converge in {} iterations",
