@@ -5,6 +5,7 @@
 //! and the seabed surrounds it. Stages: seabed fit → pipe candidates (clearly above the seabed) →
 //! robust cylinder → per-point axial coordinate and radius → profile → segments with edges
 //! refined from the points themselves (not from bin centres).
+pub mod block;
 mod cylinder;
 mod seabed;
 mod segment;
@@ -14,6 +15,7 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 
+pub use block::{measure_block, BlockConfig, BlockMeasurement, Dimension};
 pub use seabed::SeabedModel;
 
 /// Every tunable of [`fit_pipe`]. The defaults are chosen for inspection-class clouds

@@ -1,0 +1,612 @@
+//! Dimensions of the stepped calibration block (paper table 9) from a world-frame cloud.
+//!
+//! The block stands on a flat floor: three tiers, each narrower along the block's length than
+//! the one below, all of one width. The scanner sees the floor and the three tier tops; its
+//! profiles (one per camera frame) run across the block. Stages: floor plane (robust) → tier
+//! tops as the three levels the heights above it pile up at → the block's heading from the tops'
+//! footprint, refined by the tops' long edges → widths from each profile's ends on a top,
+//! lengths from the first and last profile on a top, heights from the levels. Edges are taken
+//! half a sample beyond the last sample on a top (the true edge lies anywhere in the gap to the
+//! next sample), which removes the half-spacing bias of extreme samples.
+use crate::error::{Error, Result};
+use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// Every tunable of [`measure_block`], with its default.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BlockConfig {
+    /// Height histogram bin. Default 0.5 mm: finer than the noise of one level (≈ 0.1–0.3 mm)
+    /// is pointless, coarser blurs the floor's tilt residue into neighbouring bins.
+    pub level_bin_mm: f64,
+    /// A level (floor or tier top) holds at least this share of the points. Default 0.02: the
+    /// smallest top (tier 3, 50 × 60 mm) holds ≈ 10 % of a block scan; side walls and strays
+    /// spread over many bins and stay below it.
+    pub min_level_fraction: f64,
+    /// Points within this height of a level's centre belong to it (before the robust refit,
+    /// which then keeps 3.5 robust sigmas). Default 2 mm: far above the noise, far below the
+    /// 25 mm steps.
+    pub level_band_mm: f64,
+    /// Levels closer than this are one level. Default 5 mm.
+    pub min_step_mm: f64,
+    /// Profiles within this distance of a top's ends along the block, or of the start of the
+    /// tier above, are not used for widths (the stripe there straddles an edge). Default 2 mm.
+    pub end_margin_mm: f64,
+    /// A profile needs this many points on a top to give a width. Default 20.
+    pub min_profile_points: usize,
+    /// Across-track strips (from the block's centreline, mm) where the tier-1 lengths are
+    /// measured: `Y1` on the left (+v) and `Y2` on the right. Defaults [10, 25] and [−25, −10]
+    /// (the contract's strips: clear of the side edges, where the sheet grazes).
+    pub left_strip_mm: [f64; 2],
+    pub right_strip_mm: [f64; 2],
+    /// Strip of the tier-3 length `Y3`. Default [−25, 25].
+    pub centre_strip_mm: [f64; 2],
+    /// Profiles used at each end of a top to measure the local profile spacing. Default 8.
+    pub spacing_profiles: usize,
+}
+
+impl Default for BlockConfig {
+    fn default() -> Self {
+        BlockConfig {
+            level_bin_mm: 0.5,
+            min_level_fraction: 0.02,
+            level_band_mm: 2.0,
+            min_step_mm: 5.0,
+            end_margin_mm: 2.0,
+            min_profile_points: 20,
+            left_strip_mm: [10.0, 25.0],
+            right_strip_mm: [-25.0, -10.0],
+            centre_strip_mm: [-25.0, 25.0],
+            spacing_profiles: 8,
+        }
+    }
+}
+
+/// One measured dimension (report.json `dimensions[]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dimension {
+    /// `X1`…`X3`, `Y1`…`Y3`, `Z1`…`Z3`.
+    pub name: String,
+    pub description: String,
+    pub measured_mm: f64,
+    /// One standard deviation from the points' own scatter and the sampling (the gap in which
+    /// an edge can lie); calibration and pose errors are not in it.
+    pub uncertainty_mm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BlockMeasurement {
+    pub dimensions: Vec<Dimension>,
+    /// Heading of the block's length in the world frame (from world +x, about the floor
+    /// normal), degrees.
+    pub yaw_deg: f64,
+    /// Robust sigma of the floor points about the floor plane, mm.
+    pub floor_sigma_mm: f64,
+    /// Points on the floor and on each tier top.
+    pub level_points: [usize; 4],
+    pub warnings: Vec<String>,
+}
+
+/// A tier-top point in the block frame: u along the block, v across (left +), mm.
+#[derive(Debug, Clone, Copy)]
+struct Local {
+    u: f64,
+    v: f64,
+    frame: u32,
+}
+
+/// Measures the block's table-9 dimensions. `points` are world-frame metres (z up), `frames`
+/// the camera frame of each point (its profile); non-finite points are skipped.
+///
+/// Errors: [`Error::Input`] when the cloud holds no floor and three tier tops, or a top too
+/// sparse to measure; [`Error::Usage`] when `frames` does not match `points`.
+pub fn measure_block(
+    points: &[Point3<f64>],
+    frames: &[u32],
+    cfg: &BlockConfig,
+) -> Result<BlockMeasurement> {
+    if frames.len() != points.len() {
+        return Err(Error::Usage(format!(
+            "measure_block: {} points but {} frame indices",
+            points.len(),
+            frames.len()
+        )));
+    }
+    let (pts, frames): (Vec<Vector3<f64>>, Vec<u32>) = points
+        .iter()
+        .zip(frames)
+        .filter(|(p, _)| p.coords.iter().all(|c| c.is_finite()))
+        .map(|(p, &f)| (p.coords * 1e3, f))
+        .unzip();
+    let mut warnings = Vec::new();
+    let (normal, offset, floor_sigma) = floor_plane(&pts, cfg)?;
+    let heights: Vec<f64> = pts.iter().map(|p| normal.dot(p) + offset).collect();
+    let tiers = tier_levels(&heights, cfg)?;
+    let floor_idx = level_members(&heights, 0.0, floor_sigma, cfg);
+    let mut tier_idx: Vec<Vec<usize>> = Vec::new();
+    let mut tier_h = [0.0f64; 3];
+    let mut tier_se = [0.0f64; 3];
+    for (k, &level) in tiers.iter().enumerate() {
+        let (centre, sigma) = robust_level(&heights, level, cfg);
+        let idx = level_members(&heights, centre, sigma, cfg);
+        let hs: Vec<f64> = idx.iter().map(|&i| heights[i]).collect();
+        tier_h[k] = mean(&hs);
+        tier_se[k] = std_dev(&hs) / (hs.len().max(1) as f64).sqrt();
+        tier_idx.push(idx);
+    }
+    let floor_hs: Vec<f64> = floor_idx.iter().map(|&i| heights[i]).collect();
+    let floor_h = mean(&floor_hs);
+    let floor_se = std_dev(&floor_hs) / (floor_hs.len().max(1) as f64).sqrt();
+
+    // The block frame: z the floor normal, u the long axis of the tops' footprint.
+    let ex = {
+        let x = Vector3::x() - normal * normal.x;
+        if x.norm() > 1e-6 {
+            x.normalize()
+        } else {
+            normal.cross(&Vector3::y()).normalize()
+        }
+    };
+    let ey = normal.cross(&ex);
+    let top_xy: Vec<Vector2<f64>> = tier_idx
+        .iter()
+        .flatten()
+        .map(|&i| Vector2::new(ex.dot(&pts[i]), ey.dot(&pts[i])))
+        .collect();
+    let mut yaw = principal_heading(&top_xy);
+    let to_local = |yaw: f64, i: usize| {
+        let (s, c) = yaw.sin_cos();
+        let (x, y) = (ex.dot(&pts[i]), ey.dot(&pts[i]));
+        Local {
+            u: c * x + s * y,
+            v: -s * x + c * y,
+            frame: frames[i],
+        }
+    };
+    let mut tops: Vec<Vec<Local>> = Vec::new();
+    let mut widths = Vec::new();
+    // Twice: the second pass corrects the heading by the slope the first found along the
+    // tops' long edges (a footprint's principal axis leans toward denser-sampled corners).
+    for pass in 0..2 {
+        tops = tier_idx
+            .iter()
+            .map(|idx| idx.iter().map(|&i| to_local(yaw, i)).collect())
+            .collect();
+        let extents: Vec<[f64; 2]> = tops.iter().map(|t| u_extent(t)).collect::<Result<_>>()?;
+        widths = Vec::new();
+        let mut slopes = Vec::new();
+        for k in 0..3 {
+            // Tier k's top is exposed outside tier k+1's extent.
+            let covered = extents.get(k + 1).copied();
+            let w = profile_widths(&tops[k], extents[k], covered, cfg);
+            if w.widths.len() < 3 {
+                return Err(Error::input(
+                    std::path::Path::new("cloud"),
+                    format!(
+                        "tier {} top: only {} profiles cross it fully; too few to measure its width",
+                        k + 1,
+                        w.widths.len()
+                    ),
+                ));
+            }
+            slopes.extend(w.slope);
+            widths.push(w);
+        }
+        if pass == 0 && !slopes.is_empty() {
+            yaw += mean(&slopes).atan();
+        }
+    }
+    // The block's centreline, from tier 1's edges, places the length strips.
+    let centre_v = widths[0].centre_v;
+    let mut dims = Vec::new();
+    for (k, w) in widths.iter().enumerate() {
+        dims.push(Dimension {
+            name: format!("X{}", k + 1),
+            description: format!("width of the top of tier {} (across the block)", k + 1),
+            measured_mm: w.width,
+            uncertainty_mm: w.se,
+        });
+    }
+    let strip = |s: [f64; 2]| [centre_v + s[0], centre_v + s[1]];
+    let lengths = [
+        (
+            0,
+            strip(cfg.left_strip_mm),
+            "Y1",
+            "length of tier 1's top along its left side",
+        ),
+        (
+            0,
+            strip(cfg.right_strip_mm),
+            "Y2",
+            "length of tier 1's top along its right side",
+        ),
+        (
+            2,
+            strip(cfg.centre_strip_mm),
+            "Y3",
+            "length of tier 3's top",
+        ),
+    ];
+    for (k, band, name, description) in lengths {
+        let (len, unc) = strip_length(&tops[k], band, cfg).ok_or_else(|| {
+            Error::input(
+                std::path::Path::new("cloud"),
+                format!("{name}: too few profiles on tier {} in its strip", k + 1),
+            )
+        })?;
+        dims.push(Dimension {
+            name: name.into(),
+            description: description.into(),
+            measured_mm: len,
+            uncertainty_mm: unc,
+        });
+    }
+    let lower = [
+        (floor_h, floor_se),
+        (tier_h[0], tier_se[0]),
+        (tier_h[1], tier_se[1]),
+    ];
+    for k in 0..3 {
+        let what = match k {
+            0 => "tier 1 top above the floor".to_string(),
+            _ => format!("tier {} top above tier {} top", k + 1, k),
+        };
+        dims.push(Dimension {
+            name: format!("Z{}", k + 1),
+            description: what,
+            measured_mm: tier_h[k] - lower[k].0,
+            uncertainty_mm: tier_se[k].hypot(lower[k].1),
+        });
+    }
+    if floor_idx.len() < 100 {
+        warnings.push(format!(
+            "only {} floor points: Z1 rests on a thin floor sample",
+            floor_idx.len()
+        ));
+    }
+    Ok(BlockMeasurement {
+        dimensions: dims,
+        yaw_deg: yaw.to_degrees(),
+        floor_sigma_mm: floor_sigma,
+        level_points: [
+            floor_idx.len(),
+            tier_idx[0].len(),
+            tier_idx[1].len(),
+            tier_idx[2].len(),
+        ],
+        warnings,
+    })
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn std_dev(v: &[f64]) -> f64 {
+    let m = mean(v);
+    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len().max(2) - 1) as f64).sqrt()
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Median and MAD-based sigma.
+fn median_sigma(v: &[f64]) -> (f64, f64) {
+    let mut w = v.to_vec();
+    let m = median(&mut w);
+    let mut dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
+    (m, 1.4826 * median(&mut dev))
+}
+
+/// Peaks of a height histogram holding at least `min_count` points, lowest first: (centre,
+/// count), merged when closer than `min_step`.
+fn histogram_levels(
+    heights: &[f64],
+    bin: f64,
+    min_count: usize,
+    min_step: f64,
+) -> Vec<(f64, usize)> {
+    let mut hist: BTreeMap<i64, usize> = BTreeMap::new();
+    for &h in heights {
+        *hist.entry((h / bin).floor() as i64).or_insert(0) += 1;
+    }
+    // Weighted three-bin sums, so a level split across a bin boundary still counts whole and
+    // a level inside one bin still peaks there.
+    let count = |b: i64| -> usize {
+        let at = |k: i64| hist.get(&k).copied().unwrap_or(0);
+        at(b - 1) + 2 * at(b) + at(b + 1)
+    };
+    let mut peaks: Vec<(f64, usize)> = Vec::new();
+    let candidates: std::collections::BTreeSet<i64> =
+        hist.keys().flat_map(|&b| [b - 1, b, b + 1]).collect();
+    for b in candidates {
+        let c = count(b);
+        if c >= 2 * min_count && c >= count(b - 1) && c > count(b + 1) {
+            peaks.push(((b as f64 + 0.5) * bin, c / 2));
+        }
+    }
+    let mut merged: Vec<(f64, usize)> = Vec::new();
+    for p in peaks {
+        match merged.last_mut() {
+            Some(last) if p.0 - last.0 < min_step => {
+                if p.1 > last.1 {
+                    *last = p;
+                }
+            }
+            _ => merged.push(p),
+        }
+    }
+    merged
+}
+
+/// The floor: the lowest well-populated height level, refined to a plane by least squares over
+/// its points with MAD rejection. Returns the plane's unit normal (z up), offset (mm; height of
+/// a point p is n·p + offset, 0 on the floor) and the floor's robust sigma.
+fn floor_plane(pts: &[Vector3<f64>], cfg: &BlockConfig) -> Result<(Vector3<f64>, f64, f64)> {
+    let min_count = ((pts.len() as f64 * cfg.min_level_fraction) as usize).max(30);
+    let no_floor = |why: String| Error::input(std::path::Path::new("cloud"), why);
+    let mut normal = Vector3::z();
+    let mut offset;
+    // Coarse bins first: a tilted world frame (fused attitude) spreads the floor over a few mm.
+    let zs: Vec<f64> = pts.iter().map(|p| p.z).collect();
+    let levels = histogram_levels(&zs, 4.0 * cfg.level_bin_mm, min_count, cfg.min_step_mm);
+    let first = levels.first().ok_or_else(|| {
+        no_floor(format!(
+            "no height level holds {min_count} of {} points",
+            pts.len()
+        ))
+    })?;
+    offset = -first.0;
+    let mut band = 2.0 * cfg.level_band_mm;
+    let mut sigma = band;
+    for _ in 0..6 {
+        let near: Vec<Vector3<f64>> = pts
+            .iter()
+            .filter(|p| (normal.dot(p) + offset).abs() <= band)
+            .copied()
+            .collect();
+        if near.len() < 3 {
+            return Err(no_floor("no floor points".into()));
+        }
+        let c = near.iter().sum::<Vector3<f64>>() / near.len() as f64;
+        let cov: Matrix3<f64> = near.iter().map(|p| (p - c) * (p - c).transpose()).sum();
+        let eig = SymmetricEigen::new(cov);
+        let i = eig.eigenvalues.imin();
+        let mut n: Vector3<f64> = eig.eigenvectors.column(i).into_owned();
+        if n.z < 0.0 {
+            n = -n;
+        }
+        if n.z < 0.9 {
+            return Err(no_floor(format!(
+                "the lowest level is tilted {:.0}° from the world's up axis: not a floor",
+                n.z.acos().to_degrees()
+            )));
+        }
+        normal = n;
+        offset = -n.dot(&c);
+        let residuals: Vec<f64> = near.iter().map(|p| normal.dot(p) + offset).collect();
+        sigma = median_sigma(&residuals).1.max(1e-3);
+        band = (3.5 * sigma)
+            .min(cfg.level_band_mm)
+            .max(4.0 * cfg.level_bin_mm.min(0.25));
+    }
+    Ok((normal, offset, sigma))
+}
+
+/// The three tier tops: the levels above the floor, highest three by count, lowest first.
+fn tier_levels(heights: &[f64], cfg: &BlockConfig) -> Result<[f64; 3]> {
+    let min_count = ((heights.len() as f64 * cfg.min_level_fraction) as usize).max(30);
+    let above: Vec<f64> = heights
+        .iter()
+        .copied()
+        .filter(|&h| h > cfg.min_step_mm)
+        .collect();
+    let mut levels = histogram_levels(&above, cfg.level_bin_mm, min_count, cfg.min_step_mm);
+    if levels.len() < 3 {
+        return Err(Error::input(
+            std::path::Path::new("cloud"),
+            format!(
+                "found {} level(s) above the floor holding ≥ {min_count} points; a stepped block \
+                 has three tier tops",
+                levels.len()
+            ),
+        ));
+    }
+    levels.sort_by_key(|l| std::cmp::Reverse(l.1));
+    let mut top3: Vec<f64> = levels[..3].iter().map(|l| l.0).collect();
+    top3.sort_by(f64::total_cmp);
+    Ok([top3[0], top3[1], top3[2]])
+}
+
+/// A level's robust centre and sigma from the points within the band of `level`.
+fn robust_level(heights: &[f64], level: f64, cfg: &BlockConfig) -> (f64, f64) {
+    let mut centre = level;
+    let mut sigma = cfg.level_band_mm;
+    for _ in 0..4 {
+        let band = (3.5 * sigma).min(cfg.level_band_mm);
+        let near: Vec<f64> = heights
+            .iter()
+            .copied()
+            .filter(|h| (h - centre).abs() <= band)
+            .collect();
+        if near.len() < 3 {
+            break;
+        }
+        let (m, s) = median_sigma(&near);
+        centre = m;
+        sigma = s.max(1e-3);
+    }
+    (centre, sigma)
+}
+
+fn level_members(heights: &[f64], centre: f64, sigma: f64, cfg: &BlockConfig) -> Vec<usize> {
+    let band = (3.5 * sigma).min(cfg.level_band_mm);
+    (0..heights.len())
+        .filter(|&i| (heights[i] - centre).abs() <= band)
+        .collect()
+}
+
+/// Heading (rad from +x, within ±90°) of the principal axis of a footprint.
+fn principal_heading(xy: &[Vector2<f64>]) -> f64 {
+    let c = xy.iter().sum::<Vector2<f64>>() / xy.len().max(1) as f64;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in xy {
+        let d = p - c;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    0.5 * (2.0 * sxy).atan2(sxx - syy)
+}
+
+/// Extent of a top along u, from the 0.5 % and 99.5 % quantiles (strays cannot stretch it).
+fn u_extent(top: &[Local]) -> Result<[f64; 2]> {
+    if top.len() < 10 {
+        return Err(Error::input(
+            std::path::Path::new("cloud"),
+            format!("a tier top holds only {} points", top.len()),
+        ));
+    }
+    let mut u: Vec<f64> = top.iter().map(|p| p.u).collect();
+    u.sort_by(f64::total_cmp);
+    let q = |f: f64| u[((u.len() - 1) as f64 * f).round() as usize];
+    Ok([q(0.005), q(0.995)])
+}
+
+/// Points of each profile (camera frame), in frame order.
+fn by_profile<'a>(points: impl Iterator<Item = &'a Local>) -> BTreeMap<u32, Vec<Local>> {
+    let mut m: BTreeMap<u32, Vec<Local>> = BTreeMap::new();
+    for p in points {
+        m.entry(p.frame).or_default().push(*p);
+    }
+    m
+}
+
+struct Widths {
+    widths: Vec<f64>,
+    width: f64,
+    se: f64,
+    centre_v: f64,
+    /// Mean slope dv/du of the two long edges over the profiles, when it could be fitted.
+    slope: Option<f64>,
+}
+
+/// Widths of a top from its profiles clear of its ends and of the tier above: each profile's
+/// extreme samples moved out by half its sample spacing.
+fn profile_widths(
+    top: &[Local],
+    extent: [f64; 2],
+    covered: Option<[f64; 2]>,
+    cfg: &BlockConfig,
+) -> Widths {
+    let m = cfg.end_margin_mm;
+    let usable = |u: f64| {
+        u > extent[0] + m
+            && u < extent[1] - m
+            && covered.is_none_or(|c| u < c[0] - m || u > c[1] + m)
+    };
+    let mut widths = Vec::new();
+    let mut edges: Vec<(f64, f64, f64)> = Vec::new();
+    for (_, mut prof) in by_profile(top.iter()) {
+        if prof.len() < cfg.min_profile_points {
+            continue;
+        }
+        let mut us: Vec<f64> = prof.iter().map(|p| p.u).collect();
+        let u = median(&mut us);
+        if !usable(u) {
+            continue;
+        }
+        prof.sort_by(|a, b| a.v.total_cmp(&b.v));
+        let mut gaps: Vec<f64> = prof.windows(2).map(|w| w[1].v - w[0].v).collect();
+        let spacing = median(&mut gaps);
+        // A profile broken by a gap (a shadow, a missed stretch) does not span the top.
+        if gaps.iter().any(|&g| g > 10.0 * spacing.max(0.05)) {
+            continue;
+        }
+        let (lo, hi) = (
+            prof[0].v - 0.5 * spacing,
+            prof[prof.len() - 1].v + 0.5 * spacing,
+        );
+        widths.push(hi - lo);
+        edges.push((u, lo, hi));
+    }
+    // Robust mean: widths within 3 robust sigmas of the median.
+    let (med, sig) = median_sigma(&widths);
+    let keep: Vec<usize> = (0..widths.len())
+        .filter(|&i| (widths[i] - med).abs() <= 3.0 * sig.max(0.01))
+        .collect();
+    let kept: Vec<f64> = keep.iter().map(|&i| widths[i]).collect();
+    let kept_edges: Vec<(f64, f64, f64)> = keep.iter().map(|&i| edges[i]).collect();
+    let width = mean(&kept);
+    let se = std_dev(&kept) / (kept.len().max(1) as f64).sqrt();
+    let centre_v = mean(
+        &kept_edges
+            .iter()
+            .map(|e| 0.5 * (e.1 + e.2))
+            .collect::<Vec<_>>(),
+    );
+    let slope = line_slope(&kept_edges.iter().map(|e| (e.0, e.1)).collect::<Vec<_>>())
+        .zip(line_slope(
+            &kept_edges.iter().map(|e| (e.0, e.2)).collect::<Vec<_>>(),
+        ))
+        .map(|(a, b)| 0.5 * (a + b));
+    Widths {
+        widths: kept,
+        width,
+        se,
+        centre_v,
+        slope,
+    }
+}
+
+/// Least-squares slope of y on x; None when x does not spread.
+fn line_slope(xy: &[(f64, f64)]) -> Option<f64> {
+    if xy.len() < 3 {
+        return None;
+    }
+    let mx = xy.iter().map(|p| p.0).sum::<f64>() / xy.len() as f64;
+    let my = xy.iter().map(|p| p.1).sum::<f64>() / xy.len() as f64;
+    let sxx: f64 = xy.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = xy.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    (sxx > 1.0).then(|| sxy / sxx)
+}
+
+/// Length of a top within an across-track strip: the first and last profile on it, each moved
+/// out by half the local profile spacing. Returns (length, uncertainty), mm.
+fn strip_length(top: &[Local], strip: [f64; 2], cfg: &BlockConfig) -> Option<(f64, f64)> {
+    let mut us: Vec<f64> = by_profile(top.iter().filter(|p| p.v >= strip[0] && p.v <= strip[1]))
+        .into_values()
+        .filter(|prof| prof.len() >= 3)
+        .map(|prof| {
+            let mut u: Vec<f64> = prof.iter().map(|p| p.u).collect();
+            median(&mut u)
+        })
+        .collect();
+    let k = cfg.spacing_profiles.max(2);
+    if us.len() < 2 * k {
+        return None;
+    }
+    us.sort_by(f64::total_cmp);
+    let spacing = |s: &[f64]| {
+        let mut g: Vec<f64> = s.windows(2).map(|w| w[1] - w[0]).collect();
+        median(&mut g)
+    };
+    let n = us.len();
+    let s_front = spacing(&us[..k]);
+    let s_back = spacing(&us[n - k..]);
+    let len = (us[n - 1] + 0.5 * s_back) - (us[0] - 0.5 * s_front);
+    // Each edge lies uniformly within its gap: σ = gap / √12.
+    let unc = (s_front.powi(2) + s_back.powi(2)).sqrt() / 12f64.sqrt();
+    Some((len, unc))
+}

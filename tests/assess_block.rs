@@ -1,0 +1,177 @@
+//! `assess::measure_block` on synthetic scans of the analytic table-9 block (contract geometry:
+//! three 60 mm wide tiers, 200 / 125 / 50 mm long, 25 mm steps) sampled like the scanner
+//! samples it: one profile per frame across the block where the light sheet meets the top-most
+//! surface, samples at a fixed spacing along the profile with a random phase, height noise,
+//! stray points; the block yawed and the floor tilted in the world frame.
+use nalgebra::{Point3, Rotation3, Vector3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use uwsld::assess::{measure_block, BlockConfig, Dimension};
+
+/// (u range, height) of each tier, mm; all span v ∈ [−30, 30].
+const TIERS: [([f64; 2], f64); 3] = [
+    ([0.0, 200.0], 25.0),
+    ([37.5, 162.5], 50.0),
+    ([75.0, 125.0], 75.0),
+];
+
+fn surface_height(u: f64, v: f64) -> f64 {
+    if v.abs() > 30.0 {
+        return 0.0;
+    }
+    TIERS
+        .iter()
+        .filter(|(r, _)| u >= r[0] && u <= r[1])
+        .map(|t| t.1)
+        .fold(0.0, f64::max)
+}
+
+struct Scan {
+    points: Vec<Point3<f64>>,
+    frames: Vec<u32>,
+}
+
+/// Profiles at u_k (mm, k = 0, 1, …) whose sheet leans by `tan_lean(u_k)` (u shift per mm of
+/// height): fixed for the translation mode, varying for the rotation mode.
+fn scan(
+    profiles: &[f64],
+    tan_lean: impl Fn(f64) -> f64,
+    sample_mm: f64,
+    noise_mm: f64,
+    seed: u64,
+) -> Scan {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let gauss = move |rng: &mut ChaCha8Rng| {
+        let (a, b): (f64, f64) = (rng.random_range(1e-12..1.0), rng.random_range(0.0..1.0));
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    };
+    // The block's frame in the world: yawed 4°, off the origin, floor 0.3 m down and tilted.
+    let r = Rotation3::from_axis_angle(&Vector3::x_axis(), 0.3f64.to_radians())
+        * Rotation3::from_axis_angle(&Vector3::z_axis(), 4f64.to_radians());
+    let origin = Vector3::new(-0.07, 0.012, -0.30);
+    let mut points = Vec::new();
+    let mut frames = Vec::new();
+    for (k, &uk) in profiles.iter().enumerate() {
+        let lean = tan_lean(uk);
+        let phase = rng.random_range(0.0..sample_mm);
+        let mut v = -70.0 + phase;
+        while v < 70.0 {
+            // The sheet meets the top-most level whose surface lies where the sheet crosses it.
+            let hit = [75.0, 50.0, 25.0, 0.0]
+                .into_iter()
+                .map(|level| (uk + level * lean, level))
+                .find(|&(u, level)| surface_height(u, v) == level);
+            if let Some((u, h)) = hit {
+                let local = Vector3::new(
+                    u,
+                    v + 0.05 * gauss(&mut rng),
+                    h + noise_mm * gauss(&mut rng),
+                );
+                points.push(Point3::from(r * (local * 1e-3) + origin));
+                frames.push(k as u32);
+            }
+            v += sample_mm;
+        }
+    }
+    // 0.5 % strays anywhere over the block (particles in the water).
+    let strays = points.len() / 200;
+    for _ in 0..strays {
+        let local = Vector3::new(
+            rng.random_range(-30.0..230.0),
+            rng.random_range(-70.0..70.0),
+            rng.random_range(-10.0..120.0),
+        );
+        points.push(Point3::from(r * (local * 1e-3) + origin));
+        frames.push(rng.random_range(0..profiles.len() as u32));
+    }
+    Scan { points, frames }
+}
+
+fn truth(name: &str) -> f64 {
+    match name {
+        "X1" | "X2" | "X3" => 60.0,
+        "Y1" | "Y2" => 200.0,
+        "Y3" => 50.0,
+        _ => 25.0,
+    }
+}
+
+fn check(dims: &[Dimension], what: &str) {
+    let mut table = String::new();
+    for d in dims {
+        table += &format!(
+            "  {} {:>8.3} ± {:.3} mm (truth {}, error {:+.3})\n",
+            d.name,
+            d.measured_mm,
+            d.uncertainty_mm,
+            truth(&d.name),
+            d.measured_mm - truth(&d.name)
+        );
+    }
+    eprintln!("{what}:\n{table}");
+    let names: Vec<&str> = dims.iter().map(|d| d.name.as_str()).collect();
+    assert_eq!(
+        names,
+        ["X1", "X2", "X3", "Y1", "Y2", "Y3", "Z1", "Z2", "Z3"],
+        "{what}"
+    );
+    for d in dims {
+        let err = (d.measured_mm - truth(&d.name)).abs();
+        // 0.1 % of the dimension, or 4 stated sigmas where the sampling allows no better.
+        let tol = (1e-3 * truth(&d.name)).max(4.0 * d.uncertainty_mm);
+        assert!(
+            err <= tol,
+            "{what}: {} off by {err:.3} mm (tolerance {tol:.3})\n{table}",
+            d.name
+        );
+        assert!(
+            d.uncertainty_mm < 0.25,
+            "{what}: {} uncertainty\n{table}",
+            d.name
+        );
+    }
+}
+
+#[test]
+fn translation_scan_with_a_leaning_sheet() {
+    // 0.37 mm between profiles, 0.3 mm between samples, 0.1 mm noise, sheet leaning 20°.
+    let profiles: Vec<f64> = (0..760).map(|k| -40.0 + 0.37 * k as f64).collect();
+    let s = scan(&profiles, |_| 20f64.to_radians().tan(), 0.3, 0.1, 1);
+    let m = measure_block(&s.points, &s.frames, &BlockConfig::default()).expect("measure");
+    assert!((m.yaw_deg - 4.0).abs() < 0.05, "yaw {}", m.yaw_deg);
+    check(&m.dimensions, "translation");
+}
+
+#[test]
+fn rotation_scan_with_the_sheet_fanning_from_an_axis() {
+    // The sheet turns about an axis 300 mm above the floor at u = 100 mm: the profiles'
+    // spacing and lean change across the block (0.35 mm spacing at the centre).
+    let h_axis = 300.0;
+    let profiles: Vec<f64> = (0..800)
+        .map(|k| {
+            let angle = (-30.0 + 60.0 * k as f64 / 799.0f64).to_radians();
+            100.0 + h_axis * angle.tan()
+        })
+        .filter(|u| (-40.0..240.0).contains(u))
+        .collect();
+    let s = scan(&profiles, |u| (u - 100.0) / h_axis, 0.3, 0.1, 2);
+    let m = measure_block(&s.points, &s.frames, &BlockConfig::default()).expect("measure");
+    assert!((m.yaw_deg - 4.0).abs() < 0.05, "yaw {}", m.yaw_deg);
+    check(&m.dimensions, "rotation");
+}
+
+#[test]
+fn a_cloud_without_three_tiers_is_refused_with_a_reason() {
+    // A flat floor only.
+    let mut points = Vec::new();
+    for i in 0..100 {
+        for j in 0..100 {
+            points.push(Point3::new(i as f64 * 1e-3, j as f64 * 1e-3, -0.3));
+        }
+    }
+    let frames: Vec<u32> = (0..points.len() as u32).map(|i| i / 100).collect();
+    let e = measure_block(&points, &frames, &BlockConfig::default()).unwrap_err();
+    assert!(e.to_string().contains("three tier tops"), "{e}");
+    let e = measure_block(&points, &frames[1..], &BlockConfig::default()).unwrap_err();
+    assert!(matches!(e, uwsld::Error::Usage(_)), "{e}");
+}
