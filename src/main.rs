@@ -53,9 +53,15 @@ struct ReconstructArgs {
     /// Calibration file (calib.json, format uwsld-calibration/1) with the camera and laser plane.
     #[arg(long)]
     calib: Option<PathBuf>,
-    /// Imaging mode; auto picks translation when the laser does not rotate.
+    /// Imaging mode (docs/MODES.md). auto: rotation when the servo sweeps and the platform
+    /// stays put, translation-rotation when both move, translation when the servo holds still;
+    /// report.json says which and why.
     #[arg(long, value_enum, default_value_t = ModeArg::Auto)]
     mode: ModeArg,
+    /// The servo's angle feedback topic (sensor_msgs/msg/JointState), needed when the log has
+    /// several.
+    #[arg(long, value_name = "TOPIC")]
+    topic_servo: Option<String>,
     /// Known uniform platform speed in m/s along the vehicle's x axis (the paper's uniform
     /// translation mode, constant attitude). Without it the pose comes from the fusion of the
     /// IMU, the DVL and (with --image-aid on) the images.
@@ -407,6 +413,7 @@ fn run_reconstruct(a: ReconstructArgs) -> Result<(), Error> {
         mode: a.mode.into(),
         speed_m_s: a.speed,
         topic_camera: a.topic_camera,
+        topic_servo: a.topic_servo,
         fusion: a.fusion.config(),
         image_aid: a.fusion.image_aid == OnOff::On,
         topic_imu: a.fusion.topic_imu,
@@ -432,6 +439,24 @@ fn print_reconstruction(out: &pipeline::ReconstructOutcome) {
         r.motion.source,
         r.timings_s.total
     );
+    eprintln!("mode {}: {}", r.mode, r.mode_selection.reason);
+    if let Some(s) = &r.servo {
+        eprintln!(
+            "servo {}: {} readings, {:.2}° .. {:.2}°; sheet {}; frames dropped: {} without a \
+             reading, {} outside the calibrated range",
+            s.topic,
+            s.readings,
+            s.min_reading_deg,
+            s.max_reading_deg,
+            if s.sheet_follows_servo {
+                "follows the servo"
+            } else {
+                "fixed"
+            },
+            s.frames_without_reading,
+            s.frames_out_of_range
+        );
+    }
     if let Some(n) = &r.motion.navigation {
         let failures: usize = n.image_aid.failures.values().sum();
         let dvl = n
@@ -473,7 +498,20 @@ fn print_reconstruction(out: &pipeline::ReconstructOutcome) {
                 );
             }
         }
-        None => eprintln!("pipe: not found (see warnings)"),
+        None if r.dimensions.is_empty() => eprintln!("pipe: not found (see warnings)"),
+        None => {}
+    }
+    if let Some(b) = &r.block {
+        eprintln!(
+            "block: heading {:.2}°, floor sigma {:.3} mm",
+            b.yaw_deg, b.floor_sigma_mm
+        );
+    }
+    for d in &r.dimensions {
+        eprintln!(
+            "  {:<3} {:>8.2} ± {:.2} mm  {}",
+            d.name, d.measured_mm, d.uncertainty_mm, d.description
+        );
     }
     for w in &r.warnings {
         eprintln!("warning: {w}");
@@ -558,6 +596,7 @@ fn print_evaluation(e: &eval::Evaluation) {
         .iter()
         .chain(e.length.iter())
         .chain(e.segments.iter())
+        .chain(e.dimensions.iter())
     {
         eprintln!(
             "{:<12} measured {:>8.2} mm  truth {:>8.2} mm  error {:>+7.3} mm ({:>+6.3} %)",

@@ -43,6 +43,10 @@ pub struct BlockConfig {
     pub centre_strip_mm: [f64; 2],
     /// Profiles used at each end of a top to measure the local profile spacing. Default 8.
     pub spacing_profiles: usize,
+    /// The three tops must hold this share of the points above the floor, or the cloud is not
+    /// a block. Default 0.6: a block scan's walls and strays are a few %, while a pipe's
+    /// surface spreads over every height and three 4 mm bands hold a small part of it.
+    pub min_top_share: f64,
 }
 
 impl Default for BlockConfig {
@@ -58,6 +62,7 @@ impl Default for BlockConfig {
             right_strip_mm: [-25.0, -10.0],
             centre_strip_mm: [-25.0, 25.0],
             spacing_profiles: 8,
+            min_top_share: 0.6,
         }
     }
 }
@@ -133,6 +138,17 @@ pub fn measure_block(
         tier_h[k] = mean(&hs);
         tier_se[k] = std_dev(&hs) / (hs.len().max(1) as f64).sqrt();
         tier_idx.push(idx);
+    }
+    let above = heights.iter().filter(|&&h| h > cfg.min_step_mm).count();
+    let on_tops: usize = tier_idx.iter().map(Vec::len).sum();
+    if (on_tops as f64) < cfg.min_top_share * above as f64 {
+        return Err(Error::input(
+            std::path::Path::new("cloud"),
+            format!(
+                "not a stepped block: the three flattest levels hold {on_tops} of the {above} \
+                 points above the floor (a block's tops hold most of them)"
+            ),
+        ));
     }
     let floor_hs: Vec<f64> = floor_idx.iter().map(|&i| heights[i]).collect();
     let floor_h = mean(&floor_hs);

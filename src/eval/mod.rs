@@ -6,7 +6,7 @@ use crate::report::{read_ply, PipeReport};
 use crate::sim::Truth;
 use nalgebra::Point3;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 #[derive(Debug, Clone, Serialize)]
@@ -27,7 +27,7 @@ pub struct LengthError {
 }
 
 impl LengthError {
-    fn new(name: impl Into<String>, measured_mm: f64, truth_mm: f64) -> Self {
+    pub fn new(name: impl Into<String>, measured_mm: f64, truth_mm: f64) -> Self {
         LengthError {
             name: name.into(),
             measured_mm,
@@ -47,7 +47,55 @@ pub struct Evaluation {
     pub diameter: Option<LengthError>,
     pub length: Option<LengthError>,
     pub segments: Vec<LengthError>,
+    /// The block's dimensions (report.json `dimensions[]` against truth.json's, by name).
+    pub dimensions: Vec<LengthError>,
     pub warnings: Vec<String>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+struct MeasuredDimension {
+    name: String,
+    measured_mm: f64,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+struct TrueDimension {
+    name: String,
+    truth_mm: f64,
+}
+
+/// `dimensions[]` of a JSON document, parsed as `T`; absent or null: empty.
+fn dimensions_of<T: serde::de::DeserializeOwned>(
+    doc: &serde_json::Value,
+    path: &Path,
+) -> Result<Vec<T>> {
+    match doc.get("dimensions") {
+        None | Some(serde_json::Value::Null) => Ok(Vec::new()),
+        Some(v) => serde_json::from_value(v.clone())
+            .map_err(|e| Error::input(path, format!("field `dimensions`: {e}"))),
+    }
+}
+
+/// Each measured dimension against the true one of the same name; names on one side only are
+/// warned about.
+fn compare_dimensions(
+    measured: &[MeasuredDimension],
+    truth: &[TrueDimension],
+    warnings: &mut Vec<String>,
+) -> Vec<LengthError> {
+    let mut out = Vec::new();
+    for t in truth {
+        match measured.iter().find(|m| m.name == t.name) {
+            Some(m) => out.push(LengthError::new(&t.name, m.measured_mm, t.truth_mm)),
+            None => warnings.push(format!("dimension {}: not in the report", t.name)),
+        }
+    }
+    for m in measured {
+        if !truth.iter().any(|t| t.name == m.name) {
+            warnings.push(format!("dimension {}: not in the truth", m.name));
+        }
+    }
+    out
 }
 
 fn stats(mut d_mm: Vec<f64>) -> SurfaceErrors {
@@ -73,6 +121,10 @@ fn stats(mut d_mm: Vec<f64>) -> SurfaceErrors {
 
 pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
     let truth = Truth::load(truth_path)?;
+    let truth_text = std::fs::read_to_string(truth_path).map_err(|e| Error::io(truth_path, e))?;
+    let truth_doc: serde_json::Value = serde_json::from_str(&truth_text)
+        .map_err(|e| Error::input(truth_path, format!("not valid JSON: {e}")))?;
+    let true_dimensions: Vec<TrueDimension> = dimensions_of(&truth_doc, truth_path)?;
     let cloud_path = out_dir.join("cloud.ply");
     let report_path = out_dir.join("report.json");
     let cloud = read_ply(&cloud_path)?;
@@ -86,6 +138,7 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
             "field `format`: not a uwsld-report/1 file",
         ));
     }
+    let measured_dimensions: Vec<MeasuredDimension> = dimensions_of(&report, &report_path)?;
     let pipe: Option<PipeReport> = match report.get("pipe") {
         Some(v) if !v.is_null() => Some(
             serde_json::from_value(v.clone())
@@ -109,7 +162,9 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
         })
         .unzip();
     let mut warnings = Vec::new();
+    let dimensions = compare_dimensions(&measured_dimensions, &true_dimensions, &mut warnings);
     let (diameter, length, segments) = match &pipe {
+        None if !dimensions.is_empty() => (None, None, Vec::new()),
         None => {
             warnings.push("the report has no pipe model: only surface errors are evaluated".into());
             (None, None, Vec::new())
@@ -151,6 +206,43 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
         diameter,
         length,
         segments,
+        dimensions,
         warnings,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dimensions_are_compared_by_name_and_strays_warned() {
+        let measured = vec![
+            MeasuredDimension {
+                name: "X1".into(),
+                measured_mm: 60.3,
+            },
+            MeasuredDimension {
+                name: "Q".into(),
+                measured_mm: 1.0,
+            },
+        ];
+        let truth = vec![
+            TrueDimension {
+                name: "Z1".into(),
+                truth_mm: 25.0,
+            },
+            TrueDimension {
+                name: "X1".into(),
+                truth_mm: 60.0,
+            },
+        ];
+        let mut warnings = Vec::new();
+        let d = compare_dimensions(&measured, &truth, &mut warnings);
+        assert_eq!(d.len(), 1);
+        assert_eq!(d[0].name, "X1");
+        assert!((d[0].error_mm - 0.3).abs() < 1e-12);
+        assert!((d[0].relative_error_pct - 0.5).abs() < 1e-9);
+        assert_eq!(warnings.len(), 2, "{warnings:?}");
+    }
 }

@@ -15,10 +15,12 @@ use std::sync::Arc;
 /// The images' own velocity predicts the next frames' translation for this long, s.
 const VISUAL_VELOCITY_MAX_AGE_S: f64 = 10.0;
 
-/// A decoded frame with its stripe, kept for the image aid while its batch is processed.
+/// A decoded frame with its stripe and its light plane (camera frame; a rotating sheet has
+/// one per frame), kept for the image aid while its batch is processed.
 pub(crate) struct AidFrame {
     pub frame: GrayFrame,
     pub stripe: Vec<StripePoint>,
+    pub plane: [f64; 4],
 }
 
 /// A frame to measure: its keyframe, the keyframe's stripe depth, its place in the batch and
@@ -28,7 +30,6 @@ type TrackJob = (Arc<Keyframe>, f64, usize, Option<Isometry3<f64>>);
 pub(crate) struct ImageAid<'a> {
     cfg: &'a VisualConfig,
     camera: &'a CameraModel,
-    plane: [f64; 4],
     /// The IMU/DVL fusion without images: it predicts each frame's camera motion (the search
     /// prior and the pitch and roll the images cannot resolve).
     prior: &'a PoseTrack,
@@ -50,7 +51,6 @@ impl<'a> ImageAid<'a> {
     pub fn new(
         cfg: &'a VisualConfig,
         camera: &'a CameraModel,
-        plane: [f64; 4],
         prior: &'a PoseTrack,
         t_base_camera: Isometry3<f64>,
         time_offset_camera_imu_s: f64,
@@ -58,7 +58,6 @@ impl<'a> ImageAid<'a> {
         ImageAid {
             cfg,
             camera,
-            plane,
             prior,
             t_base_camera,
             offset_ns: (time_offset_camera_imu_s * 1e9).round() as i64,
@@ -153,9 +152,11 @@ impl<'a> ImageAid<'a> {
 
     /// Makes `f` the keyframe; when it cannot be one the old keyframe stays in use.
     fn start_keyframe(&mut self, f: &AidFrame) {
-        match Keyframe::new(&f.frame, &f.stripe, self.camera, &self.plane, self.cfg) {
+        // The keyframe's depth comes from its own sheet: the measurement's scale is the range
+        // the stripe gives where the sheet was when the keyframe was taken.
+        match Keyframe::new(&f.frame, &f.stripe, self.camera, &f.plane, self.cfg) {
             Ok(k) => {
-                let points = triangulate(self.camera, &self.plane, &f.stripe, f64::INFINITY);
+                let points = triangulate(self.camera, &f.plane, &f.stripe, f64::INFINITY);
                 let depth = points.iter().map(|p| p.p.z).sum::<f64>() / points.len().max(1) as f64;
                 self.key = Some((Arc::new(k), depth));
                 self.frames_since_key = 0;

@@ -1,6 +1,6 @@
 //! The stage sequence of `reconstruct`: log → frames → stripe → triangulation → world frame via
 //! motion → pipe model → output files. Each stage is called through its module's public API.
-use crate::assess::{fit_pipe, PipeFitConfig, PipeModel};
+use crate::assess::{fit_pipe, measure_block, BlockConfig, PipeFitConfig, PipeModel};
 use crate::calib::CalibrationFile;
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
@@ -10,20 +10,49 @@ use crate::nav::fusion::FusionConfig;
 use crate::nav::visual::VisualConfig;
 use crate::register::{remove_small_components, OutlierConfig};
 use crate::report::{self, CloudPoint, TrajectorySample};
-use crate::scan::{extract_stripe, triangulate, CameraPoint, RejectCounts, StripeConfig};
+use crate::scan::{
+    extract_stripe, triangulate, CameraPoint, RejectCounts, ServoConfig, ServoTrack, StripeConfig,
+};
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Imaging mode (paper section 6). Only translation exists until the rotating laser lands.
+/// Imaging mode (paper section 6; `docs/MODES.md`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Mode {
+    /// Chosen from whether the servo and the platform move.
     Auto,
+    /// A fixed sheet (at the servo's reading when the laser has an axis) and a moving platform.
     Translation,
+    /// A stationary platform and the sheet swept by the servo: one pose for every frame.
     Rotation,
+    /// Both (eq. 15): the sheet per frame and the platform's pose per frame, from a known
+    /// uniform speed (μ = 0) or the fusion (μ = 1).
     TranslationRotation,
+}
+
+impl Mode {
+    /// The `--mode` value and report.json `mode`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Auto => "auto",
+            Mode::Translation => "translation",
+            Mode::Rotation => "rotation",
+            Mode::TranslationRotation => "translation-rotation",
+        }
+    }
+}
+
+/// What the cloud is measured as.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Target {
+    /// The block when the cloud is one (floor and three flat tier tops), else the pipe.
+    Auto,
+    Pipe,
+    Block,
 }
 
 /// Every option of `reconstruct` with its default, in one place.
@@ -45,6 +74,26 @@ pub struct ReconstructConfig {
     pub topic_camera: Option<String>,
     pub topic_imu: Option<String>,
     pub topic_dvl: Option<String>,
+    /// The servo's JointState topic; None: the log's one JointState topic, if any.
+    pub topic_servo: Option<String>,
+    /// How the servo reading at a frame stamp is estimated (`ServoConfig::default()`).
+    pub servo: ServoConfig,
+    /// Frames whose servo reading lies further than this outside the calibration's
+    /// `calibrated_range_rad` are dropped (the axis model extrapolated further is unverified).
+    /// Default 1° (0.01745 rad): the sweep may overrun the outermost calibration angles a
+    /// little, and a degree of extrapolation moves the sheet by far less than its own error.
+    pub servo_range_margin_rad: f64,
+    /// `--mode auto`: the servo counts as moving when its readings span more than this. Default
+    /// 1° (0.01745 rad): a servo at rest spans its noise and one or two encoder steps
+    /// (≈ 0.3° over a long log), a sweep tens of degrees.
+    pub servo_moving_rad: f64,
+    /// `--mode auto`: the platform counts as moving when the image-free fusion moves it
+    /// further than this over the log. Default 20 mm: a stationary platform's IMU/DVL drift
+    /// stays at a few mm over minutes, a scan moves it hundreds.
+    pub platform_moving_m: f64,
+    /// Pipe or block measurement (default Auto).
+    pub target: Target,
+    pub block: BlockConfig,
     pub stripe: StripeConfig,
     pub pipe: PipeFitConfig,
     pub outliers: OutlierConfig,
@@ -68,6 +117,13 @@ impl Default for ReconstructConfig {
             topic_camera: None,
             topic_imu: None,
             topic_dvl: None,
+            topic_servo: None,
+            servo: ServoConfig::default(),
+            servo_range_margin_rad: 1f64.to_radians(),
+            servo_moving_rad: 1f64.to_radians(),
+            platform_moving_m: 0.02,
+            target: Target::Auto,
+            block: BlockConfig::default(),
             stripe: StripeConfig::default(),
             pipe: PipeFitConfig::default(),
             outliers: OutlierConfig::default(),
@@ -99,13 +155,18 @@ struct FrameScan {
     stamp_ns: i64,
     points: Vec<CameraPoint>,
     rejects: RejectCounts,
+    /// Why the frame has no sheet to triangulate with, when it has none.
+    no_sheet: Option<NoSheet>,
 }
 
 mod image_aid;
 mod motion;
+mod sheet;
 use image_aid::{AidFrame, ImageAid};
 pub use motion::ImageAidResult;
-use motion::{build_motion, plan_motion, MotionPlan};
+use motion::{build_motion, plan_motion, FrameMotion, MotionPlan};
+pub use sheet::ModeChoice;
+use sheet::{choose_mode, sheet_source, ModeEvidence, NoSheet, SheetSource};
 
 pub fn reconstruct(
     log_path: &Path,
@@ -121,17 +182,11 @@ pub fn reconstruct(
             )));
         }
     }
-    match cfg.mode {
-        Mode::Auto | Mode::Translation => {}
-        Mode::Rotation | Mode::TranslationRotation => {
-            return Err(Error::Usage(
-                "rotation and translation-rotation modes need the rotating-laser calibration, \
-                 which this version does not have yet; use --mode translation"
-                    .into(),
-            ))
-        }
+    if cfg.mode == Mode::Rotation && cfg.speed_m_s.is_some() {
+        return Err(Error::Usage(
+            "--speed contradicts --mode rotation, whose platform is stationary".into(),
+        ));
     }
-
     let reader = LogReader::open(log_path)?;
     let camera_topic = reader.camera_topic(cfg.topic_camera.as_deref())?;
     let calib_path = cfg.calib.clone().ok_or_else(|| {
@@ -180,13 +235,57 @@ pub fn reconstruct(
     };
     progress(Progress::Stage("motion"));
     let t_plan = Instant::now();
-    let motion_plan = plan_motion(&reader, cfg, mounting, &mut warnings)?;
+    let servo = ServoTrack::read(&reader, cfg.topic_servo.as_deref(), &cfg.servo)?;
+    // A stationary platform needs no navigation: without it, rotation mode keeps the base level.
+    let motion_plan = if cfg.mode == Mode::Rotation && !motion::has_navigation(&reader, cfg)? {
+        warnings.push(
+            "rotation mode without IMU or DVL: the platform is taken as level at the world origin"
+                .into(),
+        );
+        None
+    } else {
+        Some(plan_motion(&reader, cfg, mounting, &mut warnings)?)
+    };
+    let choice = choose_mode(
+        cfg.mode,
+        ModeEvidence {
+            servo_span_rad: servo.as_ref().map(ServoTrack::span_rad),
+            displacement_m: motion_plan.as_ref().and_then(MotionPlan::displacement_m),
+            speed_given: cfg.speed_m_s.is_some(),
+        },
+        cfg.servo_moving_rad,
+        cfg.platform_moving_m,
+        log_path,
+    )?;
+    let offset_ns = (mounting.offset_s * 1e9).round() as i64;
+    let sheet = sheet_source(
+        choice.mode,
+        &laser,
+        servo.as_ref(),
+        offset_ns,
+        cfg.servo_range_margin_rad,
+        &calib_path,
+        log_path,
+    )?;
+    if let (Some(track), false) = (&servo, sheet.is_servo()) {
+        if track.span_rad() > cfg.servo_moving_rad {
+            return Err(Error::input(
+                &calib_path,
+                format!(
+                    "field `laser.axis`: missing, but the servo on {} turns the sheet through                      {:.1}°: a fixed light plane cannot triangulate this log",
+                    track.report.topic,
+                    track.span_rad().to_degrees()
+                ),
+            ));
+        }
+    }
     let plan_s = t_plan.elapsed().as_secs_f64();
-    let mut image_aid = match (&motion_plan, cfg.image_aid) {
-        (MotionPlan::Fused(plan), true) => Some(ImageAid::new(
+    // The image aid measures the platform's motion; a stationary platform has none to measure.
+    let mut image_aid = match (&motion_plan, cfg.image_aid, choice.mode) {
+        (_, _, Mode::Rotation) => None,
+        (Some(MotionPlan::Fused(plan)), true, _) => Some(ImageAid::new(
             &cfg.visual,
             &camera,
-            laser.plane,
             &plan.coarse.track,
             t_base_camera,
             mounting.offset_s,
@@ -201,11 +300,12 @@ pub fn reconstruct(
         frames_seen,
         frames_used,
         rejects,
+        sheet_drops,
     } = scan_stage(
         &reader,
         &camera_topic,
         &camera,
-        &laser.plane,
+        &sheet,
         cfg,
         image_aid.as_mut(),
         &mut warnings,
@@ -224,7 +324,18 @@ pub fn reconstruct(
 
     progress(Progress::Stage("motion"));
     let t_motion = Instant::now();
-    let motion = build_motion(motion_plan, cfg, aid, stamps[0], &mut warnings)?;
+    let motion = match motion_plan {
+        Some(plan) => build_motion(plan, cfg, aid, stamps[0], &mut warnings)?,
+        None => FrameMotion::Stationary {
+            pose: Isometry3::identity(),
+            source: "stationary",
+            navigation: None,
+        },
+    };
+    let motion = match choice.mode {
+        Mode::Rotation => motion.frozen_at(stamps[0]),
+        _ => motion,
+    };
     let motion_s = plan_s + t_motion.elapsed().as_secs_f64();
 
     // Every frame into the world frame with the pose at its stamp.
@@ -265,15 +376,35 @@ pub fn reconstruct(
         .iter()
         .map(|c| Point3::new(c.p[0] as f64, c.p[1] as f64, c.p[2] as f64))
         .collect();
-    let pipe: Option<PipeModel> = match fit_pipe(&world, &cfg.pipe) {
-        Ok(m) => {
-            warnings.extend(m.warnings.iter().cloned());
-            Some(m)
+    let block = match cfg.target {
+        Target::Pipe => None,
+        Target::Auto | Target::Block => {
+            let frames: Vec<u32> = cloud.iter().map(|c| c.frame).collect();
+            match measure_block(&world, &frames, &cfg.block) {
+                Ok(b) => {
+                    warnings.extend(b.warnings.iter().cloned());
+                    Some(b)
+                }
+                Err(e) if cfg.target == Target::Block => {
+                    warnings.push(format!("block not measured: {e}"));
+                    None
+                }
+                Err(_) => None,
+            }
         }
-        Err(e) => {
-            warnings.push(format!("pipe model not fitted: {e}"));
-            None
-        }
+    };
+    let pipe: Option<PipeModel> = match (cfg.target, &block) {
+        (Target::Block, _) | (Target::Auto, Some(_)) => None,
+        _ => match fit_pipe(&world, &cfg.pipe) {
+            Ok(m) => {
+                warnings.extend(m.warnings.iter().cloned());
+                Some(m)
+            }
+            Err(e) => {
+                warnings.push(format!("pipe model not fitted: {e}"));
+                None
+            }
+        },
     };
     let fit_s = t_fit.elapsed().as_secs_f64();
 
@@ -301,8 +432,9 @@ pub fn reconstruct(
         &cloud_path,
         &cloud,
         &[format!(
-            "uwsld {} translation-mode reconstruction",
-            env!("CARGO_PKG_VERSION")
+            "uwsld {} {}-mode reconstruction",
+            env!("CARGO_PKG_VERSION"),
+            choice.mode.name()
         )],
     )?;
     report::write_trajectory_csv(&trajectory_path, &trajectory, motion.source())?;
@@ -321,7 +453,23 @@ pub fn reconstruct(
         tool: report::ToolInfo::current(),
         input,
         calibration: report::CalibrationSummary::from_file(&calib_path, &calib),
-        mode: "translation".to_string(),
+        mode: choice.mode.name().to_string(),
+        mode_selection: report::ModeSelection {
+            requested: cfg.mode.name().to_string(),
+            reason: choice.reason.clone(),
+        },
+        servo: servo.as_ref().map(|t| report::ServoSummary {
+            topic: t.report.topic.clone(),
+            readings: t.report.messages,
+            invalid: t.report.invalid,
+            duplicates: t.report.duplicates,
+            out_of_order: t.report.out_of_order,
+            min_reading_deg: t.report.min_rad.to_degrees(),
+            max_reading_deg: t.report.max_rad.to_degrees(),
+            sheet_follows_servo: sheet.is_servo(),
+            frames_without_reading: sheet_drops.no_reading,
+            frames_out_of_range: sheet_drops.out_of_range,
+        }),
         motion: report::MotionSummary {
             source: motion.source().to_string(),
             speed_m_s: cfg.speed_m_s,
@@ -332,6 +480,11 @@ pub fn reconstruct(
             navigation: motion.navigation(),
         },
         pipe: pipe.as_ref().map(report::PipeReport::from_model),
+        dimensions: block
+            .as_ref()
+            .map(|b| b.dimensions.clone())
+            .unwrap_or_default(),
+        block: block.as_ref().map(report::BlockReport::from_measurement),
         defects: Vec::new(),
         quality: report::Quality {
             points: cloud.len() as u64,
@@ -378,10 +531,23 @@ pub fn measure_image_aid(
     })?;
     let camera = CameraModel::from_calib(&calib.camera);
     let camera_topic = reader.camera_topic(topic_camera)?;
+    // A rotating laser's sheet per frame; translation is the mode that needs no axis.
+    let servo = match laser.axis {
+        Some(_) => ServoTrack::read(reader, None, &cfg.servo)?,
+        None => None,
+    };
+    let sheet = sheet_source(
+        Mode::Translation,
+        &laser,
+        servo.as_ref(),
+        (mounting.offset_s * 1e9).round() as i64,
+        cfg.servo_range_margin_rad,
+        calib_path,
+        reader.path(),
+    )?;
     let mut aid = ImageAid::new(
         &cfg.visual,
         &camera,
-        laser.plane,
         prior,
         mounting.t_imu_camera,
         mounting.offset_s,
@@ -391,7 +557,7 @@ pub fn measure_image_aid(
         reader,
         &camera_topic,
         &camera,
-        &laser.plane,
+        &sheet,
         &cfg,
         Some(&mut aid),
         &mut warnings,
@@ -410,6 +576,18 @@ struct ScanOutcome {
     frames_seen: usize,
     frames_used: usize,
     rejects: RejectCounts,
+    sheet_drops: SheetDrops,
+}
+
+/// Frames left untriangulated because their sheet is unknown.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct SheetDrops {
+    /// No servo reading around the frame's stamp.
+    no_reading: usize,
+    /// Reading outside the calibrated range (beyond the margin); and the extreme readings.
+    out_of_range: usize,
+    out_of_range_min_rad: f64,
+    out_of_range_max_rad: f64,
 }
 
 /// Frames, in batches decoded and processed in parallel; points stay in the camera frame until
@@ -419,7 +597,7 @@ fn scan_stage(
     reader: &LogReader,
     camera_topic: &str,
     camera: &CameraModel,
-    plane: &[f64; 4],
+    sheet: &SheetSource,
     cfg: &ReconstructConfig,
     mut image_aid: Option<&mut ImageAid>,
     warnings: &mut Vec<String>,
@@ -441,7 +619,7 @@ fn scan_stage(
      -> Vec<Result<FrameScan>> {
         let scanned: Vec<Result<(FrameScan, Option<AidFrame>)>> = batch
             .par_drain(..)
-            .map(|(index, msg)| scan_frame(index, &msg, camera, plane, cfg, keep_frames))
+            .map(|(index, msg)| scan_frame(index, &msg, camera, sheet, cfg, keep_frames))
             .collect();
         let mut aid_frames = Vec::new();
         let mut out = Vec::with_capacity(scanned.len());
@@ -527,11 +705,52 @@ fn scan_stage(
 
     let mut rejects = RejectCounts::default();
     let mut frames_used = 0usize;
+    let mut drops = SheetDrops {
+        out_of_range_min_rad: f64::INFINITY,
+        out_of_range_max_rad: f64::NEG_INFINITY,
+        ..SheetDrops::default()
+    };
     for r in &scans {
         rejects.add(&r.rejects);
         if !r.points.is_empty() {
             frames_used += 1;
         }
+        match r.no_sheet {
+            Some(NoSheet::NoReading) => drops.no_reading += 1,
+            Some(NoSheet::OutOfRange(a)) => {
+                drops.out_of_range += 1;
+                drops.out_of_range_min_rad = drops.out_of_range_min_rad.min(a);
+                drops.out_of_range_max_rad = drops.out_of_range_max_rad.max(a);
+            }
+            None => {}
+        }
+    }
+    if drops.no_reading > 0 {
+        warnings.push(format!(
+            "{} frames have no servo reading around their stamp (before or after the servo \
+             stream, or in a gap of it) and were dropped",
+            drops.no_reading
+        ));
+    }
+    if drops.out_of_range > 0 {
+        warnings.push(format!(
+            "{} frames were taken at servo readings outside the calibrated range (readings \
+             {:.2}° to {:.2}°; margin {:.2}°) and were dropped",
+            drops.out_of_range,
+            drops.out_of_range_min_rad.to_degrees(),
+            drops.out_of_range_max_rad.to_degrees(),
+            cfg.servo_range_margin_rad.to_degrees()
+        ));
+    }
+    if frames_used == 0 && drops.no_reading + drops.out_of_range == frames_seen {
+        return Err(Error::input(
+            reader.path(),
+            format!(
+                "no frame could be triangulated: {} without a servo reading, {} outside the \
+                 calibrated servo range",
+                drops.no_reading, drops.out_of_range
+            ),
+        ));
     }
     if frames_used == 0 {
         return Err(Error::input(
@@ -548,6 +767,7 @@ fn scan_stage(
         frames_seen,
         frames_used,
         rejects,
+        sheet_drops: drops,
     })
 }
 
@@ -568,7 +788,7 @@ fn scan_frame(
     index: u32,
     msg: &Message,
     camera: &CameraModel,
-    plane: &[f64; 4],
+    sheet: &SheetSource,
     cfg: &ReconstructConfig,
     keep_frame: bool,
 ) -> Result<(FrameScan, Option<AidFrame>)> {
@@ -579,14 +799,35 @@ fn scan_frame(
             frame.width, frame.height, camera.width, camera.height
         )));
     }
+    let plane = match sheet.plane_at(frame.stamp_ns) {
+        Ok(p) => p,
+        Err(why) => {
+            let scan = FrameScan {
+                index,
+                stamp_ns: frame.stamp_ns,
+                points: Vec::new(),
+                rejects: RejectCounts::default(),
+                no_sheet: Some(why),
+            };
+            return Ok((scan, None));
+        }
+    };
     let (stripe, rejects) = extract_stripe(&frame, &cfg.stripe);
     let scan = FrameScan {
         index,
         stamp_ns: frame.stamp_ns,
-        points: triangulate(camera, plane, &stripe, cfg.max_range_m),
+        points: triangulate(camera, &plane, &stripe, cfg.max_range_m),
         rejects,
+        no_sheet: None,
     };
-    Ok((scan, keep_frame.then_some(AidFrame { frame, stripe })))
+    Ok((
+        scan,
+        keep_frame.then_some(AidFrame {
+            frame,
+            stripe,
+            plane,
+        }),
+    ))
 }
 
 /// `CalibrationFile::load` rejects non-rigid extrinsics, so reaching this is a bug.

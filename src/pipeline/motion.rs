@@ -25,6 +25,21 @@ pub(crate) struct FusedPlan {
     pub coarse: FusionOutcome,
 }
 
+/// Whether the log has an IMU or a DVL stream (the explicit topics checked).
+pub(crate) fn has_navigation(reader: &LogReader, cfg: &ReconstructConfig) -> Result<bool> {
+    let has_imu = reader
+        .find_topic(MessageKind::Imu, cfg.topic_imu.as_deref())?
+        .is_some();
+    let has_dvl = reader
+        .find_topic_of(
+            &[MessageKind::Dvl, MessageKind::TwistWithCovarianceStamped],
+            cfg.topic_dvl.as_deref(),
+            "--topic-dvl",
+        )?
+        .is_some();
+    Ok(has_imu || has_dvl)
+}
+
 /// Reads the navigation streams and runs the image-free fusion, before any frame is processed,
 /// so a log that cannot be placed in the world fails in a second, not after the whole scan.
 pub(crate) fn plan_motion(
@@ -43,17 +58,7 @@ pub(crate) fn plan_motion(
         }
         return Ok(MotionPlan::Uniform { speed_m_s });
     }
-    let has_imu = reader
-        .find_topic(MessageKind::Imu, cfg.topic_imu.as_deref())?
-        .is_some();
-    let has_dvl = reader
-        .find_topic_of(
-            &[MessageKind::Dvl, MessageKind::TwistWithCovarianceStamped],
-            cfg.topic_dvl.as_deref(),
-            "--topic-dvl",
-        )?
-        .is_some();
-    if !has_imu && !has_dvl {
+    if !has_navigation(reader, cfg)? {
         return Err(Error::input(
             reader.path(),
             format!(
@@ -159,6 +164,40 @@ pub(crate) fn build_motion(
     }
 }
 
+impl FrameMotion {
+    /// Rotation mode's motion: this motion's pose at the first camera frame for every frame.
+    pub fn frozen_at(self, first_camera_stamp_ns: i64) -> FrameMotion {
+        let pose = self.pose_at(first_camera_stamp_ns);
+        let navigation = self.navigation().map(Box::new);
+        let source = match &self {
+            FrameMotion::Fused { .. } => "stationary (fused attitude at the first frame)",
+            _ => "stationary",
+        };
+        FrameMotion::Stationary {
+            pose,
+            source,
+            navigation,
+        }
+    }
+}
+
+impl MotionPlan {
+    /// How far the image-free fusion moves the platform between its first and last pose, m;
+    /// None for a known speed.
+    pub fn displacement_m(&self) -> Option<f64> {
+        match self {
+            MotionPlan::Uniform { .. } => None,
+            MotionPlan::Fused(plan) => {
+                let poses = &plan.coarse.track.poses;
+                Some(match (poses.first(), poses.last()) {
+                    (Some(a), Some(b)) => (b.position - a.position).norm(),
+                    _ => 0.0,
+                })
+            }
+        }
+    }
+}
+
 /// The track's pose at a stamp; outside its span the end pose moved on at its velocity.
 fn pose_clamped(track: &PoseTrack, stamp_ns: i64) -> Option<Pose> {
     if let Some(p) = track.at(stamp_ns) {
@@ -180,6 +219,14 @@ fn pose_clamped(track: &PoseTrack, stamp_ns: i64) -> Option<Pose> {
 
 /// Where the base was at each camera stamp, as the motion stage produced it.
 pub(crate) enum FrameMotion {
+    /// Rotation mode: the platform is stationary by definition, so every frame has the pose of
+    /// the first (the fused attitude there, or level without navigation); the fusion's drift
+    /// over the sweep is not let into the cloud.
+    Stationary {
+        pose: Isometry3<f64>,
+        source: &'static str,
+        navigation: Option<Box<NavigationReport>>,
+    },
     /// Translation only at constant attitude (known uniform speed).
     Uniform(UniformMotion),
     /// The fused track (IMU clock), re-anchored at the first camera frame.
@@ -197,6 +244,7 @@ impl FrameMotion {
     /// T_world_base at a camera stamp.
     pub fn pose_at(&self, camera_stamp_ns: i64) -> Isometry3<f64> {
         match self {
+            FrameMotion::Stationary { pose, .. } => *pose,
             FrameMotion::Uniform(m) => Isometry3::from_parts(
                 Translation3::from(m.position_at(camera_stamp_ns)),
                 UnitQuaternion::identity(),
@@ -219,6 +267,7 @@ impl FrameMotion {
     /// World-frame velocity of the base at a camera stamp.
     pub fn velocity_at(&self, camera_stamp_ns: i64) -> Vector3<f64> {
         match self {
+            FrameMotion::Stationary { .. } => Vector3::zeros(),
             FrameMotion::Uniform(m) => m.velocity(),
             FrameMotion::Fused {
                 track,
@@ -234,6 +283,7 @@ impl FrameMotion {
     /// The `source` column of trajectory.csv and `motion.source` of the report.
     pub fn source(&self) -> &'static str {
         match self {
+            FrameMotion::Stationary { source, .. } => source,
             FrameMotion::Uniform(_) => "speed",
             FrameMotion::Fused { method, .. } => method,
         }
@@ -241,13 +291,14 @@ impl FrameMotion {
 
     pub fn outage_s(&self) -> Option<f64> {
         match self {
-            FrameMotion::Uniform(_) => None,
+            FrameMotion::Stationary { .. } | FrameMotion::Uniform(_) => None,
             FrameMotion::Fused { outage_s, .. } => Some(*outage_s),
         }
     }
 
     pub fn navigation(&self) -> Option<NavigationReport> {
         match self {
+            FrameMotion::Stationary { navigation, .. } => navigation.as_deref().cloned(),
             FrameMotion::Uniform(_) => None,
             FrameMotion::Fused { navigation, .. } => Some((**navigation).clone()),
         }

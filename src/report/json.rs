@@ -1,6 +1,6 @@
 //! `report.json` (`"format": "uwsld-report/1"`): what an integrity team reads. Lengths are mm
 //! and say so in their names; `truth.json` uses the same names for the same quantities.
-use crate::assess::{PipeModel, SegmentKind};
+use crate::assess::{BlockMeasurement, Dimension, PipeModel, SegmentKind};
 use crate::calib::{Axis, CalibrationFile, CameraCalib};
 use crate::error::{Error, Result};
 use crate::scan::RejectCounts;
@@ -16,9 +16,16 @@ pub struct Report {
     pub tool: ToolInfo,
     pub input: InputSummary,
     pub calibration: CalibrationSummary,
+    /// The imaging mode used: "translation", "rotation" or "translation-rotation".
     pub mode: String,
+    pub mode_selection: ModeSelection,
+    /// The servo's angle feedback, when the log has it.
+    pub servo: Option<ServoSummary>,
     pub motion: MotionSummary,
     pub pipe: Option<PipeReport>,
+    /// The calibration block's table-9 dimensions (block scenes; empty otherwise).
+    pub dimensions: Vec<Dimension>,
+    pub block: Option<BlockReport>,
     pub defects: Vec<serde_json::Value>,
     pub quality: Quality,
     pub timings_s: Timings,
@@ -30,6 +37,52 @@ impl Report {
         let text =
             serde_json::to_string_pretty(self).map_err(|e| Error::Internal(e.to_string()))?;
         crate::fsutil::write_atomic(path, text.as_bytes())
+    }
+}
+
+/// How the imaging mode was chosen.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModeSelection {
+    /// The `--mode` given ("auto" or a mode).
+    pub requested: String,
+    /// The evidence: the servo readings' span and the platform's displacement.
+    pub reason: String,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ServoSummary {
+    pub topic: String,
+    pub readings: usize,
+    /// Messages without a finite position: skipped.
+    pub invalid: usize,
+    pub duplicates: usize,
+    pub out_of_order: usize,
+    pub min_reading_deg: f64,
+    pub max_reading_deg: f64,
+    /// Whether the light plane followed the servo (the calibration has an axis).
+    pub sheet_follows_servo: bool,
+    /// Frames dropped: no reading around their stamp / reading outside the calibrated range.
+    pub frames_without_reading: usize,
+    pub frames_out_of_range: usize,
+}
+
+/// How the block was found (its dimensions are `Report::dimensions`).
+#[derive(Debug, Clone, Serialize)]
+pub struct BlockReport {
+    /// Heading of the block's length from world +x, degrees.
+    pub yaw_deg: f64,
+    pub floor_sigma_mm: f64,
+    /// Points on the floor and on tier tops 1–3.
+    pub level_points: [usize; 4],
+}
+
+impl BlockReport {
+    pub fn from_measurement(m: &BlockMeasurement) -> Self {
+        BlockReport {
+            yaw_deg: m.yaw_deg,
+            floor_sigma_mm: m.floor_sigma_mm,
+            level_points: m.level_points,
+        }
     }
 }
 
@@ -126,7 +179,10 @@ fn sha256_of_log(path: &Path) -> Result<String> {
 pub struct CalibrationSummary {
     pub path: String,
     pub camera: CameraCalib,
+    /// The sheet at angle 0 (camera frame).
     pub laser_plane: Option<[f64; 4]>,
+    /// The servo axis the sheet turns about, for a rotating laser.
+    pub laser_axis: Option<Axis>,
 }
 
 impl CalibrationSummary {
@@ -135,6 +191,7 @@ impl CalibrationSummary {
             path: path.display().to_string(),
             camera: c.camera.clone(),
             laser_plane: c.laser.as_ref().map(|l| l.plane),
+            laser_axis: c.laser.as_ref().and_then(|l| l.axis.clone()),
         }
     }
 }
