@@ -3,6 +3,7 @@
 pub mod calib;
 use crate::error::{Error, Result};
 use crate::report::{read_ply, PipeReport};
+use crate::sim::truth::DimensionTruth;
 use crate::sim::Truth;
 use nalgebra::Point3;
 use rayon::prelude::*;
@@ -58,17 +59,8 @@ struct MeasuredDimension {
     measured_mm: f64,
 }
 
-#[derive(Debug, Clone, Deserialize)]
-struct TrueDimension {
-    name: String,
-    truth_mm: f64,
-}
-
-/// `dimensions[]` of a JSON document, parsed as `T`; absent or null: empty.
-fn dimensions_of<T: serde::de::DeserializeOwned>(
-    doc: &serde_json::Value,
-    path: &Path,
-) -> Result<Vec<T>> {
+/// report.json `dimensions[]`; absent or null: empty.
+fn measured_dimensions(doc: &serde_json::Value, path: &Path) -> Result<Vec<MeasuredDimension>> {
     match doc.get("dimensions") {
         None | Some(serde_json::Value::Null) => Ok(Vec::new()),
         Some(v) => serde_json::from_value(v.clone())
@@ -80,7 +72,7 @@ fn dimensions_of<T: serde::de::DeserializeOwned>(
 /// warned about.
 fn compare_dimensions(
     measured: &[MeasuredDimension],
-    truth: &[TrueDimension],
+    truth: &[DimensionTruth],
     warnings: &mut Vec<String>,
 ) -> Vec<LengthError> {
     let mut out = Vec::new();
@@ -121,10 +113,6 @@ fn stats(mut d_mm: Vec<f64>) -> SurfaceErrors {
 
 pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
     let truth = Truth::load(truth_path)?;
-    let truth_text = std::fs::read_to_string(truth_path).map_err(|e| Error::io(truth_path, e))?;
-    let truth_doc: serde_json::Value = serde_json::from_str(&truth_text)
-        .map_err(|e| Error::input(truth_path, format!("not valid JSON: {e}")))?;
-    let true_dimensions: Vec<TrueDimension> = dimensions_of(&truth_doc, truth_path)?;
     let cloud_path = out_dir.join("cloud.ply");
     let report_path = out_dir.join("report.json");
     let cloud = read_ply(&cloud_path)?;
@@ -138,7 +126,7 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
             "field `format`: not a uwsld-report/1 file",
         ));
     }
-    let measured_dimensions: Vec<MeasuredDimension> = dimensions_of(&report, &report_path)?;
+    let measured = measured_dimensions(&report, &report_path)?;
     let pipe: Option<PipeReport> = match report.get("pipe") {
         Some(v) if !v.is_null() => Some(
             serde_json::from_value(v.clone())
@@ -153,7 +141,7 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
         .map(|c| {
             let p = t_sim_world * Point3::new(c.p[0] as f64, c.p[1] as f64, c.p[2] as f64);
             // The same minimum `surface_distance` takes, without evaluating the pipe twice.
-            let d_pipe = scene.pipe_surface_distance(p);
+            let d_pipe = scene.object_surface_distance(p);
             let d_all = d_pipe.min(scene.seabed_distance(p));
             (
                 d_all * 1e3,
@@ -162,15 +150,16 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
         })
         .unzip();
     let mut warnings = Vec::new();
-    let dimensions = compare_dimensions(&measured_dimensions, &true_dimensions, &mut warnings);
-    let (diameter, length, segments) = match &pipe {
-        None if !dimensions.is_empty() => (None, None, Vec::new()),
-        None => {
-            warnings.push("the report has no pipe model: only surface errors are evaluated".into());
+    let dimensions = compare_dimensions(&measured, &truth.dimensions, &mut warnings);
+    let (diameter, length, segments) = match (&pipe, &truth.pipe) {
+        (None, None) if !dimensions.is_empty() => (None, None, Vec::new()),
+        (None, _) | (_, None) => {
+            warnings.push(
+                "the report or the truth has no pipe: only surface errors are evaluated".into(),
+            );
             (None, None, Vec::new())
         }
-        Some(p) => {
-            let t = &truth.pipe;
+        (Some(p), Some(t)) => {
             let mut segs = Vec::new();
             if p.segments.len() == t.segments.len() {
                 for (i, (m, s)) in p.segments.iter().zip(&t.segments).enumerate() {
@@ -228,12 +217,14 @@ mod tests {
             },
         ];
         let truth = vec![
-            TrueDimension {
+            DimensionTruth {
                 name: "Z1".into(),
+                description: String::new(),
                 truth_mm: 25.0,
             },
-            TrueDimension {
+            DimensionTruth {
                 name: "X1".into(),
+                description: String::new(),
                 truth_mm: 60.0,
             },
         ];
