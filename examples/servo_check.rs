@@ -17,7 +17,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(PathBuf::from)
         .unwrap_or_else(|| dir.join("calib.json"));
     let truth = Truth::load(&dir.join("truth.json"))?;
-    let plan = sim::plan(&truth.options)?;
+    // The options as given to simulate; a stationary scenario's recorded speed 0 is its own.
+    let mut opts = truth.options.clone();
+    opts.speed_m_s = opts.speed_m_s.filter(|v| *v > 0.0);
+    let plan = sim::plan(&opts)?;
     let calib = CalibrationFile::load(&calib_path)?;
     let true_calib = CalibrationFile::load(&dir.join("truth_calib.json"))?;
     let laser = calib.laser.ok_or("no laser")?;
@@ -45,8 +48,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let phi_true = plan.servo.angle(t);
         let da = (r + true_laser.angle_offset_rad - phi_true).to_degrees();
         let p = laser.plane_at(r);
-        let q = true_laser.plane_at(r + true_laser.angle_offset_rad - phi_true + r);
-        let _ = q;
         let truth_plane = true_laser.plane_at(phi_true - true_laser.angle_offset_rad);
         let dn = (p[0] * truth_plane[0] + p[1] * truth_plane[1] + p[2] * truth_plane[2])
             .clamp(-1.0, 1.0)

@@ -19,8 +19,9 @@ pub struct BlockConfig {
     /// Height histogram bin. Default 0.5 mm: finer than the noise of one level (≈ 0.1–0.3 mm)
     /// is pointless, coarser blurs the floor's tilt residue into neighbouring bins.
     pub level_bin_mm: f64,
-    /// A level (floor or tier top) holds at least this share of the points. Default 0.02: the
-    /// smallest top (tier 3, 50 × 60 mm) holds ≈ 10 % of a block scan; side walls and strays
+    /// A level holds at least this share of the points (the floor: of all points; a tier top:
+    /// of the points above the floor) in its histogram peak. Default 0.02: the smallest top
+    /// (tier 3, 50 × 60 mm) holds ≈ 30 % of the points above the floor; walls and strays
     /// spread over many bins and stay below it.
     pub min_level_fraction: f64,
     /// Points within this height of a level's centre belong to it (before the robust refit,
@@ -422,12 +423,14 @@ fn floor_plane(pts: &[Vector3<f64>], cfg: &BlockConfig) -> Result<(Vector3<f64>,
 
 /// The three tier tops: the levels above the floor, highest three by count, lowest first.
 fn tier_levels(heights: &[f64], cfg: &BlockConfig) -> Result<[f64; 3]> {
-    let min_count = ((heights.len() as f64 * cfg.min_level_fraction) as usize).max(30);
     let above: Vec<f64> = heights
         .iter()
         .copied()
         .filter(|&h| h > cfg.min_step_mm)
         .collect();
+    // A share of the points above the floor: the floor's own count (it may be most of the
+    // scan) says nothing about how populated a top must be.
+    let min_count = ((above.len() as f64 * cfg.min_level_fraction) as usize).max(30);
     let mut levels = histogram_levels(&above, cfg.level_bin_mm, min_count, cfg.min_step_mm);
     if levels.len() < 3 {
         return Err(Error::input(
