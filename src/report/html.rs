@@ -542,9 +542,9 @@ fn table(page: &mut String, rows: &[Value], columns: &[Column], empty: &str) {
     }
     page.push_str("</tr>\n");
     if rows.is_empty() {
-        let _ = write!(
+        let _ = writeln!(
             page,
-            "<tr><td colspan=\"{}\" class=\"na\">{}</td></tr>\n",
+            "<tr><td colspan=\"{}\" class=\"na\">{}</td></tr>",
             (columns.len() + extra.len()).max(1),
             esc(empty)
         );
@@ -592,9 +592,9 @@ fn not_available(page: &mut String, why: &str) {
 fn figure(page: &mut String, svg: std::result::Result<String, String>, caption: &str) {
     match svg {
         Ok(svg) => {
-            let _ = write!(
+            let _ = writeln!(
                 page,
-                "<figure>{svg}<figcaption>{}</figcaption></figure>\n",
+                "<figure>{svg}<figcaption>{}</figcaption></figure>",
                 esc(caption)
             );
         }
@@ -643,11 +643,11 @@ fn profile_section(page: &mut String, input: &HtmlInput) {
     match &input.profile {
         Supplied::Data(p) => match profile_svg(p, &input.layout) {
             Ok(svg) => {
-                let _ = write!(
+                let _ = writeln!(
                     page,
                     "<figure>{svg}<figcaption>Pipe top and bottom and the seabed along the \
                      pipe; the band at the foot shows each stretch's state:{}</figcaption>\
-                     </figure>\n",
+                     </figure>",
                     state_legend(&p.states)
                 );
             }
@@ -669,15 +669,16 @@ fn trajectory_section(page: &mut String, input: &HtmlInput) {
         not_available(page, "the run produced no finite trajectory samples");
     } else {
         let kept = decimate(&samples, input.layout.max_line_points);
+        // In mm like every length the report gives: drift across track is millimetres.
         let plan: Vec<(f64, f64)> = kept
             .iter()
-            .map(|s| (s.position[0], s.position[1]))
+            .map(|s| (s.position[0] * 1e3, s.position[1] * 1e3))
             .collect();
-        let height: Vec<(f64, f64)> = kept.iter().map(|s| (s.t_s, s.position[2])).collect();
+        let height: Vec<(f64, f64)> = kept.iter().map(|s| (s.t_s, s.position[2] * 1e3)).collect();
         let w = input.layout.plot_width_px;
         figure(
             page,
-            line_plot(&plan, (w, w * 2 / 5), "x (m)", "y (m)"),
+            line_plot(&plan, (w, w * 2 / 5), "x (mm)", "y (mm)"),
             &format!(
                 "Plan view of the camera's path (world x–y; the axes are scaled independently so \
                  drift across track shows), {} samples.",
@@ -686,7 +687,7 @@ fn trajectory_section(page: &mut String, input: &HtmlInput) {
         );
         figure(
             page,
-            line_plot(&height, (w, w / 4), "time (s)", "z (m)"),
+            line_plot(&height, (w, w / 4), "time (s)", "z (mm)"),
             "Height (world z) over time.",
         );
     }
@@ -745,9 +746,9 @@ fn dvl_health(page: &mut String, report: &Value, layout: &HtmlLayout) {
                 );
                 match svg {
                     Ok(svg) => {
-                        let _ = write!(
+                        let _ = writeln!(
                             page,
-                            "<figure>{svg}<figcaption>{}{}</figcaption></figure>\n",
+                            "<figure>{svg}<figcaption>{}{}</figcaption></figure>",
                             esc(&caption),
                             swatches(&[
                                 ("accepted", health_colour("accepted")),
@@ -907,7 +908,7 @@ fn number(x: f64) -> String {
         "—".into()
     } else if x == x.trunc() && a < 1e15 {
         format!("{x:.0}")
-    } else if a >= 1e6 || a < 1e-4 {
+    } else if !(1e-4..1e6).contains(&a) {
         format!("{x:.3e}")
     } else if a >= 100.0 {
         format!("{x:.1}")
@@ -1107,12 +1108,20 @@ fn colour_limit(values: &[f64]) -> f64 {
         .filter(|v| v.is_finite())
         .fold(0.0f64, |m, v| m.max(v.abs()))
         .max(0.05);
-    let decade = 10f64.powf(largest.log10().floor());
+    // Dividing by 10^-k keeps 0.3 exactly 0.3, where multiplying by 0.1 would not.
+    let exponent = largest.log10().floor() as i32;
+    let scaled = |m: f64| {
+        if exponent >= 0 {
+            m * 10f64.powi(exponent)
+        } else {
+            m / 10f64.powi(-exponent)
+        }
+    };
     [1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0]
-        .iter()
-        .map(|m| m * decade)
+        .into_iter()
+        .map(scaled)
         .find(|&v| v >= largest * (1.0 - 1e-9))
-        .unwrap_or(10.0 * decade)
+        .unwrap_or_else(|| scaled(10.0))
 }
 
 const NO_DATA: RGBColor = RGBColor(200, 200, 200);
@@ -1531,6 +1540,56 @@ mod tests {
         assert_eq!(g.clock_edges[0], 0.0);
         assert_eq!(*g.clock_edges.last().unwrap(), 360.0);
         assert!(g.values.iter().all(|&v| v == 1.0));
+    }
+
+    #[test]
+    fn fields_other_stages_add_appear_without_this_module_knowing_them() {
+        let report = serde_json::json!({
+            "dimensions": [
+                {"name": "X1", "description": "tier 1 width", "measured_mm": 60.12, "uncertainty_mm": 0.08}
+            ],
+            "pipe": {"segments": [
+                {"kind": "section", "start_mm": 0.0, "end_mm": 250.0, "length_mm": 250.0,
+                 "diameter_mm": 305.1, "state": "suspended", "gap_mm": 42.5,
+                 "span_length_mm": 180.0, "ovality_pct": 0.4}
+            ]},
+            "mode": {"chosen": "rotation", "why": "servo moved 23.4 deg, platform still"}
+        });
+        let mut page = String::new();
+        dimensions(&mut page, &report);
+        for text in [
+            "<th>measured_mm</th>",
+            "X1",
+            "tier 1 width",
+            ">60.120<",
+            ">0.0800<",
+        ] {
+            assert!(page.contains(text), "{text} in {page}");
+        }
+        let mut page = String::new();
+        segments(&mut page, &report);
+        for text in [
+            ">suspended<",
+            ">42.500<",
+            ">180<",
+            "<th>ovality_pct</th>",
+            ">0.4000<",
+        ] {
+            assert!(page.contains(text), "{text} in {page}");
+        }
+        assert!(!page.contains("did not assess the seabed"));
+        let mut page = String::new();
+        summary(&mut page, &report);
+        assert!(page.contains("chosen: rotation; why: servo moved 23.4 deg, platform still"));
+        let mut page = String::new();
+        other_fields(
+            &mut page,
+            &serde_json::json!({"warnings": [], "features": [{"kind": "flange"}]}),
+        );
+        assert!(
+            page.contains("features") && page.contains("kind: flange"),
+            "{page}"
+        );
     }
 
     #[test]
