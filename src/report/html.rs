@@ -941,7 +941,8 @@ fn svg_plot(
 
 const AXIS_FONT: (&str, u32) = ("sans-serif", 15);
 
-/// A finite range around `values` with a margin, never empty.
+/// A finite range around `values` with a margin, never empty: a constant series (a stationary
+/// platform's height) gets at least ±1 unit so its axis still reads as numbers near the value.
 fn padded_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     let (lo, hi) = values
         .filter(|v| v.is_finite())
@@ -955,7 +956,7 @@ fn padded_range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     let pad = if span > 0.0 {
         0.04 * span
     } else {
-        (lo.abs() * 0.01).max(1e-3)
+        (lo.abs() * 0.01).max(1.0)
     };
     (lo - pad)..(hi + pad)
 }
