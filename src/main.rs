@@ -25,8 +25,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Reconstruct a log: stripe → 3D → world frame → pipe model; writes cloud.ply,
-    /// report.json and trajectory.csv into --out.
+    /// Reconstruct a log: stripe → light plane of the frame → 3D → world frame → pipe model
+    /// or block dimensions; writes cloud.ply, report.json, report.html (one self-contained
+    /// page) and trajectory.csv into --out.
     Reconstruct(ReconstructArgs),
     /// Calibrate the camera (and the laser plane) from checkerboard views: a folder of images
     /// or a log; writes calib.json plus ROS camera_info and OpenCV YAML beside it.
@@ -518,6 +519,7 @@ fn print_reconstruction(out: &pipeline::ReconstructOutcome) {
     }
     eprintln!("cloud:      {}", out.cloud_path.display());
     eprintln!("report:     {}", out.report_path.display());
+    eprintln!("page:       {}", out.html_path.display());
     eprintln!("trajectory: {}", out.trajectory_path.display());
 }
 

@@ -146,6 +146,7 @@ pub struct ReconstructOutcome {
     pub cloud_path: PathBuf,
     pub report_path: PathBuf,
     pub trajectory_path: PathBuf,
+    pub html_path: PathBuf,
 }
 
 /// One frame after the scan stage: stripe points in the camera frame, not yet placed in the
@@ -504,12 +505,48 @@ pub fn reconstruct(
         warnings,
     };
     report.save(&report_path)?;
+    let html_path = cfg.out_dir.join("report.html");
+    let profile = pipe.as_ref().map(pipe_profile);
+    let mut html = report::HtmlInput::new(&report, &trajectory);
+    html.profile = match &profile {
+        Some(p) => report::Supplied::Data(p),
+        None => report::Supplied::missing("no pipe was fitted to this cloud"),
+    };
+    html.height_map = report::Supplied::missing(
+        "the unrolled surface and defect assessment are not in this version",
+    );
+    report::write_html(&html_path, &html)?;
     Ok(ReconstructOutcome {
         report,
         cloud_path,
         report_path,
         trajectory_path,
+        html_path,
     })
+}
+
+/// The pipe's side view for report.html: its top from the radius profile, its bottom from the
+/// fitted diameter (a downward-looking scanner never sees the underside) and the seabed under
+/// the axis, all as heights in the world frame.
+fn pipe_profile(pipe: &PipeModel) -> report::ProfileSeries {
+    let radius_mm = 0.5 * pipe.diameter_mm;
+    let mut out = report::ProfileSeries {
+        axial_mm: Vec::new(),
+        pipe_top_mm: Vec::new(),
+        pipe_bottom_mm: Vec::new(),
+        seabed_mm: Vec::new(),
+        states: Vec::new(),
+    };
+    for bin in &pipe.profile.bins {
+        let on_axis = pipe.axis.point + pipe.axis.direction * (bin.axial_mm * 1e-3);
+        let axis_mm = on_axis.z * 1e3;
+        out.axial_mm.push(bin.axial_mm);
+        out.pipe_top_mm.push(axis_mm + bin.median_radius_mm);
+        out.pipe_bottom_mm.push(axis_mm - radius_mm);
+        out.seabed_mm
+            .push(pipe.seabed.height_at(on_axis.x, on_axis.y) * 1e3);
+    }
+    out
 }
 
 /// The image-aid measurements of a whole log: the scan stage without the cloud (`uwsld fuse`).
