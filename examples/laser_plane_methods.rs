@@ -157,5 +157,36 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         e.axis_line_mm.unwrap_or(f64::NAN),
         e.angle_offset_deg.unwrap_or(f64::NAN)
     );
+    // The sheet's lean towards the axis both ways: fixed at 0 (what calibrate chose when the
+    // sweep does not make it observable) and fitted.
+    let readings: Vec<f64> = groups
+        .iter()
+        .map(|g| g.iter().map(|(r, _)| r).sum::<f64>() / g.len() as f64)
+        .collect();
+    println!();
+    println!("| lean | worst normal (°) | worst offset (mm) | axis direction (°) | axis line (mm) | lean (°) ± sd |");
+    println!("|---|---|---|---|---|---|");
+    for cone in [false, true] {
+        let mut cfg = CalibrateConfig::default();
+        cfg.laser.cone = Some(cone);
+        let o = calibrate(&folder, &cfg, &mut |_| {})?;
+        let laser = o.calibration.laser.ok_or("calibrate wrote no laser")?;
+        let rot = o
+            .report
+            .laser
+            .and_then(|l| l.rotation)
+            .ok_or("no rotation fit")?;
+        let e = uwsld::eval::calib::compare_laser(&laser, &true_laser, &readings);
+        println!(
+            "| {} | {:.4} | {:.4} | {:.4} | {:.3} | {:+.3} ± {:.2} |",
+            if cone { "fitted" } else { "fixed at 0" },
+            e.worst_normal_deg,
+            e.worst_offset_mm,
+            e.axis_direction_deg.unwrap_or(f64::NAN),
+            e.axis_line_mm.unwrap_or(f64::NAN),
+            rot.sheet_lean_deg,
+            rot.cone_sd_deg
+        );
+    }
     Ok(())
 }

@@ -30,6 +30,7 @@ enum Command {
     Reconstruct(ReconstructArgs),
     /// Calibrate the camera (and the laser plane) from checkerboard views: a folder of images
     /// or a log; writes calib.json plus ROS camera_info and OpenCV YAML beside it.
+    #[command(long_about = CALIBRATE_HELP)]
     Calibrate(CalibrateArgs),
     /// Simulate an inspection: writes DIR/log.mcap, DIR/truth.json, DIR/truth_calib.json and
     /// the calibration views in DIR/calib/.
@@ -74,11 +75,8 @@ struct ReconstructArgs {
     json: bool,
 }
 
-#[derive(Args)]
-#[command(
-    args_conflicts_with_subcommands = true,
-    subcommand_negates_reqs = true,
-    long_about = "Calibrate the camera from views of a checkerboard.\n\n\
+/// `uwsld calibrate --help`.
+const CALIBRATE_HELP: &str = "Calibrate the camera from views of a checkerboard.\n\n\
         INPUT is a folder of images (png, jpg, bmp, tif; gray or colour, all the same size) or \
         an MCAP log / rosbag2 folder with an image topic. Views without a board are skipped and \
         listed. The board is --board COLSxROWS --square METRES (inner corners, as OpenCV counts \
@@ -87,14 +85,36 @@ struct ReconstructArgs {
         port.json, or port.json in the folder: normal, d0_m, glass_thickness_m, n_glass, \
         n_water) and the lens is estimated behind an exact refraction model (flat-port).\n\n\
         Files named laser_NN.png show the laser stripe on the board (laser_NN_board.png: the \
-        same pose, laser off); with two or more poses the light plane is fitted too.\n\n\
+        same pose, laser off); with two or more poses the light plane is fitted too. A rotating \
+        laser: angles.csv beside them (header file,angle_rad, one row per laser_NN.png: the \
+        servo reading of the view), at least 2 readings with the stripe on 2 or more boards \
+        each.\n\n\
+        In a log (e.g. calib/laser_session.mcap) a frame is a laser view when the frame before \
+        it shows the board at the same pose and the difference holds a stripe on the board; \
+        its reading is the robust mean of JointState position[0] (e.g. /laser/joint_states) \
+        within 0.4 s of the pair, camera stamps shifted by the extrinsics' \
+        time_offset_camera_imu_s. Without a JointState topic the laser is fixed, and stripes \
+        that do not share one plane are an error. board.json, port.json and mounting.json \
+        are read beside the log as beside images.\n\n\
+        The laser part of calib.json: a fixed laser's plane; a rotating laser's sheet at the \
+        calibration reading nearest 0 (plane), its servo axis (point, direction), \
+        angle_offset_rad (minus that reading) and calibrated_range_rad (the readings seen); \
+        the sheet's lean towards the axis is fitted only when the sweep makes it observable \
+        (else a warning).\n\n\
         `uwsld calibrate port` computes the lens-to-glass distance d0 of the single-viewpoint \
-        approximation (paper section 4.1)."
+        approximation (paper section 4.1).";
+
+#[derive(Args)]
+#[command(
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true,
+    long_about = CALIBRATE_HELP
 )]
 struct CalibrateArgs {
     #[command(subcommand)]
     sub: Option<CalibrateSub>,
-    /// Folder of checkerboard images, or an MCAP log / rosbag2 folder.
+    /// Folder of checkerboard images (laser_NN.png, angles.csv), or an MCAP log / rosbag2
+    /// folder (image topic, optional JointState).
     #[arg(required = true)]
     input: Option<PathBuf>,
     /// Board size in inner corners, COLSxROWS (e.g. 9x6); needs --square.
@@ -916,6 +936,12 @@ fn print_calibration(r: &uwsld::calib::run::CalibrationReport) {
                         " (assumed)"
                     },
                     rot.angle_offset_rad
+                );
+                eprintln!(
+                    "sheet lean towards the axis {:.3}° ({}, ± {:.2}° when free)",
+                    rot.sheet_lean_deg,
+                    if rot.cone_free { "fitted" } else { "fixed" },
+                    rot.cone_sd_deg
                 );
                 eprintln!(
                     "sheet model from {} points, RMS {:.3} mm, calibrated readings {:.4} .. {:.4} rad",

@@ -1,74 +1,125 @@
 //! The rotating laser's calibration on the simulator's `laser-rotation-calib` session (7 servo
-//! angles × 3 board poses, angles.csv with noisy quantised readings), calibrated as `uwsld
-//! calibrate` does it (intrinsics from the simulated views, never the true camera) and judged
-//! against the simulator's true sheet (`truth_calib.json`) at every calibration reading.
-use uwsld::calib::run::{calibrate, CalibrateConfig};
+//! angles × 3 board poses over the block scans' 24° sweep, the laser rolled 0.3° in its holder,
+//! angles.csv with noisy quantised readings), calibrated as `uwsld calibrate` does it
+//! (intrinsics from the simulated views, never the true camera) and judged against the
+//! simulator's true sheet (`truth_calib.json`) at every calibration reading: from the folder,
+//! from `laser_session.mcap`, and from a log holding the checkerboard views too; then the log's
+//! bad inputs. One simulation serves every test.
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use uwsld::calib::run::{calibrate, CalibrateConfig, CalibrateOutcome};
 use uwsld::calib::CalibrationFile;
+use uwsld::eval::calib::LaserErrors;
+use uwsld::log::{LogReader, LogWriter, Message, MessageKind, WriterOptions};
 use uwsld::sim::{simulate, SimOptions};
 
-struct Calibrated {
-    errors: uwsld::eval::calib::LaserErrors,
-    calibration: CalibrationFile,
+struct Session {
+    _dir: tempfile::TempDir,
+    root: PathBuf,
+}
+
+fn session() -> &'static Session {
+    static SESSION: OnceLock<Session> = OnceLock::new();
+    SESSION.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        simulate(
+            &SimOptions::named("laser-rotation-calib", 3),
+            dir.path(),
+            &mut |_, _| {},
+        )
+        .expect("simulate laser-rotation-calib");
+        Session {
+            root: dir.path().to_path_buf(),
+            _dir: dir,
+        }
+    })
+}
+
+fn truth() -> CalibrationFile {
+    CalibrationFile::load(&session().root.join("truth_calib.json")).unwrap()
+}
+
+fn calib_dir() -> PathBuf {
+    session().root.join("calib")
+}
+
+struct Judged {
+    outcome: CalibrateOutcome,
+    errors: LaserErrors,
     readings: Vec<f64>,
 }
 
-fn calibrate_session(seed: u64) -> Calibrated {
-    let tmp = tempfile::tempdir().unwrap();
-    simulate(
-        &SimOptions::named("laser-rotation-calib", seed),
-        tmp.path(),
-        &mut |_, _| {},
-    )
-    .expect("simulate laser-rotation-calib");
-    let truth = CalibrationFile::load(&tmp.path().join("truth_calib.json")).unwrap();
-    let outcome = calibrate(
-        &tmp.path().join("calib"),
-        &CalibrateConfig::default(),
-        &mut |_| {},
-    )
-    .expect("calibrate");
+fn judge(what: &str, input: &Path) -> Judged {
+    let outcome = calibrate(input, &CalibrateConfig::default(), &mut |_| {}).expect("calibrate");
     let laser = outcome.calibration.laser.clone().expect("a laser");
     let fit = outcome.report.laser.as_ref().expect("a laser fit");
     let rotation = fit.rotation.as_ref().expect("a rotating laser");
-    for a in &rotation.angles {
-        eprintln!(
-            "reading {:+.5} rad: {} views, {} points, own plane RMS {:?} mm, model RMS {:.4} mm",
-            a.reading_rad,
-            a.views.len(),
-            a.points,
-            a.plane_rms_mm,
-            a.model_rms_mm
-        );
-    }
-    for w in &outcome.report.warnings {
-        eprintln!("warning: {w}");
-    }
     let readings: Vec<f64> = rotation.angles.iter().map(|a| a.reading_rad).collect();
     let errors =
-        uwsld::eval::calib::compare_laser(&laser, truth.laser.as_ref().unwrap(), &readings);
+        uwsld::eval::calib::compare_laser(&laser, truth().laser.as_ref().unwrap(), &readings);
+    let ce = uwsld::eval::calib::compare(&outcome.calibration, &truth());
+    eprintln!(
+        "{what}: fx {:+.3} %, lens up to {:.3} px; {} laser views",
+        ce.fx_pct,
+        ce.max_lens_displacement_px,
+        fit.views.iter().filter(|v| v.skipped.is_none()).count()
+    );
     for s in &errors.sheets {
         eprintln!(
-            "reading {:+.5} rad: normal {:.4}°, offset {:.4} mm at the working depth, |d| {:+.4} mm",
-            s.reading_rad, s.normal_deg, s.offset_mm, s.distance_diff_mm
+            "{what}: reading {:+.5} rad: normal {:.4}°, offset {:.4} mm",
+            s.reading_rad, s.normal_deg, s.offset_mm
+        );
+    }
+    for s in &errors.sheets {
+        eprintln!(
+            "{what}: reading {:+.5} rad: offset over depths {:?} m {:.4} mm",
+            s.reading_rad,
+            uwsld::eval::calib::WORKING_DEPTHS_M,
+            s.offset_over_depths_mm
         );
     }
     eprintln!(
-        "axis direction {:.4}°, axis line {:.3} mm, sheet angle {:+.4}°",
+        "{what}: axis direction {:.4}° (cone free {}, ± {:.2}°), axis line {:.3} mm, sheet angle \
+         {:+.4}°",
         errors.axis_direction_deg.unwrap(),
+        rotation.cone_free,
+        rotation.cone_sd_deg,
         errors.axis_line_mm.unwrap(),
         errors.angle_offset_deg.unwrap()
     );
-    Calibrated {
+    Judged {
+        outcome,
         errors,
-        calibration: outcome.calibration,
         readings,
     }
 }
 
+fn assert_sheets_within_targets(what: &str, j: &Judged) {
+    for s in &j.errors.sheets {
+        assert!(
+            s.normal_deg <= 0.05,
+            "{what}: reading {}: normal {}°",
+            s.reading_rad,
+            s.normal_deg
+        );
+        assert!(
+            s.offset_mm <= 0.1,
+            "{what}: reading {}: offset {} mm",
+            s.reading_rad,
+            s.offset_mm
+        );
+    }
+}
+
+fn folder() -> &'static Judged {
+    static FOLDER: OnceLock<Judged> = OnceLock::new();
+    FOLDER.get_or_init(|| judge("folder", &calib_dir()))
+}
+
 #[test]
 fn every_calibration_reading_gets_its_sheet_within_the_targets() {
-    let c = calibrate_session(3);
-    let laser = c.calibration.laser.as_ref().unwrap();
+    let c = folder();
+    let laser = c.outcome.calibration.laser.as_ref().unwrap();
     assert!(laser.axis.is_some(), "a rotating laser has an axis");
     assert_eq!(c.readings.len(), 7, "seven servo angles");
     let [lo, hi] = laser.calibrated_range_rad.expect("a calibrated range");
@@ -79,26 +130,255 @@ fn every_calibration_reading_gets_its_sheet_within_the_targets() {
         .readings
         .iter()
         .any(|r| (r + laser.angle_offset_rad).abs() < 1e-12));
-    for s in &c.errors.sheets {
-        assert!(
-            s.normal_deg <= 0.05,
-            "reading {}: normal {}°",
-            s.reading_rad,
-            s.normal_deg
-        );
-        assert!(
-            s.offset_mm <= 0.1,
-            "reading {}: offset {} mm",
-            s.reading_rad,
-            s.offset_mm
-        );
+    assert_sheets_within_targets("folder", c);
+}
+
+#[test]
+fn an_unobservable_lean_is_fixed_and_the_axis_is_off_by_the_lean() {
+    let c = folder();
+    let rotation = c.outcome.report.laser.as_ref().unwrap().rotation.as_ref();
+    let rotation = rotation.unwrap();
+    // Over 24° with three boards per reading the lean is far from measurable ...
+    assert!(!rotation.cone_free && rotation.cone_sd_deg > 0.1);
+    assert!(c
+        .outcome
+        .report
+        .warnings
+        .iter()
+        .any(|w| w.contains("not observable")));
+    // ... so the axis is the direction every normal is perpendicular to, which leans by the
+    // laser's roll in its holder (the simulator's 0.3°) away from the true axis.
+    let lean = uwsld::sim::config::ROTATING_LASER_TILT_DEG;
+    let axis = c.errors.axis_direction_deg.unwrap();
+    assert!((axis - lean).abs() <= 0.05, "axis direction {axis}°");
+}
+
+#[test]
+#[ignore = "misses: 0.31° on seed 3, the laser's 0.3° lean in its holder, which a 24° sweep \
+            cannot observe (docs/LASER-CALIBRATION.md)"]
+fn the_axis_direction_is_within_the_target() {
+    let axis = folder().errors.axis_direction_deg.unwrap();
+    assert!(axis <= 0.1, "axis direction {axis}°");
+}
+
+/// A log's messages, in order, rewritten by `edit` (None drops a message).
+fn rewrite_log(
+    from: &Path,
+    to: &Path,
+    prefix: &[(String, i64, Message)],
+    mut edit: impl FnMut(&str, Message) -> Option<Message>,
+) {
+    let reader = LogReader::open(from).unwrap();
+    let mut w = LogWriter::create(to, WriterOptions::default()).unwrap();
+    let camera = w
+        .add_topic("/camera/image_raw", MessageKind::Image)
+        .unwrap();
+    // The servo topic only once a servo message is written: a log without one has none.
+    let mut servo = None;
+    for (topic, t, m) in prefix {
+        assert_eq!(topic, "/camera/image_raw");
+        w.write(camera, *t, m).unwrap();
+    }
+    for item in reader.messages(&[]) {
+        let item = item.unwrap();
+        let is_camera = item.topic == "/camera/image_raw";
+        if let Some(m) = edit(&item.topic, item.msg) {
+            let id = match (is_camera, servo) {
+                (true, _) => camera,
+                (false, Some(id)) => id,
+                (false, None) => {
+                    let id = w
+                        .add_topic("/laser/joint_states", MessageKind::JointState)
+                        .unwrap();
+                    servo = Some(id);
+                    id
+                }
+            };
+            w.write(id, item.log_time_ns, &m).unwrap();
+        }
+    }
+    w.finish().unwrap();
+}
+
+fn sidecars(dir: &Path) {
+    for f in ["board.json", "port.json", "mounting.json"] {
+        std::fs::copy(calib_dir().join(f), dir.join(f)).unwrap();
     }
 }
 
 #[test]
-#[ignore = "misses: 0.109° on seed 3 over the session's 13° sweep (docs/LASER-CALIBRATION.md)"]
-fn the_axis_direction_is_within_the_target() {
-    let c = calibrate_session(3);
-    let axis = c.errors.axis_direction_deg.unwrap();
-    assert!(axis <= 0.1, "axis direction {axis}°");
+fn the_session_log_gives_the_folders_figures() {
+    let session_log = judge("session log", &calib_dir().join("laser_session.mcap"));
+    let rot = session_log.outcome.report.laser.as_ref().unwrap();
+    assert_eq!(
+        rot.views.iter().filter(|v| v.skipped.is_none()).count(),
+        21,
+        "every laser view found"
+    );
+    // The readings: robust means of the JointState around each view, against angles.csv's
+    // 1 s means of the same stream.
+    for (a, b) in session_log.readings.iter().zip(&folder().readings) {
+        assert!((a - b).abs() < 0.05f64.to_radians(), "reading {a} vs {b}");
+    }
+    // Its intrinsics come from the 21 laser-off twins alone, and still the sheets hold.
+    assert_sheets_within_targets("session log", &session_log);
+
+    // The checkerboard views too, as frames before the session's: the same images as the
+    // folder's, so the same intrinsics within the twins' extra views.
+    let tmp = tempfile::tempdir().unwrap();
+    let mut prefix = Vec::new();
+    let mut names: Vec<String> = std::fs::read_dir(calib_dir())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("view_") && n.ends_with(".png"))
+        .collect();
+    names.sort();
+    for (k, name) in names.iter().enumerate() {
+        let img = image::open(calib_dir().join(name)).unwrap().to_luma8();
+        let stamp = 1_000_000 * (k as i64 + 1);
+        prefix.push((
+            "/camera/image_raw".to_string(),
+            stamp,
+            Message::Image(uwsld::log::ImageMsg {
+                header: uwsld::log::Header {
+                    stamp_ns: stamp,
+                    frame_id: "camera_optical_frame".into(),
+                },
+                height: img.height(),
+                width: img.width(),
+                encoding: "mono8".into(),
+                is_bigendian: false,
+                step: img.width(),
+                data: img.into_raw(),
+            }),
+        ));
+    }
+    let both = tmp.path().join("both.mcap");
+    rewrite_log(
+        &calib_dir().join("laser_session.mcap"),
+        &both,
+        &prefix,
+        |_, m| Some(m),
+    );
+    sidecars(tmp.path());
+    let both = judge("boards + session log", &both);
+    assert_sheets_within_targets("boards + session log", &both);
+    let (fx_folder, fx_both) = (
+        folder().outcome.calibration.camera.k[0],
+        both.outcome.calibration.camera.k[0],
+    );
+    assert!(
+        (fx_folder - fx_both).abs() / fx_folder < 5e-4,
+        "fx {fx_both} vs the folder's {fx_folder}"
+    );
+}
+
+#[test]
+fn a_log_without_servo_readings_or_with_nan_readings() {
+    let tmp = tempfile::tempdir().unwrap();
+    sidecars(tmp.path());
+    let session_log = calib_dir().join("laser_session.mcap");
+    let run = |log: &Path| calibrate(log, &CalibrateConfig::default(), &mut |_| {});
+
+    // The first two angles' views (12 frames) and the JointState of their time keep these
+    // runs short.
+    let end_ns = {
+        let reader = LogReader::open(&session_log).unwrap();
+        let stamps: Vec<i64> = reader
+            .messages(&["/camera/image_raw"])
+            .map(|m| m.unwrap().log_time_ns)
+            .collect();
+        stamps[11] + 500_000_000
+    };
+    // No JointState, the views at two angles: the stripes show the sheet moved.
+    let moved = tmp.path().join("moved.mcap");
+    let mut frames = 0;
+    rewrite_log(&session_log, &moved, &[], |t, m| {
+        frames += usize::from(t == "/camera/image_raw");
+        (t == "/camera/image_raw" && frames <= 12).then_some(m)
+    });
+    let err = run(&moved).err().expect("an error").to_string();
+    assert!(
+        err.contains("JointState") && err.contains("/laser/joint_states") && err.contains("moved"),
+        "{err}"
+    );
+
+    // No JointState, the first angle's three views only: one fixed sheet, with a warning.
+    let still = tmp.path().join("still.mcap");
+    let mut frames = 0;
+    rewrite_log(&session_log, &still, &[], |t, m| {
+        if t != "/camera/image_raw" {
+            return None;
+        }
+        frames += 1;
+        (frames <= 6).then_some(m)
+    });
+    let outcome = run(&still).expect("a fixed laser");
+    let laser = outcome.calibration.laser.as_ref().unwrap();
+    assert!(laser.axis.is_none());
+    assert!(
+        outcome
+            .report
+            .warnings
+            .iter()
+            .any(|w| w.contains("no JointState") && w.contains("fixed")),
+        "{:?}",
+        outcome.report.warnings
+    );
+    // Its plane is the true sheet at that view's angle.
+    let reading = folder().readings[0];
+    let e = uwsld::eval::calib::compare_laser(
+        &uwsld::calib::LaserCalib {
+            axis: None,
+            ..laser.clone()
+        },
+        &uwsld::calib::LaserCalib {
+            plane: truth().laser.unwrap().plane_at(reading),
+            axis: None,
+            angle_offset_rad: 0.0,
+            calibrated_range_rad: None,
+        },
+        &[0.0],
+    );
+    assert!(
+        e.worst_normal_deg <= 0.05 && e.worst_offset_mm <= 0.1,
+        "{e:?}"
+    );
+
+    // Every fifth JointState NaN: skipped and counted, both angles still read.
+    let nan = tmp.path().join("nan.mcap");
+    let mut k = 0;
+    let mut nans = 0;
+    let mut frames = 0;
+    rewrite_log(&session_log, &nan, &[], |t, mut m| {
+        let keep = if t == "/camera/image_raw" {
+            frames += 1;
+            frames <= 12
+        } else {
+            m.header().stamp_ns <= end_ns
+        };
+        if !keep {
+            return None;
+        }
+        if let Message::JointState(js) = &mut m {
+            k += 1;
+            if k % 5 == 0 {
+                js.position[0] = f64::NAN;
+                nans += 1;
+            }
+        }
+        Some(m)
+    });
+    let outcome = run(&nan).expect("calibrates");
+    assert!(
+        outcome
+            .report
+            .warnings
+            .iter()
+            .any(|w| w.contains(&format!("{nans} JointState message(s)"))),
+        "{:?}",
+        outcome.report.warnings
+    );
+    let rot = outcome.report.laser.as_ref().unwrap().rotation.as_ref();
+    assert_eq!(rot.unwrap().angles.len(), 2);
 }

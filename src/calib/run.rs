@@ -5,6 +5,7 @@ use super::detect::{detect_board, BoardSpec, DetectConfig, DetectOutcome};
 use super::intrinsics::{
     calibrate_intrinsics, IntrinsicsConfig, IntrinsicsResult, Pinhole, RayModel, ViewObservations,
 };
+use super::laser::log_views::find_laser_views;
 use super::laser::{fit_laser_plane, EstimatedCamera, LaserPlaneConfig, LaserPlaneFit};
 use super::views::{load_views, LogViewOptions, Skipped, View};
 use super::{CalibrationFile, CameraCalib, Extrinsics, FlatPort, CALIBRATION_FORMAT};
@@ -296,7 +297,7 @@ pub fn calibrate(
     let started = Instant::now();
     let mut timings = BTreeMap::new();
     progress(Progress::Stage("reading".into()));
-    let set = load_views(input, &cfg.log)?;
+    let mut set = load_views(input, &cfg.log)?;
     let folder = set.folder.clone();
     let board = resolve_board(cfg, folder.as_deref(), input)?;
     let port = resolve_port(cfg, folder.as_deref())?;
@@ -314,7 +315,7 @@ pub fn calibrate(
     }
     let (width, height) = set.views[0].image.dimensions();
     let mut early_warnings = Vec::new();
-    if set.folder.is_none() && set.every > 1 && cfg.log.every.is_none() {
+    if set.log.is_some() && set.every > 1 && cfg.log.every.is_none() {
         early_warnings.push(format!(
             "used every {}th camera frame ({} views) to stay within {} views; pass --every to choose",
             set.every,
@@ -328,8 +329,62 @@ pub fn calibrate(
     let t = Instant::now();
     let detected = detect_all(&set.views, &board, &cfg.detect, progress);
     timings.insert("detect".to_string(), t.elapsed().as_secs_f64());
-    let observations: Vec<ViewObservations> =
-        detected.iter().filter_map(|d| d.obs.clone()).collect();
+    let extrinsics_path = cfg.extrinsics_from.clone().or_else(|| {
+        folder
+            .as_ref()
+            .map(|f| f.join("mounting.json"))
+            .filter(|p| p.exists())
+    });
+    let extrinsics = extrinsics_path
+        .as_deref()
+        .map(load_extrinsics)
+        .transpose()?;
+    // A log's laser views are found among its frames; a folder's are named laser_NN.png.
+    let (laser_views, laser_frames, readings_source) = match &set.log {
+        Some(log) => {
+            let boards: Vec<Option<&ViewObservations>> =
+                detected.iter().map(|d| d.obs.as_ref()).collect();
+            let found = find_laser_views(
+                &set.views,
+                &boards,
+                &board,
+                &cfg.detect,
+                log.servo.as_ref(),
+                extrinsics
+                    .as_ref()
+                    .map_or(0.0, |e| e.time_offset_camera_imu_s),
+                &cfg.laser,
+            )?;
+            early_warnings.extend(found.warnings);
+            if !found.views.is_empty() && log.servo.is_none() {
+                early_warnings.push(format!(
+                    "{} laser view(s) but no JointState topic in the log: the laser is taken as \
+                     fixed (one sheet)",
+                    found.views.len()
+                ));
+            }
+            let source = format!(
+                "the log has no JointState (sensor_msgs/msg/JointState) topic such as \
+                 /laser/joint_states to give them; {}",
+                log.topic_list
+            );
+            (found.views, found.laser_frames, source)
+        }
+        None => (
+            std::mem::take(&mut set.laser),
+            Vec::new(),
+            format!(
+                "put an angles.csv (file,angle_rad) beside the laser views in {}",
+                set.source.display()
+            ),
+        ),
+    };
+    let observations: Vec<ViewObservations> = detected
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !laser_frames.contains(i))
+        .filter_map(|(_, d)| d.obs.clone())
+        .collect();
     if observations.is_empty() {
         return Err(no_board_error(&set.source, &board, &detected));
     }
@@ -389,7 +444,7 @@ pub fn calibrate(
 
     let mut laser_fit = None;
     let mut laser = None;
-    if !set.laser.is_empty() {
+    if !laser_views.is_empty() {
         progress(Progress::Stage("light plane".into()));
         let t = Instant::now();
         let model = CameraModel::from_calib(&camera);
@@ -399,34 +454,39 @@ pub fn calibrate(
             dist: intr.dist,
             rays: rays.as_ref(),
         };
-        let fit = fit_laser_plane(&set.laser, &cam, &board, &cfg.detect, &cfg.laser)?;
+        let fit = fit_laser_plane(
+            &laser_views,
+            &cam,
+            &board,
+            &cfg.detect,
+            &cfg.laser,
+            &readings_source,
+        )?;
         timings.insert("laser".to_string(), t.elapsed().as_secs_f64());
         warnings.extend(fit.warnings.iter().cloned());
         laser = Some(fit.laser.clone());
         laser_fit = Some(fit);
     }
-    let extrinsics_path = cfg.extrinsics_from.clone().or_else(|| {
-        folder
-            .as_ref()
-            .map(|f| f.join("mounting.json"))
-            .filter(|p| p.exists())
-    });
-    let extrinsics = match &extrinsics_path {
-        Some(p) => {
-            let e = load_extrinsics(p)?;
-            warnings.push(format!(
-                "extrinsics copied from {} (not estimated by this run)",
-                p.display()
-            ));
-            Some(e)
-        }
-        None => None,
-    };
+    if let Some(p) = &extrinsics_path {
+        warnings.push(format!(
+            "extrinsics copied from {} (not estimated by this run)",
+            p.display()
+        ));
+    }
 
     let mut rows = Vec::with_capacity(set.views.len());
     let result_of = |name: &str| intr.views.iter().find(|v| v.name == name);
-    for (view, det) in set.views.iter().zip(&detected) {
+    for (i, (view, det)) in set.views.iter().zip(&detected).enumerate() {
         let row = match &det.obs {
+            Some(obs) if laser_frames.contains(&i) => ViewRow {
+                name: view.name.clone(),
+                status: "laser view".into(),
+                corners: obs.image.len(),
+                complete: det.complete,
+                rms_px: None,
+                outliers: 0,
+                detect_ms: det.ms,
+            },
             Some(obs) => {
                 let r = result_of(&view.name);
                 ViewRow {

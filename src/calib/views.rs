@@ -2,7 +2,7 @@
 //! Unreadable images are skipped and named; images of different sizes are refused, because
 //! one set of intrinsics cannot describe them all.
 use crate::error::{Error, Result};
-use crate::log::{decode_gray, LogReader};
+use crate::log::{decode_gray, LogReader, MessageKind};
 use image::GrayImage;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -21,6 +21,27 @@ pub struct View {
     /// File name, or `topic#index` for a frame of a log.
     pub name: String,
     pub image: GrayImage,
+    /// Header stamp of a log's frame, ns (camera clock); None for an image file.
+    pub stamp_ns: Option<i64>,
+}
+
+/// A log's servo angle stream: `position[0]` of every JointState message, with its stamp.
+#[derive(Debug, Clone, Default)]
+pub struct ServoStream {
+    pub topic: String,
+    /// (header stamp ns, reading rad), finite readings only, in log order.
+    pub samples: Vec<(i64, f64)>,
+    /// Messages whose `position[0]` was missing or not finite, skipped.
+    pub skipped: usize,
+}
+
+/// What a log held besides its camera frames.
+#[derive(Debug, Clone, Default)]
+pub struct LogContents {
+    /// Its JointState stream, when it has one.
+    pub servo: Option<ServoStream>,
+    /// "topics in the log: ...", for messages that must say what was there.
+    pub topic_list: String,
 }
 
 /// An input that was passed over, and why.
@@ -41,10 +62,14 @@ pub struct ViewSet {
     pub skipped: Vec<Skipped>,
     /// Where the images came from: the folder, or the log.
     pub source: PathBuf,
-    /// The folder holding `board.json` / `port.json`, when the input is a folder.
+    /// The folder holding `board.json` / `port.json` / `mounting.json`: the input folder, or
+    /// the folder the log lies in.
     pub folder: Option<PathBuf>,
-    /// For a log: the frame step used (every N-th camera frame).
+    /// For a log: the frame step used (every N-th camera frame; frames that may be laser
+    /// views, and the frame before each, are kept whatever the step).
     pub every: usize,
+    /// For a log: its servo stream and topics (None for a folder of images).
+    pub log: Option<LogContents>,
 }
 
 #[derive(Debug, Clone)]
@@ -243,7 +268,11 @@ fn load_folder(dir: &Path, files: &[PathBuf]) -> Result<ViewSet> {
                 continue;
             }
         };
-        let view = View { name, image };
+        let view = View {
+            name,
+            image,
+            stamp_ns: None,
+        };
         if !view.name.starts_with(LASER_VIEW_PREFIX) {
             set.views.push(view);
         } else if let Some(stem) = laser_board_stem(&view.name) {
@@ -321,6 +350,9 @@ fn load_log(path: &Path, opts: &LogViewOptions) -> Result<ViewSet> {
     }
     let reader = LogReader::open(path)?;
     let topic = reader.camera_topic(opts.topic_camera.as_deref())?;
+    let servo_topic = reader
+        .find_topic(MessageKind::JointState, None)?
+        .map(|t| t.topic.clone());
     let frames = reader
         .topics()
         .iter()
@@ -329,33 +361,96 @@ fn load_log(path: &Path, opts: &LogViewOptions) -> Result<ViewSet> {
     let every = opts
         .every
         .unwrap_or_else(|| frames.div_ceil(opts.max_views.max(1)).max(1));
+    let folder = if path.is_dir() {
+        Some(path.to_path_buf())
+    } else {
+        path.parent()
+            .map(|p| {
+                if p.as_os_str().is_empty() {
+                    Path::new(".")
+                } else {
+                    p
+                }
+            })
+            .map(Path::to_path_buf)
+    };
     let mut set = ViewSet {
         source: path.to_path_buf(),
+        folder,
         every,
         ..ViewSet::default()
     };
-    for (index, item) in reader.messages(&[topic.as_str()]).enumerate() {
-        if index % every != 0 {
-            continue;
-        }
-        let name = format!("{topic}#{index}");
+    let mut servo = servo_topic.as_ref().map(|t| ServoStream {
+        topic: t.clone(),
+        ..ServoStream::default()
+    });
+    let mut wanted = vec![topic.as_str()];
+    if let Some(t) = &servo_topic {
+        wanted.push(t.as_str());
+    }
+    // The frame before the current one when it was not kept, and whether the frame before
+    // the current one is the last kept one: a laser view's twin is the frame before it.
+    let mut previous: Option<View> = None;
+    let mut last_kept = false;
+    let mut index = 0usize;
+    for item in reader.messages(&wanted) {
         let item = match item {
             Ok(item) => item,
             Err(e) => {
                 // A damaged tail ends the readable part of the log; the frames before it count.
                 set.skipped.push(Skipped {
-                    name,
+                    name: format!("{topic}#{index}"),
                     reason: e.to_string(),
                 });
                 break;
             }
         };
-        match decode_gray(&item.msg).and_then(|f| to_gray_image(&f)) {
-            Ok(image) => set.views.push(View { name, image }),
-            Err(e) => set.skipped.push(Skipped {
-                name,
-                reason: e.to_string(),
-            }),
+        if item.topic != topic {
+            if let (Some(s), crate::log::Message::JointState(js)) = (servo.as_mut(), &item.msg) {
+                match js.position.first() {
+                    Some(r) if r.is_finite() => s.samples.push((item.stamp_ns, *r)),
+                    _ => s.skipped += 1,
+                }
+            }
+            continue;
+        }
+        let name = format!("{topic}#{index}");
+        index += 1;
+        let image = match decode_gray(&item.msg).and_then(|f| to_gray_image(&f)) {
+            Ok(image) => image,
+            Err(e) => {
+                set.skipped.push(Skipped {
+                    name,
+                    reason: e.to_string(),
+                });
+                previous = None;
+                last_kept = false;
+                continue;
+            }
+        };
+        let view = View {
+            name,
+            image,
+            stamp_ns: Some(item.stamp_ns),
+        };
+        let laser_like = every > 1
+            && match (&previous, set.views.last()) {
+                (Some(p), _) => brighter_along_a_stripe(&p.image, &view.image),
+                (None, Some(last)) if last_kept => {
+                    brighter_along_a_stripe(&last.image, &view.image)
+                }
+                _ => false,
+            };
+        if (index - 1) % every == 0 || laser_like {
+            // The frame before a possible laser view goes with it: it may be its twin.
+            if let Some(p) = previous.take().filter(|_| laser_like) {
+                set.views.push(p);
+            }
+            set.views.push(view);
+            last_kept = true;
+        } else {
+            previous = Some(view);
+            last_kept = false;
         }
     }
     if set.views.is_empty() && set.skipped.is_empty() {
@@ -364,8 +459,42 @@ fn load_log(path: &Path, opts: &LogViewOptions) -> Result<ViewSet> {
             format!("camera topic {topic} has no messages"),
         ));
     }
+    set.log = Some(LogContents {
+        servo,
+        topic_list: reader.topic_list(),
+    });
     check_sizes(&set)?;
     Ok(set)
+}
+
+/// Whether `on` could be `off` with a laser stripe added: more than a few hundred pixels much
+/// brighter than `off` scaled to `on`'s ambient level, but under 5 % of the image (a change of
+/// lighting brightens the whole frame), and few much darker (a moved board darkens about as
+/// many pixels as it brightens). Only decides which
+/// frames of a thinned log are kept; the laser views are found among them later, on the board.
+fn brighter_along_a_stripe(off: &GrayImage, on: &GrayImage) -> bool {
+    if off.dimensions() != on.dimensions() {
+        return false;
+    }
+    let pairs = || on.as_raw().iter().zip(off.as_raw()).step_by(3);
+    let mut ratios: Vec<f32> = pairs()
+        .filter(|(_, &b)| b > 30)
+        .map(|(&a, &b)| a as f32 / b as f32)
+        .collect();
+    if ratios.is_empty() {
+        return false;
+    }
+    let mid = ratios.len() / 2;
+    let scale = *ratios.select_nth_unstable_by(mid, f32::total_cmp).1;
+    let sampled = pairs().count().max(1);
+    let (mut bright, mut dark) = (0usize, 0usize);
+    for (&a, &b) in pairs() {
+        let d = a as f32 - scale * b as f32;
+        bright += usize::from(d > 40.0);
+        dark += usize::from(d < -40.0);
+    }
+    // A stripe only adds light; a moved board darkens as many pixels as it brightens.
+    bright >= 100 && (bright as f64) < 0.05 * sampled as f64 && 4 * dark < bright
 }
 
 fn to_gray_image(f: &crate::log::GrayFrame) -> Result<GrayImage> {

@@ -32,9 +32,12 @@ pub struct SheetError {
     pub reading_rad: f64,
     /// Angle between the normals, degrees.
     pub normal_deg: f64,
-    /// Distance of the estimated sheet from where the true sheet crosses the optical axis
-    /// (the working depth), along the true normal, mm.
+    /// Distance of the estimated sheet from the true sheet's point in the camera's y–z plane
+    /// at the working depth ([`WORKING_DEPTH_M`]), along the estimated normal, mm.
     pub offset_mm: f64,
+    /// The largest such distance over the depths [`WORKING_DEPTHS_M`], mm: what a normal error
+    /// adds over the depth range the stripe is seen at.
+    pub offset_over_depths_mm: f64,
     /// |d| estimated − |d| true: the sheets' distances from the camera centre, mm.
     pub distance_diff_mm: f64,
 }
@@ -63,20 +66,39 @@ fn normal3(p: &[f64; 4]) -> Vector3<f64> {
     Vector3::new(p[0], p[1], p[2])
 }
 
+/// The depths (camera z, m) the sheets are judged over: where this project's scenes put the
+/// stripe (the pipe top at ~0.33 m, the block scene's floor at 0.52 m) with margin. A sheet
+/// turned near-parallel to the optical axis crosses it metres away, where no stripe is imaged,
+/// so the crossing alone is no working point.
+pub const WORKING_DEPTHS_M: [f64; 2] = [0.25, 0.65];
+
+/// The depth (camera z, m) a sheet's offset is judged at: between the pipe top (~0.33 m) and
+/// the block scene's floor (0.52 m).
+pub const WORKING_DEPTH_M: f64 = 0.45;
+
 fn sheet_error(reading: f64, est: &[f64; 4], truth: &[f64; 4]) -> SheetError {
     let (ne, nt) = (normal3(est), normal3(truth));
     let normal_deg = ne.cross(&nt).norm().atan2(ne.dot(&nt)).to_degrees();
-    // The working point: the true sheet on the optical axis, or its foot from the centre when
-    // the sheet runs along the axis.
-    let work = if nt.z.abs() > 1e-6 && -truth[3] / nt.z > 0.0 {
-        Vector3::new(0.0, 0.0, -truth[3] / nt.z)
-    } else {
-        -nt * truth[3]
+    // Points of the true sheet's line in the y–z plane (the distance between two planes is
+    // affine along it, so over a depth range its largest value is at an end); the sheet's foot
+    // from the centre when it runs along the depth direction there.
+    let on_true_sheet = |z: f64| {
+        if nt.y.abs() > 1e-6 {
+            Vector3::new(0.0, -(nt.z * z + truth[3]) / nt.y, z)
+        } else {
+            -nt * truth[3]
+        }
     };
+    let off = |p: Vector3<f64>| (ne.dot(&p) + est[3]).abs();
+    let over_depths = WORKING_DEPTHS_M
+        .iter()
+        .map(|&z| off(on_true_sheet(z)))
+        .fold(0.0, f64::max);
     SheetError {
         reading_rad: reading,
         normal_deg,
-        offset_mm: (ne.dot(&work) + est[3]).abs() * 1e3,
+        offset_mm: off(on_true_sheet(WORKING_DEPTH_M)) * 1e3,
+        offset_over_depths_mm: over_depths * 1e3,
         distance_diff_mm: (est[3].abs() - truth[3].abs()) * 1e3,
     }
 }

@@ -64,6 +64,12 @@ pub struct LaserConfig {
     pub sigma_ref_range_m: f64,
     /// Servo axis (parallel to camera x) passes through emitter + this offset, camera frame, m.
     pub servo_axis_offset_m: [f64; 3],
+    /// The line laser rolled in its holder about its beam (the aim direction), degrees: the
+    /// sheet's normal leans this far towards the servo axis, so the sheets of a sweep turn on
+    /// a cone, not a great circle, and the axis is not parallel to the sheet. 0 (the default,
+    /// and every fixed-laser scenario): the sheet contains camera x, parallel to the axis.
+    #[serde(default)]
+    pub sheet_axis_tilt_deg: f64,
     /// Fixed servo angle of this scenario, degrees.
     pub servo_angle_deg: f64,
     /// Auto-exposure target: expected stripe peak on the pipe top, DN.
@@ -378,6 +384,11 @@ pub const SCENARIOS: &[&str] = &[
 /// end on the floor to 10 mm beyond its near end (the camera 0.52 m up; docs/SIMULATOR.md).
 pub const BLOCK_SWEEP_DEG: (f64, f64) = (-4.8, 18.6);
 
+/// The rotating scenarios' line laser is rolled this far in its holder (degrees,
+/// [`LaserConfig::sheet_axis_tilt_deg`]): a mounting error of the size a hand-aligned holder
+/// leaves, so the true sheet is not the calibration's "axis parallel to the sheet" model.
+pub const ROTATING_LASER_TILT_DEG: f64 = 0.3;
+
 impl ScenarioConfig {
     /// Paper-faithful pipeline A (paper section 7): shallow tank, 3 mm/s, 30 fps.
     /// This is the one place the defaults are written down.
@@ -410,6 +421,7 @@ impl ScenarioConfig {
                 sigma_m: 0.4e-3,
                 sigma_ref_range_m: 0.4,
                 servo_axis_offset_m: [0.0, 0.0, -0.006],
+                sheet_axis_tilt_deg: 0.0,
                 servo_angle_deg: 0.0,
                 stripe_peak_dn: 185.0,
             },
@@ -638,25 +650,38 @@ impl ScenarioConfig {
             hold_s: 0.3,
             passes: None,
         });
+        c.laser.sheet_axis_tilt_deg = ROTATING_LASER_TILT_DEG;
         c.calib.laser_views = 3;
         c.calib.laser_angles_deg = spread_deg(-6.0, 6.0, 7, 0.5);
         c
     }
 
-    /// The rotating laser's calibration session alone (pipeline-a-tr's camera, sweep and
-    /// 7 servo angles × 3 board poses): `DIR/calib/` with angles.csv and laser_session.mcap,
-    /// and truth_calib.json.
+    /// The rotating laser's calibration session alone (pipeline-a-tr's camera and rolled
+    /// laser), at the block scenarios' 7 servo angles × 3 board poses: the widest sweep any
+    /// scan makes (block-rotation's), so what this session measures holds for every scan.
+    /// `DIR/calib/` with angles.csv and laser_session.mcap, and truth_calib.json.
     pub fn laser_rotation_calib() -> Self {
         let mut c = Self::pipeline_a_tr();
         c.name = "laser-rotation-calib".into();
         c.calib.calibration_only = true;
+        c.use_block_calibration_angles();
         c
+    }
+
+    /// 7 servo angles × 3 board poses over block-rotation's sweep plus 0.5° each side.
+    fn use_block_calibration_angles(&mut self) {
+        let (from, to) = BLOCK_SWEEP_DEG;
+        self.calib.laser_views = 3;
+        self.calib.laser_angles_deg = spread_deg(from, to, 7, 0.5);
+        // Near the sweep's ends the stripe is in view only beyond ~0.5 m: smaller boards.
+        self.calib.laser_fill = [0.15, 0.45];
     }
 
     /// What every block scenario shares: the table 9 block on a flat tank floor, the camera
     /// 0.52 m above the floor (the in-water field of view along track, ±0.235·depth, then spans
     /// ±122 mm there: the 200 mm block and 10 mm beyond each end), the rotating laser calibrated
-    /// at 7 servo angles over block-rotation's sweep, and a 1.3° encoder zero offset.
+    /// at 7 servo angles over block-rotation's sweep, a 1.3° encoder zero offset, and the laser
+    /// rolled [`ROTATING_LASER_TILT_DEG`] in its holder.
     fn block_scene(name: &str) -> Self {
         let mut c = Self::pipeline_a();
         c.name = name.into();
@@ -667,11 +692,8 @@ impl ScenarioConfig {
         c.motion.camera_height_m = 0.52;
         c.motion.lateral_offset_m = 0.0;
         c.servo.zero_offset_deg = 1.3;
-        let (from, to) = BLOCK_SWEEP_DEG;
-        c.calib.laser_views = 3;
-        c.calib.laser_angles_deg = spread_deg(from, to, 7, 0.5);
-        // Near the sweep's ends the stripe is in view only beyond ~0.5 m: smaller boards.
-        c.calib.laser_fill = [0.15, 0.45];
+        c.laser.sheet_axis_tilt_deg = ROTATING_LASER_TILT_DEG;
+        c.use_block_calibration_angles();
         c
     }
 

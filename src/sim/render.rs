@@ -45,8 +45,16 @@ impl LaserSheet {
     pub fn from_laser(l: &LaserConfig, servo_angle_rad: f64) -> LaserSheet {
         let e = Point3::from(l.emitter_camera_m);
         let aim = Point3::new(0.0, 0.0, l.cross_axis_z_m) - e;
-        // Contains camera x and the aim direction.
+        // Contains camera x and the aim direction, unless the laser is rolled about its beam.
         let n0 = Vector3::x().cross(&aim).normalize();
+        let n0 = if l.sheet_axis_tilt_deg == 0.0 {
+            n0
+        } else {
+            Rotation3::from_axis_angle(
+                &Unit::new_normalize(aim),
+                l.sheet_axis_tilt_deg.to_radians(),
+            ) * n0
+        };
         let axis_p = e + Vector3::from(l.servo_axis_offset_m);
         let rot = Rotation3::from_axis_angle(&Unit::new_normalize(Vector3::x()), servo_angle_rad);
         LaserSheet {

@@ -190,10 +190,13 @@ pub struct Refined {
     pub inlier: Vec<bool>,
     pub iterations: usize,
     pub converged: bool,
-    /// Formal 1-σ of the axis direction (the larger principal value), degrees. It assumes
-    /// independent point errors; a board pose's error moves all of its points together, so
-    /// the true spread is larger.
+    /// 1-σ of the axis direction (the larger principal value), degrees, from the normal
+    /// matrix with the residual variance taken over `independent_observations` (see
+    /// [`refine`]).
     pub direction_sd_deg: f64,
+    /// 1-σ of the sheet's lean towards the axis (the cone's freedom), degrees, from the same
+    /// covariance; infinite when the cone was not free.
+    pub cone_sd_deg: f64,
 }
 
 const PARAMS: usize = 7;
@@ -323,11 +326,19 @@ fn normal_equations(
 
 /// Refine the model against every stripe point: point-to-plane residuals, Huber weights
 /// re-estimated in an outer loop, Levenberg–Marquardt at fixed weights inside it.
+///
+/// `independent_observations`: how many independent numbers the points carry, for the
+/// covariance (None: one per point). Points moved onto their reading's plane carry that
+/// plane's error together, three numbers per plane (tilt both ways and shift); with planes of
+/// similar point counts the covariance is then the normal matrix's inverse times the residual
+/// sum of squares over (3 × planes − parameters), not over (points − parameters), which would
+/// shrink it by the square root of the points per plane.
 pub fn refine(
     start: &SheetModel,
     points: &[SheetPoint],
     free: Freedoms,
     cfg: &AxisConfig,
+    independent_observations: Option<usize>,
 ) -> Refined {
     let mut model = start.clone();
     if !free.cone {
@@ -394,14 +405,15 @@ pub fn refine(
         .map(|(r, _)| *r)
         .collect();
     let active = PARAMS - fixed_params(free).len();
-    let dof = (used.len() as f64 - active as f64).max(1.0);
+    let observations = independent_observations.unwrap_or(used.len());
+    let dof = (observations as f64 - active as f64).max(1.0);
     let variance = used.iter().map(|r| r * r).sum::<f64>() / dof;
     let unit_w: Vec<f64> = inlier.iter().map(|&i| if i { 1.0 } else { 0.0 }).collect();
     let (jtj, _) = normal_equations(&model, points, &res, &unit_w, free);
-    let direction_sd_deg = jtj
-        .try_inverse()
+    let covariance = jtj.try_inverse().map(|c| c * variance);
+    let direction_sd_deg = covariance
         .map(|cov| {
-            let block = cov.fixed_view::<2, 2>(0, 0).into_owned() * variance;
+            let block = cov.fixed_view::<2, 2>(0, 0).into_owned();
             block
                 .symmetric_eigen()
                 .eigenvalues
@@ -411,6 +423,22 @@ pub fn refine(
                 .to_degrees()
         })
         .unwrap_or(f64::INFINITY);
+    // The lean is asin(n·a): parameter 5 turns the normal towards the axis by that many
+    // radians, and the axis's own steps (parameters 0, 1) change n·a by their part along n.
+    let cone_sd_deg = match covariance {
+        Some(cov) if free.cone => {
+            let (t1, t2) = tangent_basis(&model.direction);
+            let mut g = SVector::<f64, PARAMS>::zeros();
+            g[0] = t1.dot(&model.normal);
+            g[1] = t2.dot(&model.normal);
+            g[5] = 1.0;
+            (g.transpose() * cov * g)[(0, 0)]
+                .max(0.0)
+                .sqrt()
+                .to_degrees()
+        }
+        _ => f64::INFINITY,
+    };
     Refined {
         model,
         residuals: res,
@@ -418,6 +446,7 @@ pub fn refine(
         iterations,
         converged,
         direction_sd_deg,
+        cone_sd_deg,
     }
 }
 
@@ -531,7 +560,7 @@ mod tests {
             .enumerate()
             .flat_map(|(k, &r)| points_on(&truth, r, 0.0, k * 1000))
             .collect();
-        let fit = refine(&start, &points, FREE, &AxisConfig::default());
+        let fit = refine(&start, &points, FREE, &AxisConfig::default(), None);
         let calib = fit.model.to_laser_calib(None);
         for r in [-0.35, -0.3, 0.0, 0.17, 0.3, 0.35] {
             let (a, b) = (calib.plane_at(r), truth.plane(r));
@@ -582,7 +611,7 @@ mod tests {
             .enumerate()
             .flat_map(|(k, &r)| points_on(&truth, r, 4e-5, k * 1000))
             .collect();
-        let fit = refine(&start, &points, FREE, &AxisConfig::default());
+        let fit = refine(&start, &points, FREE, &AxisConfig::default(), None);
         let calib = fit.model.to_laser_calib(None);
         let mut worst: (f64, f64) = (0.0, 0.0);
         for &r in &readings {

@@ -8,6 +8,7 @@
 //! error shows here exactly as it will in the cloud.
 pub mod axis;
 pub mod cross_ratio;
+pub mod log_views;
 
 use super::detect::{detect_board, BoardSpec, DetectConfig, DetectOutcome};
 use super::file::LaserCalib;
@@ -41,12 +42,28 @@ pub struct LaserPlaneConfig {
     pub same_reading_rad: f64,
     /// The rotation axis and the joint sheet refinement.
     pub axis: axis::AxisConfig,
-    /// Let the sheet's normal tilt out of the plane perpendicular to the axis (see
-    /// [`axis::Freedoms::cone`]). Default false: over a servo sweep of ±6.5° that tilt moves
-    /// the sheets by (1 − cos 6.5°) = 0.6 % of itself, so the views cannot see it (freed, it
-    /// wandered 2.5° off on the simulated session, the planes unchanged); the axis is then
-    /// taken parallel to the sheet, as the paper takes it.
-    pub cone: bool,
+    /// Finding the laser views and their readings in a calibration log.
+    pub log: log_views::LogLaserConfig,
+    /// Let the sheet lean towards the axis (its normal off the plane perpendicular to the
+    /// axis, [`axis::Freedoms::cone`]): Some(true) always, Some(false) never (the axis
+    /// parallel to the sheet, as the paper takes it). Default None: decided by observability.
+    /// The lean shows only in how the normals' path curves away from a great circle, which
+    /// grows with the square of the sweep; the sheet model is fitted with the lean free, and it
+    /// is kept free when its standard deviation is at most `cone_max_sd_deg`, else fixed at 0
+    /// with a warning (over a narrow sweep, freed, it wanders by degrees while the planes
+    /// barely change).
+    pub cone: Option<bool>,
+    /// The largest standard deviation (degrees, from the normal matrix with one independent
+    /// plane per reading) at which the lean is fitted rather than fixed. Default 0.1°, the
+    /// axis direction target: a lean fixed at 0 puts the axis off by the laser's true lean in
+    /// its holder, a free one by its standard deviation, so freeing pays once that is smaller
+    /// than the leans a hand-aligned holder leaves (a few tenths of a degree).
+    pub cone_max_sd_deg: f64,
+    /// A laser without servo readings is one fixed sheet; a view whose stripe points lie
+    /// farther than this (median, mm) from the plane through all views means the sheet moved
+    /// between the views, and the readings are missing. Default 1 mm: a board pose's error
+    /// shifts a view by a few tenths of a millimetre, a servo step of a degree by millimetres.
+    pub fixed_sheet_max_view_offset_mm: f64,
     /// Refine the sheet model on the per-reading planes (each stripe point moved onto its
     /// reading's plane, so the planes count over the area their points cover) rather than on
     /// the raw points. A board pose's error shifts all of that view's points together by up to
@@ -69,7 +86,10 @@ impl Default for LaserPlaneConfig {
             min_points_per_view: 10,
             same_reading_rad: 0.5f64.to_radians(),
             axis: axis::AxisConfig::default(),
-            cone: false,
+            log: log_views::LogLaserConfig::default(),
+            cone: None,
+            cone_max_sd_deg: 0.1,
+            fixed_sheet_max_view_offset_mm: 1.0,
             refine_on_planes: true,
         }
     }
@@ -225,6 +245,35 @@ pub struct ViewStripe {
     pub board_rms_px: f64,
 }
 
+/// The stripe's sub-pixel centres (laser-on minus laser-off) inside the board's corner grid,
+/// `grid_margin_cells` outside it allowed.
+pub fn stripe_pixels_on_board(
+    view: &LaserView,
+    detection: &super::detect::BoardDetection,
+    spec: &BoardSpec,
+    cfg: &LaserPlaneConfig,
+) -> std::result::Result<Vec<Point2<f64>>, String> {
+    let corner = |col: usize, row: usize| {
+        detection
+            .corners
+            .iter()
+            .find(|c| c.col == col && c.row == row)
+            .map(|c| Point2::new(c.px[0], c.px[1]))
+    };
+    let (lc, lr) = (spec.cols - 1, spec.rows - 1);
+    let quad = match (corner(0, 0), corner(lc, 0), corner(lc, lr), corner(0, lr)) {
+        (Some(a), Some(b), Some(c), Some(d)) => [a, b, c, d],
+        _ => return Err("the board's outer corners were not all found".into()),
+    };
+    let margin_px = cfg.grid_margin_cells * detection.cell_px;
+    let (stripe, _) = extract_stripe(&stripe_frame(view), &cfg.stripe);
+    Ok(stripe
+        .iter()
+        .map(|s| Point2::new(s.u, s.v))
+        .filter(|p| inside_grid(*p, &quad, margin_px))
+        .collect())
+}
+
 /// Detect the board, solve its pose and put the view's stripe on it.
 pub fn view_stripe(
     view: &LaserView,
@@ -243,27 +292,9 @@ pub fn view_stripe(
     let obs = ViewObservations::from_detection(&board_image.name, &detection, spec);
     let (rotation, translation, rms) =
         estimate_board_pose(&cam.k, &cam.dist, cam.rays, &obs).map_err(|e| e.to_string())?;
-    let corner = |col: usize, row: usize| {
-        detection
-            .corners
-            .iter()
-            .find(|c| c.col == col && c.row == row)
-            .map(|c| Point2::new(c.px[0], c.px[1]))
-    };
-    let (lc, lr) = (spec.cols - 1, spec.rows - 1);
-    let quad = match (corner(0, 0), corner(lc, 0), corner(lc, lr), corner(0, lr)) {
-        (Some(a), Some(b), Some(c), Some(d)) => [a, b, c, d],
-        _ => return Err("the board's outer corners were not all found".into()),
-    };
+    let pixels = stripe_pixels_on_board(view, &detection, spec, cfg)?;
     let normal = rotation * Vector3::z();
     let plane = [normal.x, normal.y, normal.z, -normal.dot(&translation)];
-    let margin_px = cfg.grid_margin_cells * detection.cell_px;
-    let (stripe, _) = extract_stripe(&stripe_frame(view), &cfg.stripe);
-    let pixels: Vec<Point2<f64>> = stripe
-        .iter()
-        .map(|s| Point2::new(s.u, s.v))
-        .filter(|p| inside_grid(*p, &quad, margin_px))
-        .collect();
     let points: Vec<Point3<f64>> = pixels
         .iter()
         .filter_map(|p| cam.model.back_project(p.x, p.y))
@@ -377,6 +408,12 @@ pub struct RotationFit {
     pub axis_direction_sd_deg: f64,
     /// The axis from the per-angle planes alone, before the joint refinement.
     pub initial_axis_direction: [f64; 3],
+    /// Whether the sheet's lean towards the axis was fitted (see `LaserPlaneConfig::cone`).
+    pub cone_free: bool,
+    /// 1-σ of that lean when fitted free, degrees (what decided `cone_free` by default).
+    pub cone_sd_deg: f64,
+    /// The model's lean of the sheet towards the axis, asin(n·a), degrees.
+    pub sheet_lean_deg: f64,
     pub iterations: usize,
     pub converged: bool,
 }
@@ -385,12 +422,17 @@ pub struct RotationFit {
 /// two board poses that are not parallel, or the stripe points are one line and the plane is
 /// not determined. With views at several servo readings, a plane per reading, the rotation axis
 /// and the reading offset (see [`axis`]).
+///
+/// `readings_source` names where servo readings would have come from (`angles.csv`, the log's
+/// JointState topic): views without readings whose stripes do not share one plane are an
+/// error naming it.
 pub fn fit_laser_plane(
     views: &[LaserView],
     cam: &EstimatedCamera,
     spec: &BoardSpec,
     detect_cfg: &DetectConfig,
     cfg: &LaserPlaneConfig,
+    readings_source: &str,
 ) -> Result<LaserPlaneFit> {
     let mut fits = Vec::new();
     let mut used: Vec<(usize, Vec<Point3<f64>>)> = Vec::new();
@@ -482,6 +524,7 @@ pub fn fit_laser_plane(
     let all: Vec<Point3<f64>> = used.iter().flat_map(|(_, p)| p.iter().copied()).collect();
     let fit = robust_plane(&all, cfg.outlier_sigma)
         .ok_or_else(|| Error::Internal("light-plane fit did not converge".into()))?;
+    check_one_sheet(views, &used, &fit.plane, cfg, readings_source)?;
     if is_line(&fit.spread) {
         warnings.push(format!(
             "the stripe points barely leave one line (spread across it {:.2} mm): the laser \
@@ -504,6 +547,48 @@ pub fn fit_laser_plane(
         rotation: None,
         warnings,
     })
+}
+
+/// Views without servo readings must show one sheet: the median distance of each view's
+/// stripe points from the plane through all of them stays within
+/// `fixed_sheet_max_view_offset_mm`, or the sheet moved and the readings are missing.
+fn check_one_sheet(
+    views: &[LaserView],
+    used: &[(usize, Vec<Point3<f64>>)],
+    plane: &[f64; 4],
+    cfg: &LaserPlaneConfig,
+    readings_source: &str,
+) -> Result<()> {
+    let offsets: Vec<(String, f64)> = used
+        .iter()
+        .map(|(i, pts)| {
+            let mut d: Vec<f64> = pts
+                .iter()
+                .map(|p| plane[0] * p.x + plane[1] * p.y + plane[2] * p.z + plane[3])
+                .collect();
+            let mid = d.len() / 2;
+            let median = d.select_nth_unstable_by(mid, f64::total_cmp).1.abs();
+            (views[*i].stripe.name.clone(), median * 1e3)
+        })
+        .collect();
+    let far: Vec<String> = offsets
+        .iter()
+        .filter(|(_, mm)| *mm > cfg.fixed_sheet_max_view_offset_mm)
+        .map(|(name, mm)| format!("{name} {mm:.1} mm"))
+        .collect();
+    if far.is_empty() {
+        return Ok(());
+    }
+    Err(Error::input(
+        "laser views",
+        format!(
+            "the laser views carry no servo readings, so they are taken as one fixed sheet, but \
+             their stripes do not lie on one plane (off it by more than {} mm: {}): the sheet \
+             moved between the views. Give each view its servo reading: {readings_source}",
+            cfg.fixed_sheet_max_view_offset_mm,
+            far.join(", ")
+        ),
+    ))
 }
 
 /// Used views grouped by servo reading: sorted, and split wherever two neighbouring readings
@@ -655,15 +740,59 @@ fn fit_rotation(
             }
         }
     }
-    let refined = axis::refine(
-        &start,
-        &sheet_points,
-        axis::Freedoms {
-            axis_distance: observable,
-            cone: cfg.cone,
-        },
-        &cfg.axis,
-    );
+    // Each plane's points share its error (three numbers); a line-only reading's points share
+    // each view's (two: the line in the sheet).
+    let independent: usize = groups
+        .iter()
+        .zip(&angles)
+        .map(|(g, a)| match a.plane {
+            Some(_) if cfg.refine_on_planes => 3,
+            _ => 2 * g.len(),
+        })
+        .sum();
+    let refine_with = |cone: bool| {
+        axis::refine(
+            &start,
+            &sheet_points,
+            axis::Freedoms {
+                axis_distance: observable,
+                cone,
+            },
+            &cfg.axis,
+            Some(independent),
+        )
+    };
+    let (refined, cone_sd_deg) = match cfg.cone {
+        Some(cone) => {
+            let r = refine_with(cone);
+            let sd = r.cone_sd_deg;
+            (r, sd)
+        }
+        None => {
+            let free = refine_with(true);
+            let sd = free.cone_sd_deg;
+            if sd <= cfg.cone_max_sd_deg {
+                (free, sd)
+            } else {
+                let (lo, hi) = (
+                    angles.first().map_or(0.0, |a| a.reading_rad),
+                    angles.last().map_or(0.0, |a| a.reading_rad),
+                );
+                warnings.push(format!(
+                    "the sheet's lean towards the servo axis is not observable from this sweep \
+                     ({:.1}° over {} planes: ± {sd:.2}° against the {:.2}° needed), so the axis is \
+                     taken parallel to the sheet; the planes inside the calibrated readings hold, \
+                     but the axis direction is off by the laser's lean in its holder. A wider \
+                     sweep, or more boards per reading, makes it observable",
+                    (hi - lo).to_degrees(),
+                    planes.len(),
+                    cfg.cone_max_sd_deg
+                ));
+                (refine_with(false), sd)
+            }
+        }
+    };
+    let cone_free = cfg.cone.unwrap_or(cone_sd_deg <= cfg.cone_max_sd_deg);
     if !refined.converged {
         warnings.push(format!(
             "the joint sheet refinement did not converge in {} iterations",
@@ -725,6 +854,14 @@ fn fit_rotation(
         axis_distance_observable: observable,
         axis_direction_sd_deg: refined.direction_sd_deg,
         initial_axis_direction: start.direction.into(),
+        cone_free,
+        cone_sd_deg,
+        sheet_lean_deg: m
+            .normal
+            .dot(&m.direction)
+            .clamp(-1.0, 1.0)
+            .asin()
+            .to_degrees(),
         iterations: refined.iterations,
         converged: refined.converged,
     };
