@@ -11,7 +11,7 @@
 //! from the geometry, not from a rule. Noise is isotropic Gaussian (also along the axis, the
 //! harder case for edges).
 use nalgebra::{Point3, Rotation3, Vector3};
-use uwsld::assess::{fit_pipe, PipeFitConfig, PipeModel, SegmentKind};
+use uwsld::assess::{fit_pipe, fit_pipe_profiles, PipeFitConfig, PipeModel, SegmentKind};
 
 struct Rng(u64);
 impl Rng {
@@ -192,18 +192,46 @@ struct ScanSpec {
     seed: u64,
 }
 
+/// A sheet sweeping back and forth (triangle wave) about the laser's across-track axis while the
+/// scanner advances: the profiles' spacing along the pipe varies stripe by stripe.
+struct Sweep {
+    amplitude_deg: f64,
+    /// Stripes per full back-and-forth period.
+    period: usize,
+}
+
 fn scan(scene: &Scene, spec: &ScanSpec) -> Vec<Point3<f64>> {
+    scan_profiles(scene, spec, None).0
+}
+
+/// The scan and, per point, the index of the stripe (profile) it belongs to.
+fn scan_profiles(
+    scene: &Scene,
+    spec: &ScanSpec,
+    sweep: Option<&Sweep>,
+) -> (Vec<Point3<f64>>, Vec<u32>) {
     let mut rng = Rng(spec.seed);
+    let mut frames = Vec::new();
     let baseline = 0.1;
     let height = -SAND_Z;
-    let alpha = (baseline / height).atan();
+    let alpha0 = (baseline / height).atan();
     let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), 5f64.to_radians());
-    let down = turn * Vector3::new(-alpha.sin(), 0.0, -alpha.cos());
     let across = turn * Vector3::y();
     let half_fan = 15f64.to_radians();
     let mut out = Vec::new();
     let stripes = ((0.62 / spec.stripe_step) as usize) + 1;
     for k in 0..stripes {
+        let sweep_angle = sweep.map_or(0.0, |s| {
+            let phase = (k % s.period) as f64 / s.period as f64;
+            let tri = if phase < 0.5 {
+                4.0 * phase - 1.0
+            } else {
+                3.0 - 4.0 * phase
+            };
+            s.amplitude_deg.to_radians() * tri
+        });
+        let alpha = alpha0 + sweep_angle;
+        let down = turn * Vector3::new(-alpha.sin(), 0.0, -alpha.cos());
         let xs = -0.06 + k as f64 * spec.stripe_step;
         let cam = Point3::new(xs, 0.0, 0.0);
         let laser = Point3::new(xs + baseline, 0.0, 0.0);
@@ -246,6 +274,7 @@ fn scan(scene: &Scene, spec: &ScanSpec) -> Vec<Point3<f64>> {
                 continue; // sand in the pipe's camera shadow
             }
             out.push(hit + Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()) * spec.noise);
+            frames.push(k as u32);
         }
     }
     let n_out = (out.len() as f64 * spec.outlier_fraction) as usize;
@@ -259,9 +288,10 @@ fn scan(scene: &Scene, spec: &ScanSpec) -> Vec<Point3<f64>> {
         for _ in 0..n_out {
             let u = Vector3::new(rng.uniform(), rng.uniform(), rng.uniform());
             out.push(lo + (hi - lo).component_mul(&u));
+            frames.push((rng.uniform() * stripes as f64) as u32);
         }
     }
-    out
+    (out, frames)
 }
 
 /// Truth: kinds and lengths (mm) in order.
@@ -434,6 +464,50 @@ fn flanged_pipe_1mm_stripes_outliers_nan() {
     assert!(model.warnings.iter().any(|w| w.contains("non-finite")));
     let json = serde_json::to_string(&model).expect("serialise");
     assert!(json.contains("\"kind\":\"flange\""));
+}
+
+/// A sweeping sheet (±6° triangle wave, 1 mm between stripes, the sweep moving the stripe
+/// 0.8 mm per stripe on the sand as on simulated `pipeline-a-tr`) spaces the profiles
+/// 0.2–1.8 mm apart along the pipe. With the profiles known, the pipe ends do not depend on
+/// that spacing: the total length meets its target against the analytic pipe.
+#[test]
+fn sweeping_sheet_pipe_ends_from_profiles() {
+    let scene = Scene::new(3.0, 1.0);
+    // 0.8 mm per stripe at 0.4 m: 2.0 mrad per stripe, so ±6° takes 2 × 105 stripes.
+    let sweep = Sweep {
+        amplitude_deg: 6.0,
+        period: 210,
+    };
+    let (pts, frames) = scan_profiles(
+        &scene,
+        &ScanSpec {
+            stripe_step: 0.001,
+            rays: 400,
+            noise: 0.0002,
+            outlier_fraction: 0.005,
+            with_pipe: true,
+            seed: 5,
+        },
+        Some(&sweep),
+    );
+    let cfg = PipeFitConfig::default();
+    let by_density = fit_pipe(&pts, &cfg).expect("fit without profiles");
+    eprintln!(
+        "density-based ends on the sweep: length {:.3} mm",
+        by_density.length_mm
+    );
+    let model = fit_pipe_profiles(&pts, &frames, &cfg).expect("fit with profiles");
+    let e = check(&model, &scene, "sweeping sheet, profiles known");
+    assert!(
+        e.total_rel.abs() <= 1e-3,
+        "total length rel error {}",
+        e.total_rel
+    );
+    assert!(e.diameter_mm.abs() <= 0.1, "diameter error {}", e.diameter_mm);
+    assert!(
+        fit_pipe_profiles(&pts, &frames[1..], &cfg).is_err(),
+        "mismatched frame indices must be refused"
+    );
 }
 
 #[test]

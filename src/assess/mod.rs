@@ -96,6 +96,20 @@ pub struct PipeFitConfig {
     pub end_min_density_fraction: f64,
     /// Bins in a row needed to start (or end) the pipe. Default 4 (2 mm at 0.5 mm bins).
     pub end_min_run_bins: usize,
+    /// With frame indices ([`fit_pipe_profiles`]) edges are placed per profile from the points
+    /// within this clock angle of the pipe top. Default 12°: a sheet inclined along the axis
+    /// (≈ 17° on Pipeline A) crosses the curved top at axial positions that differ by
+    /// tan(incline)·R·(1 − cos clock), ≈ 0.17 mm at 12° on a 25 mm radius against ≈ 5 mm over
+    /// the whole visible arc, while ±12° still holds ~20 points of a 640-px profile.
+    pub profile_top_clock_deg: f64,
+    /// A profile is whole (it crosses the surface rather than ending on it) when it holds at
+    /// least this share of the median points of the plateau's profiles. Default 0.5: a
+    /// profile straddling a rim keeps a handful of columns, a whole one with a few dropped
+    /// columns keeps most.
+    pub profile_full_fraction: f64,
+    /// Fewer points than this and a profile does not count at an edge. Default 3 (one or two
+    /// are strays or the last columns of a stripe fading out).
+    pub profile_min_points: usize,
 }
 
 impl Default for PipeFitConfig {
@@ -126,6 +140,9 @@ impl Default for PipeFitConfig {
             end_rim_mm: 1.0,
             end_min_density_fraction: 0.2,
             end_min_run_bins: 4,
+            profile_top_clock_deg: 12.0,
+            profile_full_fraction: 0.5,
+            profile_min_points: 3,
         }
     }
 }
@@ -209,13 +226,43 @@ pub struct PipeModel {
 /// any input; the cost is a few linear passes plus one sort of the pipe points (≈ 0.1 s for
 /// 1 M points on two cores).
 pub fn fit_pipe(points: &[Point3<f64>], cfg: &PipeFitConfig) -> Result<PipeModel> {
+    fit(points, None, cfg)
+}
+
+/// [`fit_pipe`] for a scanner's cloud whose points carry the camera frame (the profile) they
+/// came from: the pipe ends and the flange edges are then placed per profile, which holds for
+/// any spacing of the profiles along the axis (a sweeping sheet spaces them unevenly);
+/// [`fit_pipe`] places them from the point density, which assumes even spacing.
+///
+/// Errors: as [`fit_pipe`]; [`Error::Usage`] when `frames` and `points` differ in length.
+pub fn fit_pipe_profiles(
+    points: &[Point3<f64>],
+    frames: &[u32],
+    cfg: &PipeFitConfig,
+) -> Result<PipeModel> {
+    if frames.len() != points.len() {
+        return Err(Error::Usage(format!(
+            "fit_pipe_profiles: {} points but {} frame indices",
+            points.len(),
+            frames.len()
+        )));
+    }
+    fit(points, Some(frames), cfg)
+}
+
+fn fit(points: &[Point3<f64>], frames: Option<&[u32]>, cfg: &PipeFitConfig) -> Result<PipeModel> {
     check_config(cfg)?;
     let mut warnings = Vec::new();
-    let pts: Vec<Point3<f64>> = points
-        .iter()
-        .filter(|p| p.x.is_finite() && p.y.is_finite() && p.z.is_finite())
-        .copied()
-        .collect();
+    let finite = |p: &Point3<f64>| p.x.is_finite() && p.y.is_finite() && p.z.is_finite();
+    let pts: Vec<Point3<f64>> = points.iter().filter(|p| finite(p)).copied().collect();
+    let pts_frames: Option<Vec<u32>> = frames.map(|f| {
+        points
+            .iter()
+            .zip(f)
+            .filter(|(p, _)| finite(p))
+            .map(|(_, &i)| i)
+            .collect()
+    });
     if pts.len() < points.len() {
         warnings.push(format!(
             "{} non-finite points skipped",
@@ -232,13 +279,25 @@ pub fn fit_pipe(points: &[Point3<f64>], cfg: &PipeFitConfig) -> Result<PipeModel
         .pipe_clearance_mm
         .max(cfg.clearance_seabed_sigmas * seabed.sigma_mm);
     let clearance = clearance_mm * 1e-3;
-    let mut cand: Vec<Point3<f64>> = {
+    let above: Vec<bool> = {
         use rayon::prelude::*;
         pts.par_iter()
-            .filter(|p| p.z - seabed.height_at(p.x, p.y) > clearance)
-            .copied()
+            .map(|p| p.z - seabed.height_at(p.x, p.y) > clearance)
             .collect()
     };
+    let mut cand: Vec<Point3<f64>> = pts
+        .iter()
+        .zip(&above)
+        .filter(|(_, a)| **a)
+        .map(|(p, _)| *p)
+        .collect();
+    let mut cand_frames: Option<Vec<u32>> = pts_frames.as_ref().map(|f| {
+        f.iter()
+            .zip(&above)
+            .filter(|(_, a)| **a)
+            .map(|(i, _)| *i)
+            .collect()
+    });
     // A cloud already cropped to the pipe has no seabed: its "seabed" fit lands on the pipe's
     // flanks with a large scatter, and nothing stands clear of it. Then the whole cloud is the
     // pipe (the cylinder fit's own robustness and inlier test still apply).
@@ -250,6 +309,7 @@ pub fn fit_pipe(points: &[Point3<f64>], cfg: &PipeFitConfig) -> Result<PipeModel
             seabed.sigma_mm
         ));
         cand = pts.clone();
+        cand_frames = pts_frames.clone();
     }
     if cand.is_empty() {
         return Err(no_pipe(n, 0, clearance_mm, ""));
@@ -295,7 +355,7 @@ pub fn fit_pipe(points: &[Point3<f64>], cfg: &PipeFitConfig) -> Result<PipeModel
         ));
     }
 
-    let seg = segment::segment_pipe(&cand, &pts, &cyl, cfg, &mut warnings)?;
+    let seg = segment::segment_pipe(&cand, cand_frames.as_deref(), &pts, &cyl, cfg, &mut warnings)?;
     let axis_point = cyl.point + cyl.direction * (seg.start_mm * 1e-3);
     Ok(PipeModel {
         diameter_mm: 2.0 * cyl.radius * 1e3,
@@ -344,6 +404,7 @@ fn check_config(cfg: &PipeFitConfig) -> Result<()> {
         ("density_span_mm", cfg.density_span_mm),
         ("shell_max_factor", cfg.shell_max_factor),
         ("max_clock_deg", cfg.max_clock_deg),
+        ("profile_top_clock_deg", cfg.profile_top_clock_deg),
     ];
     for (name, v) in positive {
         if !(v.is_finite() && v > 0.0) {
@@ -362,6 +423,7 @@ fn check_config(cfg: &PipeFitConfig) -> Result<()> {
         ("shell_min_factor", cfg.shell_min_factor),
         ("min_inlier_fraction", cfg.min_inlier_fraction),
         ("end_min_density_fraction", cfg.end_min_density_fraction),
+        ("profile_full_fraction", cfg.profile_full_fraction),
     ];
     for (name, v) in finite {
         if !(v.is_finite() && v >= 0.0) {

@@ -35,10 +35,14 @@ pub(crate) struct Segmentation {
     pub segments: Vec<Segment>,
 }
 
-/// Shell points sorted by axial coordinate (mm, mm).
+/// Shell points sorted by axial coordinate (mm, mm), with the camera frame (profile) of each
+/// when the cloud carries one and whether it lies near the pipe top.
 struct Shell {
     t: Vec<f64>,
     r: Vec<f64>,
+    /// Empty when the cloud has no frame indices.
+    frame: Vec<u32>,
+    top: Vec<bool>,
 }
 
 impl Shell {
@@ -75,6 +79,7 @@ impl Shell {
 
 pub(crate) fn segment_pipe(
     cand: &[Point3<f64>],
+    cand_frames: Option<&[u32]>,
     all: &[Point3<f64>],
     cyl: &Cylinder,
     cfg: &PipeFitConfig,
@@ -88,21 +93,32 @@ pub(crate) fn segment_pipe(
     let up = nalgebra::Vector3::z() - cyl.direction * cyl.direction.z;
     let up = up.try_normalize(1e-6);
     let min_cos = cfg.max_clock_deg.to_radians().cos();
-    let mut tr: Vec<(f64, f64)> = cand
+    let top_cos = cfg.profile_top_clock_deg.to_radians().cos();
+    let frames = cand_frames.filter(|f| f.len() == cand.len());
+    let mut tr: Vec<(f64, f64, u32, bool)> = cand
         .par_iter()
-        .filter_map(|p| {
+        .enumerate()
+        .filter_map(|(i, p)| {
             let w = p - cyl.point;
             let t = w.dot(&cyl.direction);
             let q = w - cyl.direction * t;
             let r = q.norm() * 1e3;
-            let seen = up.is_none_or(|u| q.dot(&u) >= min_cos * q.norm());
-            (seen && r >= rmin && r <= rmax).then_some((t * 1e3, r))
+            let cos_clock = up.map_or(1.0, |u| q.dot(&u) / q.norm().max(f64::MIN_POSITIVE));
+            let seen = cos_clock >= min_cos;
+            let frame = frames.map_or(0, |f| f[i]);
+            (seen && r >= rmin && r <= rmax).then_some((t * 1e3, r, frame, cos_clock >= top_cos))
         })
         .collect();
     tr.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
     let shell = Shell {
         t: tr.iter().map(|x| x.0).collect(),
         r: tr.iter().map(|x| x.1).collect(),
+        frame: if frames.is_some() {
+            tr.iter().map(|x| x.2).collect()
+        } else {
+            Vec::new()
+        },
+        top: tr.iter().map(|x| x.3).collect(),
     };
     drop(tr);
     if shell.t.len() < cfg.min_pipe_points.max(10) {
@@ -254,13 +270,15 @@ pub(crate) fn segment_pipe(
         flanges[0].a
     } else {
         let limit = runs.first().map_or(coarse_end, |r| bin_lo(r.0));
-        refine(radius, coarse_start, 1.0, limit, depth, cfg.end_rim_mm)
+        profile_edge(&shell, radius, band, cfg.end_rim_mm, coarse_start, 1.0, limit, cfg)
+            .unwrap_or_else(|| refine(radius, coarse_start, 1.0, limit, depth, cfg.end_rim_mm))
     };
     let end = if ends_with_flange {
         flanges[flanges.len() - 1].b
     } else {
         let limit = runs.last().map_or(coarse_start, |r| bin_lo(r.1 + 1));
-        refine(radius, coarse_end, -1.0, limit, depth, cfg.end_rim_mm)
+        profile_edge(&shell, radius, band, cfg.end_rim_mm, coarse_end, -1.0, limit, cfg)
+            .unwrap_or_else(|| refine(radius, coarse_end, -1.0, limit, depth, cfg.end_rim_mm))
     };
 
     // Edges in order; a refinement that breaks the order falls back to the coarse edges.
@@ -568,4 +586,81 @@ fn stripe_period(shell: &Shell, coarse: f64, dir: f64, cfg: &PipeFitConfig) -> O
         q += 0.01;
     }
     Some(bestp * FINE)
+}
+
+/// Places one edge of a surface (radius `rc`) from its profiles (the cloud's camera frames),
+/// whatever their spacing along the axis; None without frame indices or with too few profiles
+/// beside the edge (then [`refine_edge`] places it from the point density).
+///
+/// Each profile crosses the axis at one position: the median of its points near the pipe top
+/// (within `PipeFitConfig::profile_top_clock_deg`, where an inclined sheet's position barely
+/// depends on the clock angle) that lie on the surface. A profile is whole when it holds at
+/// least `profile_full_fraction` of the points of the plateau's profiles. The edge lies between
+/// the outermost whole profile, on the surface, and the next sample outward, off it, which
+/// would have come one local profile spacing further (the gap to the next whole profile
+/// inward): its estimate is the middle of that gap. Partial profiles beyond the outermost
+/// whole one (the sheet straddling a lit rim, whose stripe stays on the rim) show the surface
+/// reaching at least to them and narrow the gap. Unlike a density count, this does not assume
+/// profiles evenly spaced along the axis, which a sweeping sheet breaks (0.2–1.8 mm apart on
+/// `pipeline-a-tr`), and it ignores how many points each profile holds.
+#[allow(clippy::too_many_arguments)]
+fn profile_edge(
+    shell: &Shell,
+    rc: f64,
+    band: f64,
+    rim: f64,
+    coarse: f64,
+    dir: f64,
+    limit: f64,
+    cfg: &PipeFitConfig,
+) -> Option<f64> {
+    if shell.frame.is_empty() {
+        return None;
+    }
+    let (w, margin) = (cfg.edge_window_mm, cfg.edge_margin_mm);
+    // u: distance inward from the coarse edge.
+    let inward = cfg.density_span_mm.min(dir * (limit - coarse) - margin);
+    if inward < 2.0 * margin {
+        return None;
+    }
+    // Outward twice the window: a coarse edge may be a bin or two off, and a sparse profile
+    // pattern puts the outermost sample up to one spacing from the edge.
+    let (t0, t1) = if dir > 0.0 {
+        (coarse - 2.0 * w, coarse + inward)
+    } else {
+        (coarse - inward, coarse + 2.0 * w)
+    };
+    let rg = shell.range(t0, t1);
+    let mut pts: Vec<(u32, f64)> = rg
+        .filter(|&i| shell.top[i] && in_band(shell.r[i], rc, band, rim))
+        .map(|i| (shell.frame[i], dir * (shell.t[i] - coarse)))
+        .collect();
+    pts.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    // (position u, points) per profile.
+    let mut profiles: Vec<(f64, usize)> = pts
+        .chunk_by(|a, b| a.0 == b.0)
+        .map(|g| (g[g.len() / 2].1, g.len()))
+        .collect();
+    let mut plateau: Vec<f64> = profiles
+        .iter()
+        .filter(|p| p.0 >= margin)
+        .map(|p| p.1 as f64)
+        .collect();
+    if plateau.len() < 3 {
+        return None;
+    }
+    let n_ref = median_mut(&mut plateau);
+    let whole_min = (cfg.profile_full_fraction * n_ref).max(cfg.profile_min_points as f64);
+    profiles.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let mut whole = profiles.iter().filter(|p| p.1 as f64 >= whole_min);
+    let u_out = whole.next()?.0;
+    let gap = whole.next()?.0 - u_out;
+    let off_surface = u_out - gap;
+    let reached = profiles
+        .iter()
+        .filter(|p| p.1 >= cfg.profile_min_points && p.0 > off_surface && p.0 < u_out)
+        .map(|p| p.0)
+        .fold(u_out, f64::min);
+    let u_edge = 0.5 * (off_surface + reached);
+    Some(coarse + dir * u_edge)
 }

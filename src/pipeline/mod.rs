@@ -1,6 +1,6 @@
 //! The stage sequence of `reconstruct`: log → frames → stripe → triangulation → world frame via
 //! motion → pipe model → output files. Each stage is called through its module's public API.
-use crate::assess::{fit_pipe, measure_block, BlockConfig, PipeFitConfig, PipeModel};
+use crate::assess::{fit_pipe_profiles, measure_block, BlockConfig, PipeFitConfig, PipeModel};
 use crate::calib::CalibrationFile;
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
@@ -376,10 +376,10 @@ pub fn reconstruct(
         .iter()
         .map(|c| Point3::new(c.p[0] as f64, c.p[1] as f64, c.p[2] as f64))
         .collect();
+    let frames: Vec<u32> = cloud.iter().map(|c| c.frame).collect();
     let block = match cfg.target {
         Target::Pipe => None,
         Target::Auto | Target::Block => {
-            let frames: Vec<u32> = cloud.iter().map(|c| c.frame).collect();
             match measure_block(&world, &frames, &cfg.block) {
                 Ok(b) => {
                     warnings.extend(b.warnings.iter().cloned());
@@ -395,7 +395,7 @@ pub fn reconstruct(
     };
     let pipe: Option<PipeModel> = match (cfg.target, &block) {
         (Target::Block, _) | (Target::Auto, Some(_)) => None,
-        _ => match fit_pipe(&world, &cfg.pipe) {
+        _ => match fit_pipe_profiles(&world, &frames, &cfg.pipe) {
             Ok(m) => {
                 warnings.extend(m.warnings.iter().cloned());
                 Some(m)
