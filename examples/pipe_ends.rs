@@ -50,7 +50,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let cfg = uwsld::assess::PipeFitConfig::default();
     for (label, m) in [
         ("density", uwsld::assess::fit_pipe(&pts, &cfg)?),
-        ("profiles", uwsld::assess::fit_pipe_profiles(&pts, &fr, &cfg)?),
+        (
+            "profiles",
+            uwsld::assess::fit_pipe_profiles(&pts, &fr, &cfg)?,
+        ),
     ] {
         let true_x = |mm: f64| {
             let p = m.axis.point + m.axis.direction * (mm * 1e-3);

@@ -466,10 +466,35 @@ fn flanged_pipe_1mm_stripes_outliers_nan() {
     assert!(json.contains("\"kind\":\"flange\""));
 }
 
+/// Axial positions (pipe frame, mm) at which the profiles cross the top of the section
+/// around the pipe-frame position `near`: each profile's median over its noise-free hits within
+/// 5 mm of the top line. Sorted.
+fn profile_positions(scene: &Scene, pts: &[Point3<f64>], frames: &[u32], near: f64) -> Vec<f64> {
+    let mut by_frame: std::collections::BTreeMap<u32, Vec<f64>> = Default::default();
+    for (p, &f) in pts.iter().zip(frames) {
+        let l = scene.rot.inverse() * (p - scene.origin) * 1e3;
+        if l.y.abs() < 5.0 && (l.z - R_SEC * 1e3).abs() < 2.0 && (l.x - near).abs() < 10.0 {
+            by_frame.entry(f).or_default().push(l.x);
+        }
+    }
+    let mut out: Vec<f64> = by_frame
+        .into_values()
+        .map(|mut v| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        })
+        .collect();
+    out.sort_by(f64::total_cmp);
+    out
+}
+
 /// A sweeping sheet (±6° triangle wave, 1 mm between stripes, the sweep moving the stripe
 /// 0.8 mm per stripe on the sand as on simulated `pipeline-a-tr`) spaces the profiles
-/// 0.2–1.8 mm apart along the pipe. With the profiles known, the pipe ends do not depend on
-/// that spacing: the total length meets its target against the analytic pipe.
+/// 0.2–1.8 mm apart along the pipe. With the profiles known, each pipe end lies between the
+/// outermost profile on the pipe and the next one off it: the estimate (the middle of that gap)
+/// must be within half the true local gap (plus the noise) of the analytic end, however
+/// uneven the spacing. The density-based ends assume even spacing and are printed for
+/// comparison.
 #[test]
 fn sweeping_sheet_pipe_ends_from_profiles() {
     let scene = Scene::new(3.0, 1.0);
@@ -478,18 +503,15 @@ fn sweeping_sheet_pipe_ends_from_profiles() {
         amplitude_deg: 6.0,
         period: 210,
     };
-    let (pts, frames) = scan_profiles(
-        &scene,
-        &ScanSpec {
-            stripe_step: 0.001,
-            rays: 400,
-            noise: 0.0002,
-            outlier_fraction: 0.005,
-            with_pipe: true,
-            seed: 5,
-        },
-        Some(&sweep),
-    );
+    let spec = ScanSpec {
+        stripe_step: 0.001,
+        rays: 400,
+        noise: 0.0002,
+        outlier_fraction: 0.005,
+        with_pipe: true,
+        seed: 5,
+    };
+    let (pts, frames) = scan_profiles(&scene, &spec, Some(&sweep));
     let cfg = PipeFitConfig::default();
     let by_density = fit_pipe(&pts, &cfg).expect("fit without profiles");
     eprintln!(
@@ -499,11 +521,52 @@ fn sweeping_sheet_pipe_ends_from_profiles() {
     let model = fit_pipe_profiles(&pts, &frames, &cfg).expect("fit with profiles");
     let e = check(&model, &scene, "sweeping sheet, profiles known");
     assert!(
-        e.total_rel.abs() <= 1e-3,
-        "total length rel error {}",
-        e.total_rel
+        e.diameter_mm.abs() <= 0.1,
+        "diameter error {}",
+        e.diameter_mm
     );
-    assert!(e.diameter_mm.abs() <= 0.1, "diameter error {}", e.diameter_mm);
+    assert!(e.axis_deg <= 0.2, "axis error {}°", e.axis_deg);
+
+    // The true local gap at each end, from the noise-free profile positions.
+    let clean = scan_profiles(
+        &scene,
+        &ScanSpec {
+            noise: 0.0,
+            outlier_fraction: 0.0,
+            ..spec
+        },
+        Some(&sweep),
+    );
+    let t0 = (scene.origin - model.axis.point).dot(&model.axis.direction) * 1e3;
+    let start_err = model.segments[0].start_mm - t0;
+    let end_err = model.length_mm - (t0 + 500.0);
+    let start_pos = profile_positions(&scene, &clean.0, &clean.1, 0.0);
+    let end_pos = profile_positions(&scene, &clean.0, &clean.1, 500.0);
+    let first_on = start_pos
+        .iter()
+        .position(|x| *x >= 0.0)
+        .expect("profiles at the start");
+    let last_on = end_pos
+        .iter()
+        .rposition(|x| *x <= 500.0)
+        .expect("profiles at the end");
+    let start_gap = start_pos[first_on + 1] - start_pos[first_on];
+    let end_gap = end_pos[last_on] - end_pos[last_on - 1];
+    eprintln!(
+        "start: error {start_err:+.3} mm, local profile gap {start_gap:.3} mm; end: error \
+         {end_err:+.3} mm, gap {end_gap:.3} mm"
+    );
+    // A profile's position is the median of ~20 points of σ 0.2 mm (σ ≈ 0.05 mm); the
+    // estimate involves two of them.
+    let slack = 0.2;
+    assert!(
+        start_err.abs() <= 0.5 * start_gap + slack,
+        "start error {start_err} mm, local gap {start_gap} mm"
+    );
+    assert!(
+        end_err.abs() <= 0.5 * end_gap + slack,
+        "end error {end_err} mm, local gap {end_gap} mm"
+    );
     assert!(
         fit_pipe_profiles(&pts, &frames[1..], &cfg).is_err(),
         "mismatched frame indices must be refused"

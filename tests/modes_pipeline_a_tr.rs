@@ -2,8 +2,9 @@
 //! vehicle moves), reconstructed with the calibration estimated from its simulated views and
 //! the default fusion (μ = 1), against the target: total length within 0.1 %.
 //!
-//! Ignored by default: the simulation alone takes ~2.5 min on two cores, beyond the CI budget,
-//! and the target is missed (measured +0.40 %, see docs/MODES.md). Run with
+//! Ignored by default: the simulation takes ~1.5–2.5 min on two cores, beyond the CI budget,
+//! and the target is missed by a hair (+0.103 % with the per-profile pipe ends, +0.595 % with
+//! the density-based ones; see docs/MODES.md). Run with
 //! `cargo test --release --test modes_pipeline_a_tr -- --ignored --nocapture`.
 use uwsld::calib::run::{calibrate, write_calibration, CalibrateConfig};
 use uwsld::eval::evaluate;
@@ -13,7 +14,7 @@ use uwsld::sim::{simulate, SimOptions};
 const LENGTH_TARGET_PCT: f64 = 0.1;
 
 #[test]
-#[ignore = "2.5 min of simulation; length +0.40 % misses the 0.1 % target (docs/MODES.md)"]
+#[ignore = "~2 min of simulation; length +0.103 % misses the 0.1 % target (docs/MODES.md)"]
 fn pipeline_a_tr_in_auto_mode_meets_the_length_target() {
     let dir = tempfile::tempdir().unwrap();
     let opts = SimOptions {

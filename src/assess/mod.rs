@@ -101,6 +101,13 @@ pub struct PipeFitConfig {
     /// (≈ 17° on Pipeline A) crosses the curved top at axial positions that differ by
     /// tan(incline)·R·(1 − cos clock), ≈ 0.17 mm at 12° on a 25 mm radius against ≈ 5 mm over
     /// the whole visible arc, while ±12° still holds ~20 points of a 640-px profile.
+    ///
+    /// Why only the top: a per-profile edge is off by up to half the local profile spacing
+    /// depending on where the edge falls between two profiles, and clock slices further round
+    /// the pipe would sample the edge at other phases (an inclined sheet crosses them at other
+    /// axial positions) and average that out; but on simulated Pipeline A the flanks lose the
+    /// profiles next to the shadowed start (stripe columns rejected where the sheet straddles
+    /// the rim) and their edges came out 0.3–1 mm inward, against ≤ 0.3 mm at the top.
     pub profile_top_clock_deg: f64,
     /// A profile is whole (it crosses the surface rather than ending on it) when it holds at
     /// least this share of the median points of the plateau's profiles. Default 0.5: a
@@ -355,7 +362,14 @@ fn fit(points: &[Point3<f64>], frames: Option<&[u32]>, cfg: &PipeFitConfig) -> R
         ));
     }
 
-    let seg = segment::segment_pipe(&cand, cand_frames.as_deref(), &pts, &cyl, cfg, &mut warnings)?;
+    let seg = segment::segment_pipe(
+        &cand,
+        cand_frames.as_deref(),
+        &pts,
+        &cyl,
+        cfg,
+        &mut warnings,
+    )?;
     let axis_point = cyl.point + cyl.direction * (seg.start_mm * 1e-3);
     Ok(PipeModel {
         diameter_mm: 2.0 * cyl.radius * 1e3,

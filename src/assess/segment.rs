@@ -10,6 +10,11 @@
 //! measured and the count is matched against whole-period copies of the plateau instead
 //! (see [`refine_edge`]). Face points seen at grazing angle are discounted.
 //! The section side of a flange edge is not used: the flange shadows it.
+//! That count assumes profiles evenly spaced along the axis. When the cloud carries each
+//! point's camera frame, the pipe ends are placed per profile instead ([`profile_edge`]):
+//! between the outermost profile on the pipe and the next one, one local spacing further,
+//! which holds for a sweeping sheet's uneven spacing. The flange edges keep the count: their
+//! tops hold too few points per profile at test resolutions (5–14 at 640 px on Pipeline A).
 //! A surface's points are those within a band of 5 robust sigmas of its radius, not wider: at a
 //! rim the laser sheet runs off into the shadow beyond, its thickness straddles the rim for a
 //! few columns, and the clipped stripe's centre stays on the rim while the sheet's centre plane
@@ -270,15 +275,33 @@ pub(crate) fn segment_pipe(
         flanges[0].a
     } else {
         let limit = runs.first().map_or(coarse_end, |r| bin_lo(r.0));
-        profile_edge(&shell, radius, band, cfg.end_rim_mm, coarse_start, 1.0, limit, cfg)
-            .unwrap_or_else(|| refine(radius, coarse_start, 1.0, limit, depth, cfg.end_rim_mm))
+        profile_edge(
+            &shell,
+            radius,
+            band,
+            cfg.end_rim_mm,
+            coarse_start,
+            1.0,
+            limit,
+            cfg,
+        )
+        .unwrap_or_else(|| refine(radius, coarse_start, 1.0, limit, depth, cfg.end_rim_mm))
     };
     let end = if ends_with_flange {
         flanges[flanges.len() - 1].b
     } else {
         let limit = runs.last().map_or(coarse_start, |r| bin_lo(r.1 + 1));
-        profile_edge(&shell, radius, band, cfg.end_rim_mm, coarse_end, -1.0, limit, cfg)
-            .unwrap_or_else(|| refine(radius, coarse_end, -1.0, limit, depth, cfg.end_rim_mm))
+        profile_edge(
+            &shell,
+            radius,
+            band,
+            cfg.end_rim_mm,
+            coarse_end,
+            -1.0,
+            limit,
+            cfg,
+        )
+        .unwrap_or_else(|| refine(radius, coarse_end, -1.0, limit, depth, cfg.end_rim_mm))
     };
 
     // Edges in order; a refinement that breaks the order falls back to the coarse edges.

@@ -379,19 +379,17 @@ pub fn reconstruct(
     let frames: Vec<u32> = cloud.iter().map(|c| c.frame).collect();
     let block = match cfg.target {
         Target::Pipe => None,
-        Target::Auto | Target::Block => {
-            match measure_block(&world, &frames, &cfg.block) {
-                Ok(b) => {
-                    warnings.extend(b.warnings.iter().cloned());
-                    Some(b)
-                }
-                Err(e) if cfg.target == Target::Block => {
-                    warnings.push(format!("block not measured: {e}"));
-                    None
-                }
-                Err(_) => None,
+        Target::Auto | Target::Block => match measure_block(&world, &frames, &cfg.block) {
+            Ok(b) => {
+                warnings.extend(b.warnings.iter().cloned());
+                Some(b)
             }
-        }
+            Err(e) if cfg.target == Target::Block => {
+                warnings.push(format!("block not measured: {e}"));
+                None
+            }
+            Err(_) => None,
+        },
     };
     let pipe: Option<PipeModel> = match (cfg.target, &block) {
         (Target::Block, _) | (Target::Auto, Some(_)) => None,
