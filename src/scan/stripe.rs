@@ -105,12 +105,15 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
     let hw = cfg.half_window;
     let gap = cfg.background_gap.max(hw + 1);
     // Second pass, also row-major: the highest peak of each column away from its stripe, each
-    // candidate measured above its own local background (the lower of the values `gap` rows to
-    // either side, as for the stripe). A stripe's own shoulder `gap` rows out is below e^-6 of
-    // its peak, so a peak found here that is comparable to the stripe is a second light source
-    // (a reflection). Measured against the stripe's background instead, a plain step in ambient
-    // light would pass for one: where the stripe runs along a dark, shadowed surface next to
-    // brighter sand (the pipe's end, a flange rim), the sand alone would reject the column.
+    // candidate measured above its own local background: the HIGHER of the values `gap` rows to
+    // either side, so only a value that stands above both sides counts. A stripe's own shoulder
+    // `gap` rows out is below e^-6 of its peak, so a peak found here that is comparable to the
+    // stripe is a second light source (a reflection). Measured against the stripe's background
+    // instead, or against the lower side, a plain step in ambient light would pass for one:
+    // where the stripe runs along a dark, shadowed surface next to brighter sand (the pipe's
+    // end, a flange rim), or near the dark line of a block's edge (its side face seen edge-on,
+    // 50 DN under the tops on either side), the bright side alone would reject the column. On
+    // the block that lost the last 3–25 columns of a top at its side edges.
     let mut second = vec![f32::MIN; w];
     for (r, row) in px.chunks_exact(w).take(h).enumerate() {
         let above = r.checked_sub(gap).map(|a| &px[a * w..(a + 1) * w]);
@@ -120,7 +123,7 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
                 continue;
             }
             let local = match (above, below) {
-                (Some(a), Some(b)) => a[c].min(b[c]),
+                (Some(a), Some(b)) => a[c].max(b[c]),
                 (Some(a), None) => a[c],
                 (None, Some(b)) => b[c],
                 (None, None) => 0.0,
