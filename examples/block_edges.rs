@@ -16,9 +16,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let noisy = args.iter().any(|a| a == "--noisy");
     let columns = args.iter().any(|a| a == "--columns");
+    let compact = args.iter().any(|a| a == "--compact");
     let pos: Vec<&String> = args.iter().filter(|a| !a.starts_with("--")).collect();
     if pos.len() < 6 {
-        return Err("usage: block_edges SCENARIO W H FPS SEED FRAME... [--noisy] [--columns]".into());
+        return Err(
+            "usage: block_edges SCENARIO W H FPS SEED FRAME... [--noisy] [--columns]".into(),
+        );
     }
     let opts = SimOptions {
         width: Some(pos[1].parse()?),
@@ -76,17 +79,72 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 (s.u, block.to_block(&w) * 1e3)
             })
             .collect();
-        println!(
-            "frame {i} t {t:.3} s φ {:.3}°: {} stripe points ({} triangulated), rejects {:?}",
-            phi.to_degrees(),
-            stripe.len(),
-            pts.len(),
-            rejects
-        );
+        if !compact {
+            println!(
+                "frame {i} t {t:.3} s φ {:.3}°: {} stripe points ({} triangulated), rejects {:?}",
+                phi.to_degrees(),
+                stripe.len(),
+                pts.len(),
+                rejects
+            );
+        }
+        if args.iter().any(|a| a == "--walls") {
+            // Points between the levels (on the tiers' vertical faces), |v| < 25 mm.
+            let walls: Vec<&(f64, Vector3<f64>)> = local
+                .iter()
+                .filter(|(_, b)| {
+                    b.y.abs() < 25.0
+                        && block
+                            .tiers
+                            .iter()
+                            .all(|t| (b.z - t.top_m * 1e3).abs() > 1.0)
+                        && b.z.abs() > 1.0
+                })
+                .collect();
+            if !walls.is_empty() {
+                let n = walls.len() as f64;
+                let mu = walls.iter().map(|p| p.1.x).sum::<f64>() / n;
+                let mz = walls.iter().map(|p| p.1.z).sum::<f64>() / n;
+                println!("{i} walls: {} pts, mean u {mu:.3} z {mz:.2}", walls.len());
+            }
+        }
         for (k, tier) in block.tiers.iter().enumerate() {
             let top = tier.top_m * 1e3;
-            let on: Vec<&(f64, Vector3<f64>)> =
-                local.iter().filter(|(_, b)| (b.z - top).abs() < 1.0).collect();
+            let on: Vec<&(f64, Vector3<f64>)> = local
+                .iter()
+                .filter(|(_, b)| (b.z - top).abs() < 1.0)
+                .collect();
+            // Where the true sheet centre meets this top on the block's centreline.
+            let n_w = t_wc.rotation * Vector3::new(plane[0], plane[1], plane[2]);
+            let d_w = plane[3] - n_w.dot(&t_wc.translation.vector);
+            let p0 = block.to_sim(&Vector3::new(0.0, 0.0, tier.top_m));
+            let p1 = block.to_sim(&Vector3::new(1.0, 0.0, tier.top_m));
+            let s0 = n_w.dot(&p0.coords) + d_w;
+            let s1 = n_w.dot(&p1.coords) + d_w;
+            let u_nominal = -s0 / (s1 - s0) * 1e3;
+            if compact {
+                let centre: Vec<&&(f64, Vector3<f64>)> =
+                    on.iter().filter(|p| p.1.y.abs() < 25.0).collect();
+                let mut us: Vec<f64> = centre.iter().map(|p| p.1.x).collect();
+                us.sort_by(f64::total_cmp);
+                let peak = centre
+                    .iter()
+                    .filter_map(|p| stripe.iter().find(|s| s.u == p.0).map(|s| s.peak as f64))
+                    .sum::<f64>()
+                    / centre.len().max(1) as f64;
+                let z = centre.iter().map(|p| p.1.z).sum::<f64>() / centre.len().max(1) as f64;
+                if !us.is_empty()
+                    || (u_nominal > tier.u[0] * 1e3 - 2.0 && u_nominal < tier.u[1] * 1e3 + 2.0)
+                {
+                    println!(
+                        "{i} tier {} nominal u {u_nominal:.3} n {} median u {} z {z:.3} peak {peak:.1}",
+                        k + 1,
+                        us.len(),
+                        us.get(us.len() / 2).map_or("-".into(), |u| format!("{u:.3} ({:+.3})", u - u_nominal))
+                    );
+                }
+                continue;
+            }
             if on.len() < 2 {
                 println!("  tier {}: {} points", k + 1, on.len());
                 continue;
@@ -143,7 +201,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         let r0 = row.round() as i64;
                         let vals: Vec<String> = (r0 - 5..=r0 + 5)
                             .filter(|r| *r >= 0 && *r < camera.height as i64)
-                            .map(|r| format!("{:5.1}", frame.pixels[(r as usize) * camera.width as usize + c as usize]))
+                            .map(|r| {
+                                format!(
+                                    "{:5.1}",
+                                    frame.pixels[(r as usize) * camera.width as usize + c as usize]
+                                )
+                            })
                             .collect();
                         let found = local.iter().find(|(u, _)| *u == c as f64);
                         let s = stripe.iter().find(|s| s.u == c as f64);

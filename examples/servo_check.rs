@@ -2,7 +2,10 @@
 //! the sheet angle the servo track gives (reading at the frame stamp + the calibration's
 //! offset) against the simulator's true φ, and the calibrated plane against the true sheet.
 //!
-//! `cargo run --example servo_check -- DIR [calib.json]` (DIR from `uwsld simulate`).
+//! `cargo run --example servo_check -- DIR [calib.json] [--latency-ms L] [--window-s W] [--straight-s S]
+//! [--frames]` (`--frames`: every frame's reading and angle error)
+//! (DIR from `uwsld simulate`; the latency and the fit's half-window default to
+//! `ServoConfig::default()`'s).
 use std::path::PathBuf;
 use uwsld::calib::CalibrationFile;
 use uwsld::log::{LogReader, MessageKind};
@@ -10,7 +13,24 @@ use uwsld::scan::{ServoConfig, ServoTrack};
 use uwsld::sim::{self, Truth};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
+    let all: Vec<String> = std::env::args().collect();
+    let mut servo_cfg = ServoConfig::default();
+    let mut args = Vec::new();
+    let mut verbose = false;
+    let mut it = all.into_iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--latency-ms" => {
+                servo_cfg.latency_s = it.next().ok_or("--latency-ms L")?.parse::<f64>()? * 1e-3
+            }
+            "--window-s" => servo_cfg.half_window_s = it.next().ok_or("--window-s W")?.parse()?,
+            "--frames" => verbose = true,
+            "--straight-s" => {
+                servo_cfg.straight_half_window_s = it.next().ok_or("--straight-s S")?.parse()?
+            }
+            _ => args.push(a),
+        }
+    }
     let dir = PathBuf::from(args.get(1).ok_or("usage: servo_check DIR [calib.json]")?);
     let calib_path = args
         .get(2)
@@ -26,7 +46,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let laser = calib.laser.ok_or("no laser")?;
     let true_laser = true_calib.laser.ok_or("no true laser")?;
     let reader = LogReader::open(dir.join("log.mcap"))?;
-    let track = ServoTrack::read(&reader, None, &ServoConfig::default())?.ok_or("no servo")?;
+    let track = ServoTrack::read(&reader, None, &servo_cfg)?.ok_or("no servo")?;
     let cam = reader
         .find_topic(MessageKind::Image, None)?
         .ok_or("no camera")?
@@ -37,6 +57,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .as_ref()
         .map_or(0, |x| (x.time_offset_camera_imu_s * 1e9).round() as i64);
     let (mut sum_a, mut sum_n, mut sum_d, mut n) = (0.0, 0.0, 0.0, 0usize);
+    let mut bias_a = 0.0;
     let (mut max_a, mut max_d) = (0.0f64, 0.0f64);
     for item in reader.messages(&[cam.as_str()]) {
         let item = item?;
@@ -56,7 +77,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // Offset difference where the camera axis meets the sheet (the working range).
         let z = -truth_plane[3] / truth_plane[2];
         let dd = (p[2] * z + p[3]) * 1e3;
+        if verbose {
+            println!(
+                "frame {n}: reading {:.5}° angle error {da:+.4}°",
+                r.to_degrees()
+            );
+        }
         sum_a += da * da;
+        bias_a += da;
         sum_n += dn * dn;
         sum_d += dd * dd;
         max_a = max_a.max(da.abs());
@@ -65,9 +93,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let rms = |s: f64| (s / n.max(1) as f64).sqrt();
     println!(
-        "{n} frames: sheet angle RMS {:.4}° (max {:.4}°) with the true offset; plane normal RMS \
-         {:.4}°, plane distance on the optical axis RMS {:.3} mm (max {:.3} mm)",
+        "{n} frames: sheet angle RMS {:.4}° (mean {:+.4}°, max {:.4}°) with the true offset; plane \
+         normal RMS {:.4}°, plane distance on the optical axis RMS {:.3} mm (max {:.3} mm)",
         rms(sum_a),
+        bias_a / n.max(1) as f64,
         max_a,
         rms(sum_n),
         rms(sum_d),

@@ -3,9 +3,11 @@
 //! reconstructed in its imaging mode and evaluated against truth.json's dimensions.
 //!
 //! `cargo run --release --example table9 -- [--width W] [--height H] [--fps F] [--seed S]
-//! [--out DIR] [--only SCENARIO] [--reuse]` prints a markdown table (dimension, truth, measured, absolute
+//! [--out DIR] [--only SCENARIO] [--reuse] [--true-calib]` prints a markdown table (dimension, truth, measured, absolute
 //! and relative error per mode). Defaults: the scenarios' own resolution and 30 fps. `--reuse`
-//! reconstructs the logs and calibrations an earlier run left in DIR.
+//! reconstructs the logs and calibrations an earlier run left in DIR; `--true-calib` reconstructs with
+//! the simulator's truth_calib.json instead (a diagnostic: it separates calibration error from
+//! imaging and measurement error).
 use std::path::PathBuf;
 use uwsld::calib::run::{calibrate, write_calibration, CalibrateConfig};
 use uwsld::eval::evaluate;
@@ -20,6 +22,7 @@ struct Args {
     out: PathBuf,
     only: Option<String>,
     reuse: bool,
+    true_calib: bool,
 }
 
 fn parse() -> Result<Args, String> {
@@ -31,6 +34,7 @@ fn parse() -> Result<Args, String> {
         out: std::env::temp_dir().join("uwsld-table9"),
         only: None,
         reuse: false,
+        true_calib: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -43,6 +47,7 @@ fn parse() -> Result<Args, String> {
             "--out" => a.out = PathBuf::from(value()?),
             "--only" => a.only = Some(value()?),
             "--reuse" => a.reuse = true,
+            "--true-calib" => a.true_calib = true,
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -88,7 +93,11 @@ fn run_one(
     }
     let truth = Truth::load(&dir.join("truth.json"))?;
     let cfg = ReconstructConfig {
-        calib: Some(dir.join("calib.json")),
+        calib: Some(dir.join(if a.true_calib {
+            "truth_calib.json"
+        } else {
+            "calib.json"
+        })),
         out_dir: dir.join("rec"),
         mode,
         speed_m_s: if known_speed {

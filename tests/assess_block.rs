@@ -32,12 +32,17 @@ struct Scan {
 }
 
 /// Profiles at u_k (mm, k = 0, 1, …) whose sheet leans by `tan_lean(u_k)` (u shift per mm of
-/// height): fixed for the translation mode, varying for the rotation mode.
+/// height): fixed for the translation mode, varying for the rotation mode. `pull_mm` models a
+/// sheet straddling a tier's front or back edge: a profile whose sheet meets the top d mm
+/// inside that edge is moved inward by pull·e^(−d / 0.4 mm) and up by as much (the blurred
+/// stripe mixes the top with the face beside it; in the simulator's images the lift is up to
+/// ~1 mm, which drops the nearest profile from the top's level: not modelled here).
 fn scan(
     profiles: &[f64],
     tan_lean: impl Fn(f64) -> f64,
     sample_mm: f64,
     noise_mm: f64,
+    pull_mm: f64,
     seed: u64,
 ) -> Scan {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -62,6 +67,15 @@ fn scan(
                 .map(|level| (uk + level * lean, level))
                 .find(|&(u, level)| surface_height(u, v) == level);
             if let Some((u, h)) = hit {
+                let (u, h) = match TIERS.iter().find(|t| t.1 == h) {
+                    Some((r, _)) => {
+                        let d = (u - r[0]).min(r[1] - u);
+                        let pull = pull_mm * (-d / 0.4).exp();
+                        let inward = if u - r[0] < r[1] - u { 1.0 } else { -1.0 };
+                        (u + inward * pull, h + pull)
+                    }
+                    None => (u, h),
+                };
                 let local = Vector3::new(
                     u,
                     v + 0.05 * gauss(&mut rng),
@@ -136,7 +150,7 @@ fn check(dims: &[Dimension], what: &str) {
 fn translation_scan_with_a_leaning_sheet() {
     // 0.37 mm between profiles, 0.3 mm between samples, 0.1 mm noise, sheet leaning 20°.
     let profiles: Vec<f64> = (0..760).map(|k| -40.0 + 0.37 * k as f64).collect();
-    let s = scan(&profiles, |_| 20f64.to_radians().tan(), 0.3, 0.1, 1);
+    let s = scan(&profiles, |_| 20f64.to_radians().tan(), 0.3, 0.1, 0.0, 1);
     let m = measure_block(&s.points, &s.frames, &BlockConfig::default()).expect("measure");
     assert!((m.yaw_deg - 4.0).abs() < 0.05, "yaw {}", m.yaw_deg);
     check(&m.dimensions, "translation");
@@ -154,10 +168,39 @@ fn rotation_scan_with_the_sheet_fanning_from_an_axis() {
         })
         .filter(|u| (-40.0..240.0).contains(u))
         .collect();
-    let s = scan(&profiles, |u| (u - 100.0) / h_axis, 0.3, 0.1, 2);
+    let s = scan(&profiles, |u| (u - 100.0) / h_axis, 0.3, 0.1, 0.0, 2);
     let m = measure_block(&s.points, &s.frames, &BlockConfig::default()).expect("measure");
     assert!((m.yaw_deg - 4.0).abs() < 0.05, "yaw {}", m.yaw_deg);
     check(&m.dimensions, "rotation");
+}
+
+#[test]
+fn profiles_pulled_inward_at_a_tops_ends_do_not_shorten_the_lengths() {
+    // The translation scan again, with and without the straddling pull (0.3 mm at the edge):
+    // the same profiles and noise, so the lengths may differ only by what the pull leaves.
+    let profiles: Vec<f64> = (0..760).map(|k| -40.0 + 0.37 * k as f64).collect();
+    let lean = |_| 20f64.to_radians().tan();
+    let clean = scan(&profiles, lean, 0.3, 0.1, 0.0, 3);
+    let pulled = scan(&profiles, lean, 0.3, 0.1, 0.3, 3);
+    let cfg = BlockConfig::default();
+    let a = measure_block(&clean.points, &clean.frames, &cfg).expect("measure");
+    let b = measure_block(&pulled.points, &pulled.frames, &cfg).expect("measure");
+    for (da, db) in a.dimensions.iter().zip(&b.dimensions) {
+        if da.name.starts_with('Y') {
+            let shift = db.measured_mm - da.measured_mm;
+            eprintln!("{} shift {shift:+.3} mm", da.name);
+            // Taking the pulled end profiles where they were measured shortened Y1 by 0.48 mm
+            // here; the line through the profiles inside them leaves 0.05–0.09 mm.
+            assert!(
+                shift.abs() < 0.15,
+                "{}: {:.3} mm with the pull, {:.3} without",
+                da.name,
+                db.measured_mm,
+                da.measured_mm
+            );
+        }
+    }
+    check(&b.dimensions, "translation, straddling profiles pulled");
 }
 
 #[test]

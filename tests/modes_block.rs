@@ -47,7 +47,6 @@ fn config(dir: &Path, calib: PathBuf, out: &str, mode: Mode) -> ReconstructConfi
 }
 
 #[test]
-#[ignore = "table-9 target missed at this resolution: Z1 -1.04 %, Z2 +1.28 % (docs/MODES.md)"]
 fn block_rotation_in_auto_mode_measures_every_dimension_within_one_percent() {
     let dir = shared().path();
     let cfg = config(dir, dir.join("calib.json"), "auto", Mode::Auto);

@@ -72,11 +72,13 @@ fn the_local_fit_beats_interpolating_raw_readings_against_the_true_angle() {
         let messages: Vec<Message> = msgs.into_iter().map(Message::JointState).collect();
         let raw = interpolation_errors(&samples, &truth, t_end);
         table += &format!("rate {rate_deg_s}°/s: raw interpolation RMS {raw:.4}°\n");
-        let (mut default_rms, mut default_max) = (f64::NAN, f64::NAN);
+        let mut short_rms = f64::NAN;
         for (degree, turns) in [(1, false), (1, true), (2, false)] {
             for half_window_s in [0.05, 0.1, 0.2, 0.4] {
+                // The short window alone (no straight-line extension).
                 let cfg = ServoConfig {
                     half_window_s,
+                    straight_half_window_s: half_window_s,
                     degree,
                     turns,
                     latency_s: servo.latency_s,
@@ -87,24 +89,36 @@ fn the_local_fit_beats_interpolating_raw_readings_against_the_true_angle() {
                 table += &format!(
                     "  degree {degree} turns {turns} ±{half_window_s:.2} s: RMS {rms:.4}°, max {max:.4}°\n"
                 );
-                if cfg
-                    == (ServoConfig {
-                        latency_s: servo.latency_s,
-                        ..ServoConfig::default()
-                    })
-                {
-                    (default_rms, default_max) = (rms, max);
+                if (degree, turns, half_window_s) == (1, true, 0.4) {
+                    short_rms = rms;
                 }
             }
         }
+        // The defaults (the short hinged fit where the sweep turns, ±1 s lines elsewhere) at
+        // the simulator's latency, which is the default's.
+        assert_eq!(ServoConfig::default().latency_s, servo.latency_s);
+        let track = ServoTrack::from_messages(&messages, "/s", &ServoConfig::default()).unwrap();
+        let (default_rms, default_max) = errors(&track, &truth, t_end);
+        table += &format!("  default: RMS {default_rms:.4}°, max {default_max:.4}°\n");
         // Without the latency the whole sweep lags by rate × 8 ms.
-        let lagging = ServoTrack::from_messages(&messages, "/s", &ServoConfig::default()).unwrap();
+        let lagging = ServoTrack::from_messages(
+            &messages,
+            "/s",
+            &ServoConfig {
+                latency_s: 0.0,
+                ..ServoConfig::default()
+            },
+        )
+        .unwrap();
         let (lag_rms, _) = errors(&lagging, &truth, t_end);
         table += &format!("  default without latency: RMS {lag_rms:.4}°\n");
         assert!(
-            default_rms <= 0.5 * raw && default_rms <= 0.015 && default_max <= 0.08,
+            default_rms <= 0.5 * raw
+                && default_rms <= 0.9 * short_rms
+                && default_rms < lag_rms
+                && default_max <= 0.08,
             "rate {rate_deg_s}°/s: default fit RMS {default_rms:.4}°, max {default_max:.4}° vs \
-             raw RMS {raw:.4}°\n{table}"
+             raw RMS {raw:.4}°, short window alone {short_rms:.4}°, no latency {lag_rms:.4}°\n{table}"
         );
     }
     eprintln!("{table}");

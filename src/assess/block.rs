@@ -98,6 +98,8 @@ pub struct BlockMeasurement {
 struct Local {
     u: f64,
     v: f64,
+    /// Height above the floor plane, mm.
+    h: f64,
     frame: u32,
 }
 
@@ -177,6 +179,7 @@ pub fn measure_block(
         Local {
             u: c * x + s * y,
             v: -s * x + c * y,
+            h: heights[i],
             frame: frames[i],
         }
     };
@@ -603,29 +606,107 @@ fn line_slope(xy: &[(f64, f64)]) -> Option<f64> {
 
 /// Length of a top within an across-track strip: the first and last profile on it, each moved
 /// out by half the local profile spacing. Returns (length, uncertainty), mm.
+///
+/// A profile whose sheet straddles the top's front or back edge lights the top and the face
+/// below (or the step above) in one blurred stripe, so its centre is pulled toward the top's
+/// interior, in position along the block (0.1–0.25 mm on the simulated block) and in height
+/// (up to ~1 mm, falling off over the sheet's thickness: 2–5 profiles at 0.3 mm spacing).
+/// Those profiles are found by their height: from each end inward, the profiles whose mean
+/// height is off the top's level by more than [`PULLED_SIGMAS`] of the profiles' scatter.
+/// The end profile's position is then taken from the profiles inside them: the line through
+/// their positions against their frame index (the sheet moves smoothly from frame to frame),
+/// evaluated at the end profile's frame.
 fn strip_length(top: &[Local], strip: [f64; 2], cfg: &BlockConfig) -> Option<(f64, f64)> {
-    let mut us: Vec<f64> = by_profile(top.iter().filter(|p| p.v >= strip[0] && p.v <= strip[1]))
-        .into_values()
-        .filter(|prof| prof.len() >= 3)
-        .map(|prof| {
-            let mut u: Vec<f64> = prof.iter().map(|p| p.u).collect();
-            median(&mut u)
-        })
-        .collect();
+    let mut profiles: Vec<Profile> =
+        by_profile(top.iter().filter(|p| p.v >= strip[0] && p.v <= strip[1]))
+            .into_iter()
+            .filter(|(_, prof)| prof.len() >= 3)
+            .map(|(frame, prof)| {
+                let mut u: Vec<f64> = prof.iter().map(|p| p.u).collect();
+                let h: Vec<f64> = prof.iter().map(|p| p.h).collect();
+                Profile {
+                    u: median(&mut u),
+                    h: mean(&h),
+                    frame,
+                }
+            })
+            .collect();
     let k = cfg.spacing_profiles.max(2);
-    if us.len() < 2 * k {
+    if profiles.len() < 4 * k {
         return None;
     }
-    us.sort_by(f64::total_cmp);
-    let spacing = |s: &[f64]| {
-        let mut g: Vec<f64> = s.windows(2).map(|w| w[1] - w[0]).collect();
+    profiles.sort_by(|a, b| a.u.total_cmp(&b.u));
+    let n = profiles.len();
+    // The level and the profiles' scatter about it, from the middle half (clear of both ends).
+    let middle: Vec<f64> = profiles[n / 4..3 * n / 4].iter().map(|p| p.h).collect();
+    let (level, scatter) = median_sigma(&middle);
+    let pulled = |p: &Profile| (p.h - level).abs() > PULLED_SIGMAS * scatter.max(0.01);
+    let spacing = |s: &[Profile]| {
+        let mut g: Vec<f64> = s.windows(2).map(|w| w[1].u - w[0].u).collect();
         median(&mut g)
     };
-    let n = us.len();
-    let s_front = spacing(&us[..k]);
-    let s_back = spacing(&us[n - k..]);
-    let len = (us[n - 1] + 0.5 * s_back) - (us[0] - 0.5 * s_front);
+    let mut rev = profiles.clone();
+    rev.reverse();
+    let mut ends = [(0.0, 0.0); 2];
+    for (e, seq) in [&profiles, &rev].into_iter().enumerate() {
+        // Up to a quarter of the profiles may be pulled; beyond that the top is not flat.
+        let skip = seq[1..n / 4]
+            .iter()
+            .position(|p| !pulled(p))
+            .map_or(1, |i| i + 1);
+        let inner = &seq[skip..skip + k];
+        ends[e] = (end_position(&seq[0], inner), spacing(inner).abs());
+    }
+    let ((front, s_front), (back, s_back)) = (ends[0], ends[1]);
+    let len = (back + 0.5 * s_back) - (front - 0.5 * s_front);
     // Each edge lies uniformly within its gap: σ = gap / √12.
     let unc = (s_front.powi(2) + s_back.powi(2)).sqrt() / 12f64.sqrt();
     Some((len, unc))
+}
+
+/// A profile's points on a top within a strip.
+#[derive(Debug, Clone, Copy)]
+struct Profile {
+    /// Median position along the block, mm.
+    u: f64,
+    /// Mean height above the floor, mm.
+    h: f64,
+    frame: u32,
+}
+
+/// A profile whose mean height is further than this many robust sigmas (of the profiles' mean
+/// heights) from the top's level straddles the top's edge. 4: a flat top's profiles exceed it
+/// by chance about once in 10⁴, while on the simulated block the straddling profiles stand out
+/// by 10–80 sigmas.
+const PULLED_SIGMAS: f64 = 4.0;
+
+/// The position of `end` (the extreme profile) from the profiles `inner` just inside it: the
+/// least-squares line of position against frame through them, at `end`'s frame. Falls back to
+/// the measured position when they do not lie on a line in frame order (frames from different
+/// passes of a sweep, a turn of the sweep) or the line would move the end by more than a
+/// profile spacing.
+fn end_position(end: &Profile, inner: &[Profile]) -> f64 {
+    let measured = end.u;
+    let fu: Vec<(f64, f64)> = inner.iter().map(|p| (p.frame as f64, p.u)).collect();
+    let Some(slope) = line_slope(&fu) else {
+        return measured;
+    };
+    let mf = fu.iter().map(|p| p.0).sum::<f64>() / fu.len() as f64;
+    let mu = fu.iter().map(|p| p.1).sum::<f64>() / fu.len() as f64;
+    let max_residual = fu
+        .iter()
+        .map(|p| (p.1 - (mu + slope * (p.0 - mf))).abs())
+        .fold(0.0, f64::max);
+    let step = (fu[fu.len() - 1].1 - fu[0].1).abs() / (fu.len() - 1) as f64;
+    let predicted = mu + slope * (end.frame as f64 - mf);
+    // The profiles must follow their frames (consecutive frames of one pass) and the end's
+    // frame continue their sequence.
+    let frame_step = (fu[fu.len() - 1].0 - fu[0].0) / (fu.len() - 1) as f64;
+    let frames_follow =
+        frame_step.abs() <= 1.5 && ((end.frame as f64 - fu[0].0) * frame_step.signum()) < 0.0;
+    if max_residual < 0.25 * step && (predicted - measured).abs() < step && frames_follow {
+        predicted
+    } else {
+        measured
+    }
 }

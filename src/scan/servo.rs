@@ -17,11 +17,22 @@ pub const SERVO_JOINT: &str = "laser_servo";
 /// How the reading at a stamp is estimated from the readings around it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServoConfig {
-    /// Readings within this many seconds either side of a stamp enter its fit. Default 0.4 s:
+    /// Readings within this many seconds either side of a stamp enter its fit where the sweep
+    /// turns or rests inside [`Self::straight_half_window_s`]. Default 0.4 s:
     /// `tests/modes_servo.rs` measured the error against the simulator's true angle on
     /// triangle sweeps at 1 and 4°/s for 0.05–0.4 s; with turns on, 0.4 s gave the lowest RMS
     /// (0.010° and 0.011°; raw interpolation: 0.044° and 0.054°).
     pub half_window_s: f64,
+    /// The longest half-window of a straight-line fit: windows of 2, 4, 8… × `half_window_s`
+    /// up to this one are tried, and the longest whose readings still lie on one line (no
+    /// turn or rest the hinge test can see) gives the reading; the longer average cuts the
+    /// encoder's noise and quantisation by √(window ratio). Default 3.2 s: on block-rotation
+    /// (1.2°/s, one pass, 8 ms latency, `examples/servo_check.rs`) the frames' sheet-angle
+    /// error was 0.0091° RMS with the short window alone, 0.0079° up to 0.8 s, 0.0069° up to
+    /// 1.6 s, 0.0063° up to 3.2 s and 0.0062° beyond (the rest is the frames near the pass's
+    /// start and end, which fall back to the short hinged fit). Set it to `half_window_s` to
+    /// fit in the short window only.
+    pub straight_half_window_s: f64,
     /// Degree of the local polynomial: 1 (line) or 2 (parabola). Default 1: a sweep at constant
     /// rate is a line, and a line's value at the window centre carries the least noise; 2 only
     /// pays where the sweep turns.
@@ -31,8 +42,11 @@ pub struct ServoConfig {
     /// within a window of it by up to a quarter of the window's sweep.
     pub turns: bool,
     /// The encoder reports the angle this long after it held, s: a frame at stamp t uses the
-    /// reading at t + latency. Default 0 (unknown; `calib.json` does not carry it): an 8 ms
-    /// latency at a 2°/s sweep is a 0.016° angle error.
+    /// reading at t + latency. A datasheet figure of the servo (`calib.json` does not carry it;
+    /// `uwsld reconstruct --servo-latency-ms`). Default 8 ms, the design's servo (DESIGN.md
+    /// sensor table). Ignoring it lags every frame's sheet by rate × latency: 0.0096° at
+    /// 1.2°/s, which the ~11° triangulation angle at 0.45 m turns into ~0.4 mm of height;
+    /// on block-rotation the frames' mean angle error went from −0.0078° (0) to +0.0017° (8 ms).
     pub latency_s: f64,
 }
 
@@ -40,9 +54,10 @@ impl Default for ServoConfig {
     fn default() -> Self {
         ServoConfig {
             half_window_s: 0.4,
+            straight_half_window_s: 3.2,
             degree: 1,
             turns: true,
-            latency_s: 0.0,
+            latency_s: 8e-3,
         }
     }
 }
@@ -87,6 +102,12 @@ impl ServoTrack {
             return Err(Error::Usage(format!(
                 "servo fit degree must be 1 or 2, got {}",
                 cfg.degree
+            )));
+        }
+        if !cfg.straight_half_window_s.is_finite() {
+            return Err(Error::Usage(format!(
+                "servo straight-fit half-window must be a number of seconds, got {}",
+                cfg.straight_half_window_s
             )));
         }
         if !cfg.latency_s.is_finite() {
@@ -162,7 +183,37 @@ impl ServoTrack {
     /// readings to fit (outside the stream, or in a gap of it).
     pub fn reading_at(&self, stamp_ns: i64) -> Option<f64> {
         let t = stamp_ns as f64 + self.cfg.latency_s * 1e9;
-        let half_ns = self.cfg.half_window_s * 1e9;
+        // The short window decides whether there is a reading at all: a long window would
+        // bridge a gap in the stream with readings from both sides of it.
+        let short = self.window_fit(t, self.cfg.half_window_s)?;
+        if self.cfg.degree == 1 {
+            // Doubling windows from twice the short one up to the longest: the last one whose
+            // readings still lie on a line gives the reading (the turn test is one-sided, so
+            // a bend anywhere in a window stops the growth there).
+            let mut straight = None;
+            let mut half = 2.0 * self.cfg.half_window_s;
+            while half <= self.cfg.straight_half_window_s * (1.0 + 1e-9) {
+                match self.window_fit(t, half) {
+                    Some(fit) if !fit.turns() => straight = Some(fit.line),
+                    _ => break,
+                }
+                half *= 2.0;
+            }
+            if let Some(line) = straight {
+                return Some(line);
+            }
+        }
+        Some(match short.hinge {
+            Some((value, _)) if self.cfg.turns && short.turns() => value,
+            _ => short.line,
+        })
+    }
+
+    /// The fit of the readings within `half_s` of servo-clock time `t` (ns): the line's (or
+    /// with degree 2 the parabola's) value at `t` and, for degree 1, the best one-hinge fit's.
+    /// None when the window holds too few readings or none on one side of `t`.
+    fn window_fit(&self, t: f64, half_s: f64) -> Option<WindowFit> {
+        let half_ns = half_s * 1e9;
         let lo = self
             .stamps_ns
             .partition_point(|&s| (s as f64) < t - half_ns);
@@ -188,17 +239,21 @@ impl ServoTrack {
             .collect();
         let ys = &self.readings_rad[window];
         if self.cfg.degree == 2 {
-            return fit(&xs, ys, 3, |x| [1.0, x, x * x]).map(|(c, _)| c[0]);
+            let (c, _) = fit(&xs, ys, 3, |x| [1.0, x, x * x])?;
+            return Some(WindowFit {
+                line: c[0],
+                hinge: None,
+            });
         }
         let (line, line_rss) = fit(&xs, ys, 2, |x| [1.0, x, 0.0])?;
-        if !self.cfg.turns {
-            return Some(line[0]);
-        }
         // A sweep that reverses inside the window bends the line fit by up to a quarter of the
         // window's sweep; a hinge (a line whose slope changes at one reading) fits the turn.
-        // Kept only when it explains the readings far better than noise could (HINGE_GAIN).
         let mut best: Option<(f64, f64)> = None;
-        for &h in &xs[2..xs.len().saturating_sub(2)] {
+        let candidates = xs.get(2..xs.len().saturating_sub(2)).unwrap_or(&[]);
+        // At most ~MAX_HINGES candidates: a long window's turn is found to within a few
+        // readings either way, and the search stays linear in the window's length.
+        let stride = candidates.len().div_ceil(MAX_HINGES).max(1);
+        for &h in candidates.iter().step_by(stride) {
             if let Some((c, rss)) = fit(&xs, ys, 3, |x| [1.0, x, (x - h).max(0.0)]) {
                 if best.is_none_or(|(_, b)| rss < b) {
                     // The hinge's value at the stamp (x = 0).
@@ -206,14 +261,17 @@ impl ServoTrack {
                 }
             }
         }
-        match best {
+        let hinge = match best {
             Some((value, rss)) if xs.len() > 4 => {
                 let dof = (xs.len() - 4) as f64;
-                let gain = (line_rss - rss) / (rss / dof).max(1e-30);
-                Some(if gain > HINGE_GAIN { value } else { line[0] })
+                Some((value, (line_rss - rss) / (rss / dof).max(1e-30)))
             }
-            _ => Some(line[0]),
-        }
+            _ => None,
+        };
+        Some(WindowFit {
+            line: line[0],
+            hinge,
+        })
     }
 
     /// The servo stream of a log: the explicit topic (`--topic-servo`) or the one JointState
@@ -255,6 +313,25 @@ impl ServoTrack {
             ));
         }
         Ok(Some(track))
+    }
+}
+
+/// Hinge positions tried per window (evenly spread over its readings).
+const MAX_HINGES: usize = 40;
+
+/// One window's fits at its stamp.
+struct WindowFit {
+    line: f64,
+    /// The best hinge's value and its gain: the drop in residual sum over the hinge's residual
+    /// variance.
+    hinge: Option<(f64, f64)>,
+}
+
+impl WindowFit {
+    /// Whether the sweep turns (or rests) inside the window: the hinge explains the readings
+    /// far better than noise could (HINGE_GAIN).
+    fn turns(&self) -> bool {
+        self.hinge.is_some_and(|(_, gain)| gain > HINGE_GAIN)
     }
 }
 
@@ -321,6 +398,7 @@ mod tests {
         for degree in [1, 2] {
             let cfg = ServoConfig {
                 degree,
+                latency_s: 0.0,
                 ..ServoConfig::default()
             };
             let track = ServoTrack::new(ramp(0.05, 50.0, 200), "/s", &cfg).unwrap();
@@ -331,6 +409,19 @@ mod tests {
                     "degree {degree} t {t}: {r}"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn the_latency_shifts_the_reading_by_the_sweep_over_it() {
+        let track = ServoTrack::new(ramp(0.05, 50.0, 400), "/s", &ServoConfig::default()).unwrap();
+        let latency = ServoConfig::default().latency_s;
+        for t in [1.0, 3.37, 6.0] {
+            let r = track.reading_at((t * 1e9) as i64).unwrap();
+            assert!(
+                (r - (0.1 + 0.05 * (t + latency))).abs() < 1e-9,
+                "t {t}: {r}"
+            );
         }
     }
 

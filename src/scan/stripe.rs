@@ -308,6 +308,28 @@ mod tests {
     }
 
     #[test]
+    fn a_dark_line_near_the_stripe_is_no_reflection() {
+        // As on the block: a 90 DN stripe on a 100 DN top, and 9 rows away the dark line
+        // (30 DN) of an edge seen edge-on. The rows beside the line stand 70 DN above it but
+        // not above the surface on their other side.
+        let w = 30;
+        let mut f = frame_with_stripe(w, 60, |_| 20.0, 1.2);
+        for c in 0..w {
+            for r in 0..60 {
+                let v = &mut f.pixels[r * w + c];
+                *v = if (29..32).contains(&r) {
+                    30.0
+                } else {
+                    100.0 + 0.5 * (*v - 20.0)
+                };
+            }
+        }
+        let (pts, rej) = extract_stripe(&f, &StripeConfig::default());
+        assert_eq!(rej.reflection, 0, "{rej:?}");
+        assert_eq!(pts.len(), w - 4);
+    }
+
+    #[test]
     fn empty_saturated_and_double_columns_are_rejected() {
         let w = 40;
         let mut f = frame_with_stripe(w, 60, |_| 20.0, 1.0);
