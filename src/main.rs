@@ -64,6 +64,15 @@ struct ReconstructArgs {
     /// several.
     #[arg(long, value_name = "TOPIC")]
     topic_servo: Option<String>,
+    /// How long the servo's angle feedback lags the sheet, in ms (its datasheet figure): each
+    /// frame's sheet is taken at the reading this much later. Default 8, the design's servo.
+    #[arg(
+        long,
+        value_name = "MS",
+        default_value_t = 8.0,
+        allow_negative_numbers = true
+    )]
+    servo_latency_ms: f64,
     /// Known uniform platform speed in m/s along the vehicle's x axis (the paper's uniform
     /// translation mode, constant attitude). Without it the pose comes from the fusion of the
     /// IMU, the DVL and (with --image-aid on) the images.
@@ -428,7 +437,18 @@ fn reconstruct_with_progress(
 }
 
 fn run_reconstruct(a: ReconstructArgs) -> Result<(), Error> {
+    if !(a.servo_latency_ms.is_finite() && (0.0..=1000.0).contains(&a.servo_latency_ms)) {
+        return Err(Error::Usage(format!(
+            "--servo-latency-ms must be between 0 and 1000, got {}",
+            a.servo_latency_ms
+        )));
+    }
+    let defaults = ReconstructConfig::default();
     let cfg = ReconstructConfig {
+        servo: uwsld::scan::ServoConfig {
+            latency_s: a.servo_latency_ms * 1e-3,
+            ..defaults.servo.clone()
+        },
         calib: a.calib,
         out_dir: a.out,
         mode: a.mode.into(),
@@ -439,7 +459,7 @@ fn run_reconstruct(a: ReconstructArgs) -> Result<(), Error> {
         image_aid: a.fusion.image_aid == OnOff::On,
         topic_imu: a.fusion.topic_imu,
         topic_dvl: a.fusion.topic_dvl,
-        ..ReconstructConfig::default()
+        ..defaults
     };
     let out = reconstruct_with_progress(&a.log, &cfg)?;
     print_reconstruction(&out);

@@ -2,9 +2,10 @@
 //! vehicle moves), reconstructed with the calibration estimated from its simulated views and
 //! the default fusion (μ = 1), against the target: total length within 0.1 %.
 //!
-//! Ignored by default: the simulation takes ~1.5–2.5 min on two cores, beyond the CI budget,
-//! and the target is missed by a hair (+0.103 % with the per-profile pipe ends, +0.595 % with
-//! the density-based ones; see docs/MODES.md). Run with
+//! At the scenario's own 3 mm/s (0.3 mm between profiles at 10 fps), as the paper's tank runs.
+//! Ignored by default: the 2169 frames take ~4 min on two cores in release, beyond the CI
+//! budget. At 10 mm/s (1 mm between profiles, the size CI could afford) the length misses by a
+//! hair, +0.103 % (docs/MODES.md). Run with
 //! `cargo test --release --test modes_pipeline_a_tr -- --ignored --nocapture`.
 use uwsld::calib::run::{calibrate, write_calibration, CalibrateConfig};
 use uwsld::eval::evaluate;
@@ -14,14 +15,13 @@ use uwsld::sim::{simulate, SimOptions};
 const LENGTH_TARGET_PCT: f64 = 0.1;
 
 #[test]
-#[ignore = "~2 min of simulation; length +0.103 % misses the 0.1 % target (docs/MODES.md)"]
+#[ignore = "~4 min of simulation in release, beyond the CI budget (docs/MODES.md)"]
 fn pipeline_a_tr_in_auto_mode_meets_the_length_target() {
     let dir = tempfile::tempdir().unwrap();
     let opts = SimOptions {
         width: Some(640),
         height: Some(480),
         fps: Some(10.0),
-        speed_m_s: Some(0.01),
         ..SimOptions::named("pipeline-a-tr", 11)
     };
     simulate(&opts, dir.path(), &mut |_, _| {}).expect("simulate");
