@@ -75,15 +75,21 @@ pub struct StreamReport {
     pub invalid: usize,
 }
 
-/// Sorts `(stamp, value)` pairs, drops repeated stamps (keeping the first in log order) and
-/// fills the order, duplicate, rate, jitter and gap fields of `report`.
-fn order_and_measure<T>(mut items: Vec<(i64, T)>, report: &mut StreamReport) -> Vec<(i64, T)> {
-    report.out_of_order = items.windows(2).filter(|w| w[1].0 < w[0].0).count();
+/// Sorts `(stamp, value)` pairs by stamp and drops repeated stamps, keeping the first in log
+/// order; returns how many were out of order and how many were dropped as duplicates.
+pub(crate) fn sort_unique_by_stamp<T>(items: &mut Vec<(i64, T)>) -> (usize, usize) {
+    let out_of_order = items.windows(2).filter(|w| w[1].0 < w[0].0).count();
     // A stable sort keeps the first of equal stamps first, which dedup then keeps.
     items.sort_by_key(|it| it.0);
     let before = items.len();
     items.dedup_by_key(|it| it.0);
-    report.duplicates = before - items.len();
+    (out_of_order, before - items.len())
+}
+
+/// Sorts `(stamp, value)` pairs, drops repeated stamps (keeping the first in log order) and
+/// fills the order, duplicate, rate, jitter and gap fields of `report`.
+fn order_and_measure<T>(mut items: Vec<(i64, T)>, report: &mut StreamReport) -> Vec<(i64, T)> {
+    (report.out_of_order, report.duplicates) = sort_unique_by_stamp(&mut items);
     report.count = items.len();
     let dts: Vec<f64> = items
         .windows(2)

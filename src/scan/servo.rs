@@ -121,11 +121,8 @@ impl ServoTrack {
         let mut samples: Vec<(i64, f64)> =
             samples.into_iter().filter(|s| s.1.is_finite()).collect();
         report.invalid = before - samples.len();
-        report.out_of_order = samples.windows(2).filter(|w| w[1].0 < w[0].0).count();
-        samples.sort_by_key(|s| s.0);
-        let sorted = samples.len();
-        samples.dedup_by_key(|s| s.0);
-        report.duplicates = sorted - samples.len();
+        (report.out_of_order, report.duplicates) =
+            crate::nav::sync::sort_unique_by_stamp(&mut samples);
         report.messages = samples.len();
         report.min_rad = samples.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);
         report.max_rad = samples
