@@ -300,7 +300,12 @@ mod tests {
         let samples: Vec<(i64, f64)> = (0..300)
             .map(|k| (1_000_000_000 + k * 20_000_000, -0.3 + 0.1 * k as f64 * 0.02))
             .collect();
-        let track = ServoTrack::new(samples, "/s", &ServoConfig::default()).unwrap();
+        // No latency: this checks the lookup; the latency shift has its own test in scan::servo.
+        let cfg = ServoConfig {
+            latency_s: 0.0,
+            ..ServoConfig::default()
+        };
+        let track = ServoTrack::new(samples, "/s", &cfg).unwrap();
         let src = sheet_source(
             Mode::Rotation,
             &l,
