@@ -1,5 +1,6 @@
 //! An estimated calibration against the simulator's true one (`truth_calib.json`): what the
 //! calibration got wrong, in the units that matter downstream.
+use crate::calib::laser::axis::direction_angle_deg;
 use crate::calib::{CalibrationFile, LaserCalib};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -78,7 +79,7 @@ pub const WORKING_DEPTH_M: f64 = 0.45;
 
 fn sheet_error(reading: f64, est: &[f64; 4], truth: &[f64; 4]) -> SheetError {
     let (ne, nt) = (normal3(est), normal3(truth));
-    let normal_deg = ne.cross(&nt).norm().atan2(ne.dot(&nt)).to_degrees();
+    let normal_deg = direction_angle_deg(&ne, &nt);
     // Points of the true sheet's line in the y–z plane (the distance between two planes is
     // affine along it, so over a depth range its largest value is at an end); the sheet's foot
     // from the centre when it runs along the depth direction there.
@@ -117,7 +118,7 @@ pub fn compare_laser(estimated: &LaserCalib, truth: &LaserCalib, readings: &[f64
             Vector3::from(ae.direction).normalize(),
             Vector3::from(at.direction).normalize(),
         );
-        axis_direction_deg = Some(de.cross(&dt).norm().atan2(de.dot(&dt)).to_degrees());
+        axis_direction_deg = Some(direction_angle_deg(&de, &dt));
         let (pe, pt) = (Vector3::from(ae.point), Vector3::from(at.point));
         let foot = pt - dt * pt.dot(&dt);
         axis_line_mm = Some((foot - pe).cross(&de).norm() * 1e3);
