@@ -7,6 +7,7 @@
 //! refined from the points themselves (not from bin centres).
 pub mod block;
 mod cylinder;
+pub mod frame;
 mod seabed;
 mod segment;
 
@@ -16,6 +17,7 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 
 pub use block::{measure_block, BlockConfig, BlockMeasurement, Dimension};
+pub use frame::{PipeFrame, StraightFrame};
 pub use seabed::SeabedModel;
 
 /// Every tunable of [`fit_pipe`]. The defaults are chosen for inspection-class clouds
