@@ -10,6 +10,7 @@ mod cylinder;
 pub mod frame;
 mod seabed;
 mod segment;
+pub mod state;
 
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
@@ -19,6 +20,7 @@ use crate::error::{Error, Result};
 pub use block::{measure_block, BlockConfig, BlockMeasurement, Dimension};
 pub use frame::{PipeFrame, StraightFrame};
 pub use seabed::SeabedModel;
+pub use state::{assess_states, SeabedState, StateAssessment, StateConfig};
 
 /// Every tunable of [`fit_pipe`]. The defaults are chosen for inspection-class clouds
 /// (pipe OD 20–500 mm, noise ≤ 1 mm, point spacing ≤ a few mm); see each field.
@@ -119,6 +121,11 @@ pub struct PipeFitConfig {
     /// Fewer points than this and a profile does not count at an edge. Default 3 (one or two
     /// are strays or the last columns of a stripe fading out).
     pub profile_min_points: usize,
+    /// Points below the clearance still join the pipe when they lie on the fitted cylinder
+    /// within this clock angle of its top. Default 45°: a partly buried pipe keeps the part of
+    /// its top that shows; the cylinder extended beyond the pipe's ends meets sand lower round
+    /// its sides unless the sand stands above 0.85 OD there.
+    pub shell_top_clock_deg: f64,
 }
 
 impl Default for PipeFitConfig {
@@ -152,6 +159,7 @@ impl Default for PipeFitConfig {
             profile_top_clock_deg: 12.0,
             profile_full_fraction: 0.5,
             profile_min_points: 3,
+            shell_top_clock_deg: 45.0,
         }
     }
 }
@@ -364,6 +372,30 @@ fn fit(points: &[Point3<f64>], frames: Option<&[u32]>, cfg: &PipeFitConfig) -> R
         ));
     }
 
+    // A partly buried pipe shows only its top above sand that stands high around it, so the
+    // seabed surface (one smooth fit over the whole scan) puts much of it below the clearance.
+    // Once the cylinder is known, points on its top within the band of its own residuals are
+    // pipe wherever they lie; the top arc only, since the cylinder extended past the pipe's
+    // ends meets the sand lower round its sides.
+    let shell_extra = points_on_cylinder_top(&pts, &above, &cyl, cfg);
+    if !shell_extra.is_empty() {
+        let before = cand.len();
+        for &i in &shell_extra {
+            cand.push(pts[i]);
+            if let (Some(cf), Some(pf)) = (cand_frames.as_mut(), pts_frames.as_ref()) {
+                cf.push(pf[i]);
+            }
+        }
+        if shell_extra.len() * 20 > before {
+            warnings.push(format!(
+                "{} points on the pipe's top lie within {:.0} mm of the seabed surface: the \
+                 pipe is partly buried there",
+                shell_extra.len(),
+                clearance_mm
+            ));
+        }
+    }
+
     let seg = segment::segment_pipe(
         &cand,
         cand_frames.as_deref(),
@@ -391,6 +423,38 @@ fn fit(points: &[Point3<f64>], frames: Option<&[u32]>, cfg: &PipeFitConfig) -> R
         segments: seg.segments,
         warnings,
     })
+}
+
+/// Indices of the points below the clearance that lie on the fitted cylinder's top
+/// (within `shell_top_clock_deg` of it and within five robust sigmas of its radius, at least
+/// `surface_band_mm`).
+fn points_on_cylinder_top(
+    pts: &[Point3<f64>],
+    above: &[bool],
+    cyl: &cylinder::Cylinder,
+    cfg: &PipeFitConfig,
+) -> Vec<usize> {
+    use rayon::prelude::*;
+    let band = (5.0 * cyl.sigma).max(cfg.surface_band_mm * 1e-3);
+    let cos_max = cfg.shell_top_clock_deg.to_radians().cos();
+    let d = cyl.direction;
+    let mut up = Vector3::z() - d * d.z;
+    if up.norm() < 1e-9 {
+        return Vec::new();
+    }
+    up.normalize_mut();
+    (0..pts.len())
+        .into_par_iter()
+        .filter(|&i| {
+            if above[i] {
+                return false;
+            }
+            let v = pts[i] - cyl.point;
+            let radial = v - d * v.dot(&d);
+            let r = radial.norm();
+            (r - cyl.radius).abs() <= band && radial.dot(&up) >= cos_max * r
+        })
+        .collect()
 }
 
 fn no_pipe(n: usize, above: usize, clearance_mm: f64, tail: &str) -> Error {
@@ -421,6 +485,7 @@ fn check_config(cfg: &PipeFitConfig) -> Result<()> {
         ("shell_max_factor", cfg.shell_max_factor),
         ("max_clock_deg", cfg.max_clock_deg),
         ("profile_top_clock_deg", cfg.profile_top_clock_deg),
+        ("shell_top_clock_deg", cfg.shell_top_clock_deg),
     ];
     for (name, v) in positive {
         if !(v.is_finite() && v > 0.0) {

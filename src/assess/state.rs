@@ -1,0 +1,469 @@
+//! The pipe's relation to the seabed, per segment: buried, normal, exposed or suspended (a free
+//! span), with the embedment, the gap and the span length that free-span assessments use.
+//!
+//! A downward-looking scanner never sees under the pipe, so the seabed under the axis is read
+//! from the sand on either side of it, in the pipe's own frame: the sand's height relative to
+//! the axis, interpolated to the axis line from the two sides (or taken from the one side the
+//! laser reached). Embedment e = that seabed level − the pipe bottom (axis − nominal radius);
+//! negative e is a gap under the pipe. The classes (thresholds in [`StateConfig`]):
+//!
+//! | state | embedment e |
+//! |---|---|
+//! | suspended | e < −`suspended_gap_mm` |
+//! | exposed | −`suspended_gap_mm` ≤ e < `normal_embedment_od` · OD |
+//! | normal | `normal_embedment_od` · OD ≤ e < `buried_embedment_od` · OD |
+//! | buried | e ≥ `buried_embedment_od` · OD |
+use nalgebra::Point3;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::{PipeFrame, Segment, SegmentKind};
+use crate::error::{Error, Result};
+
+/// Every tunable of [`assess_states`], with its default.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StateConfig {
+    /// A gap larger than this under the pipe makes it suspended. Default 3 mm: above the sand
+    /// relief and the level's uncertainty over a segment, below any gap that matters for a
+    /// free span (spans are assessed from gaps of centimetres).
+    pub suspended_gap_mm: f64,
+    /// Embedment (as a fraction of the OD) from which the pipe counts as laid normally, partly
+    /// in the seabed; below it the pipe stands proud: exposed. Default 0.15.
+    pub normal_embedment_od: f64,
+    /// Embedment (fraction of the OD) from which the pipe counts as buried. Default 0.5: at
+    /// least half the pipe below the seabed.
+    pub buried_embedment_od: f64,
+    /// Sand is read from this far outside the pipe's nominal radius, laterally. Default 8 mm:
+    /// clear of the pipe's flank points and of attachments a few mm high.
+    pub sand_clearance_mm: f64,
+    /// Width of the sand band on each side, in ODs. Default 1.5: near enough that the seabed
+    /// under the pipe follows it, wide enough to hold sand beside the laser's shadow.
+    pub sand_band_od: f64,
+    /// Axial bin of the seabed profile and of the span search. Default 4 mm.
+    pub bin_mm: f64,
+    /// Central part of each segment whose sand gives its embedment. Default 0.6: the ends of a
+    /// segment are where the neighbouring segment's state blends in.
+    pub central_fraction: f64,
+    /// Fewer sand points on a side than this and the side is not used. Default 20.
+    pub min_sand_points: usize,
+}
+
+impl Default for StateConfig {
+    fn default() -> Self {
+        StateConfig {
+            suspended_gap_mm: 3.0,
+            normal_embedment_od: 0.15,
+            buried_embedment_od: 0.5,
+            sand_clearance_mm: 8.0,
+            sand_band_od: 1.5,
+            bin_mm: 4.0,
+            central_fraction: 0.6,
+            min_sand_points: 20,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SeabedState {
+    Normal,
+    Buried,
+    Exposed,
+    Suspended,
+}
+
+impl SeabedState {
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            SeabedState::Normal => "normal",
+            SeabedState::Buried => "buried",
+            SeabedState::Exposed => "exposed",
+            SeabedState::Suspended => "suspended",
+        }
+    }
+
+    /// The class of an embedment for a pipe of this outer diameter.
+    pub fn classify(embedment_mm: f64, od_mm: f64, cfg: &StateConfig) -> SeabedState {
+        if embedment_mm < -cfg.suspended_gap_mm {
+            SeabedState::Suspended
+        } else if embedment_mm < cfg.normal_embedment_od * od_mm {
+            SeabedState::Exposed
+        } else if embedment_mm < cfg.buried_embedment_od * od_mm {
+            SeabedState::Normal
+        } else {
+            SeabedState::Buried
+        }
+    }
+}
+
+/// One segment's relation to the seabed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SegmentState {
+    /// `None` when no sand was seen beside the segment's central part.
+    pub state: Option<SeabedState>,
+    /// Seabed level under the axis − pipe bottom, mm (negative: a gap).
+    pub embedment_mm: Option<f64>,
+    /// Standard error of the embedment from the spread along the segment, mm.
+    pub embedment_sigma_mm: Option<f64>,
+    /// Suspended: the gap under the segment, mm.
+    pub gap_mm: Option<f64>,
+    /// Suspended: length of the free span the segment lies in, mm.
+    pub span_length_mm: Option<f64>,
+    /// Sides (0–2) whose sand gave the level.
+    pub sand_sides: usize,
+}
+
+/// A free span: a contiguous run where the pipe clears the seabed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FreeSpan {
+    pub start_mm: f64,
+    pub end_mm: f64,
+    pub length_mm: f64,
+    /// Largest gap along the span (bin means), mm.
+    pub max_gap_mm: f64,
+}
+
+/// The seabed under the axis along the pipe.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SeabedBin {
+    pub axial_mm: f64,
+    /// Seabed level under the axis relative to the axis (negative: below it), mm; NaN = no sand.
+    pub level_mm: f64,
+    /// Embedment at this bin (level + nominal radius there), mm; NaN = no sand.
+    pub embedment_mm: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StateAssessment {
+    /// One per input segment, in order.
+    pub segments: Vec<SegmentState>,
+    pub spans: Vec<FreeSpan>,
+    pub profile: Vec<SeabedBin>,
+    pub warnings: Vec<String>,
+}
+
+/// A sand point in the pipe's frame.
+#[derive(Debug, Clone, Copy)]
+struct Sand {
+    axial_mm: f64,
+    /// Signed lateral offset from the axis (positive on the right), mm.
+    lateral_mm: f64,
+    /// Height relative to the axis, mm.
+    level_mm: f64,
+}
+
+/// Classifies each segment's relation to the seabed from the cloud around the pipe.
+///
+/// Errors: [`Error::Usage`] for an invalid `cfg` or no segments. A segment without sand beside
+/// it gets no state and a warning, never a guess.
+pub fn assess_states(
+    points: &[Point3<f64>],
+    frame: &dyn PipeFrame,
+    segments: &[Segment],
+    od_mm: f64,
+    cfg: &StateConfig,
+) -> Result<StateAssessment> {
+    check(cfg)?;
+    if segments.is_empty() {
+        return Err(Error::Usage(
+            "assess_states: the pipe has no segments".into(),
+        ));
+    }
+    let band_mm = cfg.sand_band_od * od_mm;
+    let sand: Vec<Sand> = points
+        .par_iter()
+        .filter_map(|p| {
+            let (s, clock, r) = frame.to_pipe(p)?;
+            let c = clock.to_radians();
+            let (lateral, level) = (r * c.sin(), r * c.cos());
+            let nominal = frame.nominal_radius_mm(s);
+            let off = lateral.abs() - nominal - cfg.sand_clearance_mm;
+            (off >= 0.0 && off <= band_mm && level < nominal).then_some(Sand {
+                axial_mm: s,
+                lateral_mm: lateral,
+                level_mm: level,
+            })
+        })
+        .collect();
+    let mut warnings = Vec::new();
+
+    let mut out_segments = Vec::with_capacity(segments.len());
+    for (i, g) in segments.iter().enumerate() {
+        let half = 0.5 * cfg.central_fraction * (g.end_mm - g.start_mm);
+        let mid = 0.5 * (g.start_mm + g.end_mm);
+        let picked: Vec<Sand> = sand
+            .iter()
+            .filter(|q| (q.axial_mm - mid).abs() <= half)
+            .copied()
+            .collect();
+        let nominal = frame.nominal_radius_mm(mid);
+        let seg_od = if g.kind == SegmentKind::Section {
+            od_mm
+        } else {
+            2.0 * nominal
+        };
+        match level_under_axis(&picked, cfg.min_sand_points) {
+            Some((level, sides)) => {
+                let e = level + nominal;
+                let state = SeabedState::classify(e, seg_od, cfg);
+                let sigma = spread_along(&picked, mid - half, mid + half, cfg, nominal);
+                out_segments.push(SegmentState {
+                    state: Some(state),
+                    embedment_mm: Some(e),
+                    embedment_sigma_mm: sigma,
+                    gap_mm: (state == SeabedState::Suspended).then_some(-e),
+                    span_length_mm: None,
+                    sand_sides: sides,
+                });
+            }
+            None => {
+                warnings.push(format!(
+                    "{} {} ({:.0}–{:.0} mm): no seabed seen beside it, its state is unknown",
+                    kind_name(g.kind),
+                    i + 1,
+                    g.start_mm,
+                    g.end_mm
+                ));
+                out_segments.push(SegmentState {
+                    state: None,
+                    embedment_mm: None,
+                    embedment_sigma_mm: None,
+                    gap_mm: None,
+                    span_length_mm: None,
+                    sand_sides: 0,
+                });
+            }
+        }
+    }
+
+    let length = frame.length_mm();
+    let profile = seabed_profile(&sand, frame, length, cfg);
+    let spans = free_spans(&profile, length, cfg);
+    for (g, st) in segments.iter().zip(out_segments.iter_mut()) {
+        if st.state != Some(SeabedState::Suspended) {
+            continue;
+        }
+        let mid = 0.5 * (g.start_mm + g.end_mm);
+        st.span_length_mm = spans
+            .iter()
+            .find(|sp| mid >= sp.start_mm && mid <= sp.end_mm)
+            .map(|sp| sp.length_mm);
+        if st.span_length_mm.is_none() {
+            // The segment's mean clears the seabed but no run of bins does (sand seen too
+            // sparsely along it): the span is the segment itself, the least it can be.
+            st.span_length_mm = Some(g.end_mm - g.start_mm);
+        }
+    }
+    Ok(StateAssessment {
+        segments: out_segments,
+        spans,
+        profile,
+        warnings,
+    })
+}
+
+fn kind_name(k: SegmentKind) -> &'static str {
+    match k {
+        SegmentKind::Section => "section",
+        SegmentKind::Flange => "flange",
+    }
+}
+
+fn check(cfg: &StateConfig) -> Result<()> {
+    let ok = cfg.suspended_gap_mm >= 0.0
+        && cfg.normal_embedment_od < cfg.buried_embedment_od
+        && cfg.sand_clearance_mm >= 0.0
+        && cfg.sand_band_od > 0.0
+        && cfg.bin_mm > 0.0
+        && cfg.central_fraction > 0.0
+        && cfg.central_fraction <= 1.0;
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::Usage(format!(
+            "seabed state configuration out of range: {cfg:?}"
+        )))
+    }
+}
+
+/// The seabed level under the axis from sand on both sides: each side's median level at its
+/// median lateral offset, joined by a straight line across the pipe (the level at the axis of
+/// a seabed that slopes across the pipe); one side alone is taken as level. Returns the level
+/// and how many sides it used.
+fn level_under_axis(sand: &[Sand], min_points: usize) -> Option<(f64, usize)> {
+    let side = |right: bool| -> Option<(f64, f64)> {
+        let mut lat: Vec<f64> = Vec::new();
+        let mut lev: Vec<f64> = Vec::new();
+        for q in sand.iter().filter(|q| (q.lateral_mm > 0.0) == right) {
+            lat.push(q.lateral_mm.abs());
+            lev.push(q.level_mm);
+        }
+        (lev.len() >= min_points.max(1)).then(|| (median(&mut lat), median(&mut lev)))
+    };
+    match (side(false), side(true)) {
+        (Some((dl, vl)), Some((dr, vr))) => Some(((vl * dr + vr * dl) / (dl + dr), 2)),
+        (Some((_, v)), None) | (None, Some((_, v))) => Some((v, 1)),
+        (None, None) => None,
+    }
+}
+
+/// Standard error of a segment's embedment from the scatter of its bins' levels.
+fn spread_along(sand: &[Sand], a0: f64, a1: f64, cfg: &StateConfig, nominal: f64) -> Option<f64> {
+    let nb = ((a1 - a0) / cfg.bin_mm).floor().max(1.0) as usize;
+    let mut levels = Vec::new();
+    for b in 0..nb {
+        let lo = a0 + b as f64 * (a1 - a0) / nb as f64;
+        let hi = lo + (a1 - a0) / nb as f64;
+        let inside: Vec<Sand> = sand
+            .iter()
+            .filter(|q| q.axial_mm >= lo && q.axial_mm < hi)
+            .copied()
+            .collect();
+        if let Some((l, _)) = level_under_axis(&inside, cfg.min_sand_points) {
+            levels.push(l + nominal);
+        }
+    }
+    if levels.len() < 2 {
+        return None;
+    }
+    let n = levels.len() as f64;
+    let mean = levels.iter().sum::<f64>() / n;
+    let var = levels.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    Some((var / n).sqrt())
+}
+
+fn seabed_profile(
+    sand: &[Sand],
+    frame: &dyn PipeFrame,
+    length_mm: f64,
+    cfg: &StateConfig,
+) -> Vec<SeabedBin> {
+    let nb = (length_mm / cfg.bin_mm).ceil().max(1.0) as usize;
+    let mut per_bin: Vec<Vec<Sand>> = vec![Vec::new(); nb];
+    for q in sand {
+        let b = (q.axial_mm / cfg.bin_mm).floor();
+        if b >= 0.0 && (b as usize) < nb {
+            per_bin[b as usize].push(*q);
+        }
+    }
+    per_bin
+        .into_iter()
+        .enumerate()
+        .map(|(b, qs)| {
+            let axial = (b as f64 + 0.5) * cfg.bin_mm;
+            let level = level_under_axis(&qs, cfg.min_sand_points)
+                .map(|(l, _)| l)
+                .unwrap_or(f64::NAN);
+            SeabedBin {
+                axial_mm: axial,
+                level_mm: level,
+                embedment_mm: level + frame.nominal_radius_mm(axial),
+            }
+        })
+        .collect()
+}
+
+/// Runs of bins where the pipe clears the seabed by more than the gap threshold. Each end is
+/// placed where the embedment crosses the threshold, linearly between the bin centres on
+/// either side of it; a run reaching the pipe's start or end, or a bin without sand, ends at
+/// the bin edge (the pipe's end).
+fn free_spans(profile: &[SeabedBin], length_mm: f64, cfg: &StateConfig) -> Vec<FreeSpan> {
+    let g = -cfg.suspended_gap_mm;
+    let crossing = |inside: &SeabedBin, outside: Option<&SeabedBin>, edge_mm: f64| -> f64 {
+        match outside {
+            Some(o) if o.embedment_mm.is_finite() && inside.embedment_mm.is_finite() => {
+                let f = (g - inside.embedment_mm) / (o.embedment_mm - inside.embedment_mm);
+                inside.axial_mm + f.clamp(0.0, 1.0) * (o.axial_mm - inside.axial_mm)
+            }
+            _ => edge_mm,
+        }
+    };
+    let mut spans = Vec::new();
+    let mut i = 0;
+    while i < profile.len() {
+        let clears = |e: f64| e < g;
+        let touches = |e: f64| e >= g;
+        if !clears(profile[i].embedment_mm) {
+            i += 1;
+            continue;
+        }
+        let start = i;
+        let mut max_gap: f64 = 0.0;
+        // Bins without sand inside a run do not break it: the pipe does not touch down where
+        // nothing says so.
+        while i < profile.len() && !touches(profile[i].embedment_mm) {
+            if profile[i].embedment_mm.is_finite() {
+                max_gap = max_gap.max(-profile[i].embedment_mm);
+            }
+            i += 1;
+        }
+        let last = i - 1;
+        let a0 = crossing(
+            &profile[start],
+            start.checked_sub(1).map(|k| &profile[k]),
+            start as f64 * cfg.bin_mm,
+        );
+        let a1 = crossing(&profile[last], profile.get(i), length_mm).min(length_mm);
+        spans.push(FreeSpan {
+            start_mm: a0,
+            end_mm: a1,
+            length_mm: a1 - a0,
+            max_gap_mm: max_gap,
+        });
+    }
+    spans
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_classes_follow_the_documented_thresholds() {
+        let cfg = StateConfig::default();
+        let od = 50.0;
+        assert_eq!(
+            SeabedState::classify(-3.5, od, &cfg),
+            SeabedState::Suspended
+        );
+        assert_eq!(SeabedState::classify(-2.5, od, &cfg), SeabedState::Exposed);
+        assert_eq!(SeabedState::classify(7.4, od, &cfg), SeabedState::Exposed);
+        assert_eq!(SeabedState::classify(7.6, od, &cfg), SeabedState::Normal);
+        assert_eq!(SeabedState::classify(24.9, od, &cfg), SeabedState::Normal);
+        assert_eq!(SeabedState::classify(25.0, od, &cfg), SeabedState::Buried);
+    }
+
+    #[test]
+    fn the_level_under_the_axis_joins_the_two_sides_by_a_line() {
+        // Sand sloping across the pipe: level = 0.1 · lateral − 30 mm, read at ±40…±60 mm
+        // on the left and +50…+70 mm on the right: −30 mm at the axis.
+        let mut sand = Vec::new();
+        for k in 0..50 {
+            let l = 40.0 + 20.0 * k as f64 / 49.0;
+            sand.push(Sand {
+                axial_mm: 0.0,
+                lateral_mm: -l,
+                level_mm: -0.1 * l - 30.0,
+            });
+            let r = 50.0 + 20.0 * k as f64 / 49.0;
+            sand.push(Sand {
+                axial_mm: 0.0,
+                lateral_mm: r,
+                level_mm: 0.1 * r - 30.0,
+            });
+        }
+        let (level, sides) = level_under_axis(&sand, 20).unwrap();
+        assert_eq!(sides, 2);
+        assert!((level + 30.0).abs() < 1e-9, "{level}");
+    }
+}

@@ -1,0 +1,178 @@
+//! Seabed states on analytic clouds: a straight pipe over sand whose level under each third of
+//! the pipe is set, so the embedment, the state, the gap and the span are known exactly.
+use nalgebra::Point3;
+use uwsld::assess::{
+    assess_states, fit_pipe, PipeFitConfig, SeabedState, Segment, StateConfig, StraightFrame,
+};
+
+const R: f64 = 0.030; // OD 60 mm
+const AXIS_Z: f64 = 0.10;
+const LEN: f64 = 0.48;
+
+/// Sand level (world z, m) under the axis at axial x: the pipe bottom plus the embedment of
+/// that third, with 20 mm blends between thirds.
+fn sand_z(x: f64, e_mm: [f64; 3]) -> f64 {
+    let third = LEN / 3.0;
+    let blend = 0.02;
+    let mut e = e_mm[0];
+    for k in 1..3 {
+        let edge = k as f64 * third;
+        let w = ((x - edge + 0.5 * blend) / blend).clamp(0.0, 1.0);
+        let w = w * w * (3.0 - 2.0 * w);
+        e += w * (e_mm[k] - e_mm[k - 1]);
+    }
+    AXIS_Z - R + e * 1e-3
+}
+
+/// A scanner-like cloud: profiles every 0.5 mm along x, points every 0.5 mm across y, each on
+/// the first surface seen from above (pipe top or sand), with a 0.2 mm deterministic jitter.
+fn cloud(e_mm: [f64; 3]) -> Vec<Point3<f64>> {
+    let mut pts = Vec::new();
+    let mut k: u64 = 1;
+    let mut jitter = || {
+        k = k
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((k >> 33) as f64 / (1u64 << 31) as f64 - 0.5) * 0.4e-3
+    };
+    let nx = (LEN / 0.5e-3) as usize;
+    for i in 0..=nx {
+        let x = i as f64 * 0.5e-3;
+        for j in 0..=600 {
+            let y = -0.15 + j as f64 * 0.5e-3;
+            let sand = sand_z(x, e_mm);
+            let top = if y.abs() < R {
+                AXIS_Z + (R * R - y * y).sqrt()
+            } else {
+                f64::NEG_INFINITY
+            };
+            let z = top.max(sand);
+            pts.push(Point3::new(x, y, z + jitter()));
+        }
+    }
+    pts
+}
+
+fn thirds() -> Vec<Segment> {
+    let third = LEN * 1e3 / 3.0;
+    (0..3)
+        .map(|k| Segment {
+            kind: uwsld::assess::SegmentKind::Section,
+            start_mm: k as f64 * third,
+            end_mm: (k + 1) as f64 * third,
+            length_mm: third,
+            diameter_mm: 2e3 * R,
+        })
+        .collect()
+}
+
+#[test]
+fn buried_normal_and_suspended_thirds_get_their_states_and_gap() {
+    let e = [40.0, 15.0, -20.0];
+    let pts = cloud(e);
+    let model = fit_pipe(&pts, &PipeFitConfig::default()).expect("pipe fit");
+    let frame = StraightFrame::new(&model);
+    let a = assess_states(
+        &pts,
+        &frame,
+        &thirds(),
+        model.diameter_mm,
+        &StateConfig::default(),
+    )
+    .unwrap();
+    let states: Vec<_> = a.segments.iter().map(|s| s.state).collect();
+    for (k, s) in a.segments.iter().enumerate() {
+        println!(
+            "third {}: {:?} embedment {:.3} mm (truth {}) ± {:?}, gap {:?}, span {:?}",
+            k + 1,
+            s.state,
+            s.embedment_mm.unwrap_or(f64::NAN),
+            e[k],
+            s.embedment_sigma_mm,
+            s.gap_mm,
+            s.span_length_mm
+        );
+    }
+    assert_eq!(
+        states,
+        vec![
+            Some(SeabedState::Buried),
+            Some(SeabedState::Normal),
+            Some(SeabedState::Suspended)
+        ]
+    );
+    for (k, s) in a.segments.iter().enumerate() {
+        let err = s.embedment_mm.unwrap() - e[k];
+        assert!(
+            err.abs() < 1.0,
+            "third {}: embedment off by {err:.3} mm",
+            k + 1
+        );
+    }
+    let gap = a.segments[2].gap_mm.unwrap();
+    assert!((gap - 20.0).abs() < 1.0, "gap {gap}");
+    // The span runs from where the blend crosses −3 mm to the pipe's end.
+    let third = LEN * 1e3 / 3.0;
+    let w: f64 = (-3.0 - 15.0) / (-20.0 - 15.0);
+    // smoothstep(w') = w for the crossing; solve by bisection.
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    for _ in 0..60 {
+        let m = 0.5 * (lo + hi);
+        if m * m * (3.0 - 2.0 * m) < w {
+            lo = m;
+        } else {
+            hi = m;
+        }
+    }
+    let start = 2.0 * third - 10.0 + 20.0 * lo;
+    let span = a.segments[2].span_length_mm.unwrap();
+    let truth = LEN * 1e3 - start;
+    println!(
+        "span {span:.2} mm, truth {truth:.2} mm, spans {:?}",
+        a.spans
+    );
+    assert!((span - truth).abs() < 2.0, "span {span} vs {truth}");
+}
+
+#[test]
+fn an_exposed_pipe_resting_on_the_sand_is_exposed() {
+    let e = [0.5, 0.5, 0.5];
+    let pts = cloud(e);
+    let model = fit_pipe(&pts, &PipeFitConfig::default()).expect("pipe fit");
+    let frame = StraightFrame::new(&model);
+    let a = assess_states(
+        &pts,
+        &frame,
+        &thirds(),
+        model.diameter_mm,
+        &StateConfig::default(),
+    )
+    .unwrap();
+    for s in &a.segments {
+        assert_eq!(s.state, Some(SeabedState::Exposed), "{s:?}");
+        assert!((s.embedment_mm.unwrap() - 0.5).abs() < 1.0, "{s:?}");
+        assert!(s.gap_mm.is_none() && s.span_length_mm.is_none());
+    }
+    assert!(a.spans.is_empty(), "{:?}", a.spans);
+}
+
+#[test]
+fn without_sand_beside_it_a_segment_has_no_state_and_a_warning() {
+    // Only the pipe's top arc: a cloud cropped to the pipe.
+    let pts: Vec<Point3<f64>> = cloud([0.0, 0.0, 0.0])
+        .into_iter()
+        .filter(|p| p.y.abs() < R)
+        .collect();
+    let model = fit_pipe(&pts, &PipeFitConfig::default()).expect("pipe fit");
+    let frame = StraightFrame::new(&model);
+    let a = assess_states(
+        &pts,
+        &frame,
+        &thirds(),
+        model.diameter_mm,
+        &StateConfig::default(),
+    )
+    .unwrap();
+    assert!(a.segments.iter().all(|s| s.state.is_none()));
+    assert_eq!(a.warnings.len(), 3, "{:?}", a.warnings);
+}
