@@ -645,6 +645,48 @@ fn print_evaluation(e: &eval::Evaluation) {
             l.name, l.measured_mm, l.truth_mm, l.error_mm, l.relative_error_pct
         );
     }
+    let d = &e.defects;
+    if d.truth + d.reported > 0 {
+        eprintln!(
+            "defects: {} true, {} reported, {} matched, missed {:?}, false alarms {:?}",
+            d.truth,
+            d.reported,
+            d.matched.len(),
+            d.missed,
+            d.false_alarms
+        );
+        for m in &d.matched {
+            let size = match (m.size_error_mm, m.size_relative_error_pct) {
+                (Some(e), Some(p)) => format!("  depth/height {e:+.3} mm ({p:+.2} %)"),
+                _ => String::new(),
+            };
+            eprintln!(
+                "  {:<6} as {:<6} {:<10}{} at {:+.2} mm {:+.1}°  length {:+.3} mm  width {:+.3} mm{size}",
+                m.truth_id,
+                m.measured_id,
+                m.measured_kind,
+                if m.kind_correct { "" } else { " (WRONG KIND)" },
+                m.axial_error_mm,
+                m.clock_error_deg,
+                m.length_error_mm,
+                m.width_error_mm,
+            );
+        }
+    }
+    for s in &e.states {
+        let opt = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:+.2} mm"));
+        eprintln!(
+            "{} {:<2} state {:<10} truth {:<10}{}  embedment {}  gap {}  span {}",
+            s.kind,
+            s.segment,
+            s.measured_state.as_deref().unwrap_or("unknown"),
+            s.truth_state.as_deref().unwrap_or("—"),
+            if s.correct { "" } else { " WRONG" },
+            opt(s.embedment_error_mm),
+            opt(s.gap_error_mm),
+            opt(s.span_length_error_mm)
+        );
+    }
     for w in &e.warnings {
         eprintln!("warning: {w}");
     }

@@ -1,5 +1,6 @@
 //! `uwsld evaluate`: a reconstruction against the simulator's ground truth. Distances are to
 //! the analytic true surface, never to another reconstruction.
+pub mod assess;
 pub mod calib;
 use crate::error::{Error, Result};
 use crate::report::{read_ply, PipeReport};
@@ -50,6 +51,10 @@ pub struct Evaluation {
     pub segments: Vec<LengthError>,
     /// The block's dimensions (report.json `dimensions[]` against truth.json's, by name).
     pub dimensions: Vec<LengthError>,
+    /// Reported defects against the true ones.
+    pub defects: assess::DefectEvaluation,
+    /// Seabed state of each segment against the truth (same segmentation only).
+    pub states: Vec<assess::StateComparison>,
     pub warnings: Vec<String>,
 }
 
@@ -189,6 +194,40 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
             )
         }
     };
+    let truth_doc: serde_json::Value = std::fs::read_to_string(truth_path)
+        .map_err(|e| Error::io(truth_path, e))
+        .and_then(|t| {
+            serde_json::from_str(&t)
+                .map_err(|e| Error::input(truth_path, format!("not valid JSON: {e}")))
+        })?;
+    let truth_defects: Vec<assess::DefectEntry> = entries(&truth_doc, "/defects", truth_path)?;
+    let measured_defects: Vec<assess::DefectEntry> = entries(&report, "/defects", &report_path)?;
+    let report_axis = pipe.as_ref().map(|p| assess::ReportAxis {
+        point: Point3::from(p.axis.point),
+        direction: nalgebra::Vector3::from(p.axis.direction),
+        radius_mm: 0.5 * p.diameter_mm,
+    });
+    if report_axis.is_none() && !measured_defects.is_empty() {
+        warnings.push("the report has defects but no pipe axis: they cannot be placed".into());
+    }
+    let section_radius_mm = truth.pipe.as_ref().map_or(25.0, |t| 0.5 * t.diameter_mm);
+    let defects = assess::compare_defects(
+        &truth_defects,
+        &measured_defects,
+        report_axis.as_ref(),
+        &scene,
+        &t_sim_world,
+        section_radius_mm,
+    );
+    let truth_states: Vec<assess::SegmentStateEntry> =
+        entries(&truth_doc, "/pipe/segments", truth_path)?;
+    let measured_states: Vec<assess::SegmentStateEntry> =
+        entries(&report, "/pipe/segments", &report_path)?;
+    let states = if truth_states.len() == measured_states.len() {
+        assess::compare_states(&truth_states, &measured_states)
+    } else {
+        Vec::new()
+    };
     Ok(Evaluation {
         surface_all: stats(all),
         surface_pipe: stats(pipe_only.into_iter().flatten().collect()),
@@ -196,8 +235,30 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
         length,
         segments,
         dimensions,
+        defects,
+        states,
         warnings,
     })
+}
+
+/// The array at a JSON pointer as entries of one kind; absent or null: none.
+fn entries<T: serde::de::DeserializeOwned>(
+    doc: &serde_json::Value,
+    pointer: &str,
+    path: &Path,
+) -> Result<Vec<T>> {
+    match doc.pointer(pointer) {
+        None | Some(serde_json::Value::Null) => Ok(Vec::new()),
+        Some(v) => serde_json::from_value(v.clone()).map_err(|e| {
+            Error::input(
+                path,
+                format!(
+                    "field `{}`: {e}",
+                    pointer.trim_start_matches('/').replace('/', ".")
+                ),
+            )
+        }),
+    }
 }
 
 #[cfg(test)]

@@ -1,6 +1,9 @@
 //! The stage sequence of `reconstruct`: log → frames → stripe → triangulation → world frame via
 //! motion → pipe model → output files. Each stage is called through its module's public API.
-use crate::assess::{fit_pipe_profiles, measure_block, BlockConfig, PipeFitConfig, PipeModel};
+use crate::assess::{
+    assess_states, fit_pipe_profiles, measure_block, BlockConfig, PipeFitConfig, PipeModel,
+    StateAssessment, StateConfig, StraightFrame,
+};
 use crate::calib::CalibrationFile;
 use crate::camera::CameraModel;
 use crate::error::{Error, Result};
@@ -96,6 +99,8 @@ pub struct ReconstructConfig {
     pub block: BlockConfig,
     pub stripe: StripeConfig,
     pub pipe: PipeFitConfig,
+    /// Seabed relation per segment (`assess::state`).
+    pub states: StateConfig,
     pub outliers: OutlierConfig,
     /// Triangulated points farther than this from the camera are discarded (default 2 m: the
     /// laser is invisible beyond ~1.5 m in turbid water, so such points are mismatches).
@@ -126,6 +131,7 @@ impl Default for ReconstructConfig {
             block: BlockConfig::default(),
             stripe: StripeConfig::default(),
             pipe: PipeFitConfig::default(),
+            states: StateConfig::default(),
             outliers: OutlierConfig::default(),
             max_range_m: 2.0,
             batch_frames: 64,
@@ -405,6 +411,19 @@ pub fn reconstruct(
             }
         },
     };
+    let states: Option<StateAssessment> = pipe.as_ref().and_then(|m| {
+        let frame = StraightFrame::new(m);
+        match assess_states(&world, &frame, &m.segments, m.diameter_mm, &cfg.states) {
+            Ok(a) => {
+                warnings.extend(a.warnings.iter().cloned());
+                Some(a)
+            }
+            Err(e) => {
+                warnings.push(format!("seabed states not assessed: {e}"));
+                None
+            }
+        }
+    });
     let fit_s = t_fit.elapsed().as_secs_f64();
 
     progress(Progress::Stage("writing outputs"));
@@ -478,7 +497,13 @@ pub fn reconstruct(
                 .unwrap_or(0.0),
             navigation: motion.navigation(),
         },
-        pipe: pipe.as_ref().map(report::PipeReport::from_model),
+        pipe: pipe.as_ref().map(|m| {
+            let mut r = report::PipeReport::from_model(m);
+            if let Some(a) = &states {
+                r.set_states(a);
+            }
+            r
+        }),
         dimensions: block
             .as_ref()
             .map(|b| b.dimensions.clone())
@@ -504,7 +529,7 @@ pub fn reconstruct(
     };
     report.save(&report_path)?;
     let html_path = cfg.out_dir.join("report.html");
-    let profile = pipe.as_ref().map(pipe_profile);
+    let profile = pipe.as_ref().map(|m| pipe_profile(m, states.as_ref()));
     let mut html = report::HtmlInput::new(&report, &trajectory);
     html.profile = match &profile {
         Some(p) => report::Supplied::Data(p),
@@ -525,9 +550,13 @@ pub fn reconstruct(
 
 /// The pipe's side view for report.html: its top from the radius profile, its bottom from the
 /// fitted diameter (a downward-looking scanner never sees the underside) and the seabed under
-/// the axis, all as heights in the world frame.
-fn pipe_profile(pipe: &PipeModel) -> report::ProfileSeries {
+/// the axis, all as heights in the world frame. The seabed is the one read beside the pipe for
+/// its states where there is one (it follows the sand along the pipe), else the smooth seabed
+/// surface of the pipe fit.
+fn pipe_profile(pipe: &PipeModel, states: Option<&StateAssessment>) -> report::ProfileSeries {
     let radius_mm = 0.5 * pipe.diameter_mm;
+    let axis_z_mm =
+        |axial_mm: f64| (pipe.axis.point + pipe.axis.direction * (axial_mm * 1e-3)).z * 1e3;
     let mut out = report::ProfileSeries {
         axial_mm: Vec::new(),
         pipe_top_mm: Vec::new(),
@@ -535,14 +564,36 @@ fn pipe_profile(pipe: &PipeModel) -> report::ProfileSeries {
         seabed_mm: Vec::new(),
         states: Vec::new(),
     };
+    let beside = states.filter(|a| a.profile.iter().any(|b| b.level_mm.is_finite()));
     for bin in &pipe.profile.bins {
         let on_axis = pipe.axis.point + pipe.axis.direction * (bin.axial_mm * 1e-3);
         let axis_mm = on_axis.z * 1e3;
         out.axial_mm.push(bin.axial_mm);
         out.pipe_top_mm.push(axis_mm + bin.median_radius_mm);
         out.pipe_bottom_mm.push(axis_mm - radius_mm);
-        out.seabed_mm
-            .push(pipe.seabed.height_at(on_axis.x, on_axis.y) * 1e3);
+        let seabed = match beside {
+            // The state profile's bins are coarser; the nearest holds this position.
+            Some(a) => a
+                .profile
+                .iter()
+                .min_by(|x, y| {
+                    (x.axial_mm - bin.axial_mm)
+                        .abs()
+                        .total_cmp(&(y.axial_mm - bin.axial_mm).abs())
+                })
+                .map(|b| axis_z_mm(b.axial_mm) + b.level_mm)
+                .unwrap_or(f64::NAN),
+            None => pipe.seabed.height_at(on_axis.x, on_axis.y) * 1e3,
+        };
+        out.seabed_mm.push(seabed);
+    }
+    if let Some(a) = states {
+        for (g, st) in pipe.segments.iter().zip(&a.segments) {
+            if let Some(state) = st.state {
+                out.states
+                    .push((g.start_mm, g.end_mm, state.as_str().to_string()));
+            }
+        }
     }
     out
 }

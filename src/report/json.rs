@@ -299,6 +299,31 @@ pub struct SegmentReport {
     pub end_mm: f64,
     pub length_mm: f64,
     pub diameter_mm: f64,
+    /// Relation to the seabed: "normal", "buried", "exposed" or "suspended"
+    /// (`assess::state`); absent when no sand was seen beside the segment.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state: Option<String>,
+    /// Seabed level under the axis minus the pipe bottom, mm (negative: a gap).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub embedment_mm: Option<f64>,
+    /// Standard error of `embedment_mm`, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub embedment_sigma_mm: Option<f64>,
+    /// Suspended: the gap between the pipe bottom and the seabed, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gap_mm: Option<f64>,
+    /// Suspended: length of the free span the segment lies in, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub span_length_mm: Option<f64>,
+}
+
+/// A free span: where the pipe clears the seabed by more than the suspension gap.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct SpanReport {
+    pub start_mm: f64,
+    pub end_mm: f64,
+    pub length_mm: f64,
+    pub max_gap_mm: f64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -308,11 +333,36 @@ pub struct PipeReport {
     pub axis: Axis,
     pub length_mm: f64,
     pub segments: Vec<SegmentReport>,
+    /// Free spans along the pipe (empty when it rests on or in the seabed throughout).
+    #[serde(default)]
+    pub free_spans: Vec<SpanReport>,
     pub fit_rmse_mm: f64,
     pub points: u64,
 }
 
 impl PipeReport {
+    /// Adds the seabed relation ([`crate::assess::assess_states`], one state per segment of
+    /// the model this report came from).
+    pub fn set_states(&mut self, states: &crate::assess::StateAssessment) {
+        for (seg, st) in self.segments.iter_mut().zip(&states.segments) {
+            seg.state = st.state.map(|s| s.as_str().to_string());
+            seg.embedment_mm = st.embedment_mm;
+            seg.embedment_sigma_mm = st.embedment_sigma_mm;
+            seg.gap_mm = st.gap_mm;
+            seg.span_length_mm = st.span_length_mm;
+        }
+        self.free_spans = states
+            .spans
+            .iter()
+            .map(|s| SpanReport {
+                start_mm: s.start_mm,
+                end_mm: s.end_mm,
+                length_mm: s.length_mm,
+                max_gap_mm: s.max_gap_mm,
+            })
+            .collect();
+    }
+
     pub fn from_model(m: &PipeModel) -> Self {
         PipeReport {
             diameter_mm: m.diameter_mm,
@@ -334,8 +384,14 @@ impl PipeReport {
                     end_mm: s.end_mm,
                     length_mm: s.length_mm,
                     diameter_mm: s.diameter_mm,
+                    state: None,
+                    embedment_mm: None,
+                    embedment_sigma_mm: None,
+                    gap_mm: None,
+                    span_length_mm: None,
                 })
                 .collect(),
+            free_spans: Vec::new(),
             fit_rmse_mm: m.rmse_mm,
             points: m.pipe_points as u64,
         }
