@@ -2,6 +2,7 @@
 //! the analytic true surface, never to another reconstruction.
 pub mod assess;
 pub mod calib;
+pub mod scenario;
 use crate::error::{Error, Result};
 use crate::report::{read_ply, PipeReport};
 use crate::sim::truth::DimensionTruth;

@@ -1,0 +1,173 @@
+//! Issue 6's targets on the simulator: each assessment scenario is simulated, calibrated from
+//! its own simulated views, reconstructed in translation mode at its known speed, and evaluated
+//! against truth.json — defects (matches, misses, false alarms, dimension errors), seabed
+//! states and gaps, and lengths.
+//!
+//! `cargo run --release --example assess_scenarios -- [--width W] [--height H] [--fps F]
+//! [--seed S] [--out DIR] [--only SCENARIO] [--reuse] [--true-calib]` prints markdown tables.
+//! Defaults: 640×480, 10 fps, seed 1, DIR = $TMP/uwsld-assess.
+use std::path::PathBuf;
+use uwsld::eval::scenario::{run_scenario, ScenarioOptions, ScenarioRun};
+use uwsld::pipeline::Mode;
+use uwsld::sim::SimOptions;
+
+const SCENARIOS: [&str; 9] = [
+    "pipeline-a",
+    "pipeline-a-defects",
+    "pipeline-b-defects",
+    "leakage-a",
+    "attachment-a",
+    "seabed-states-a",
+    "seabed-states-b",
+    "curved-a",
+    "curved-b",
+];
+
+struct Args {
+    width: u32,
+    height: u32,
+    fps: f64,
+    seed: u64,
+    out: PathBuf,
+    only: Option<String>,
+    reuse: bool,
+    true_calib: bool,
+}
+
+fn parse() -> Result<Args, String> {
+    let mut a = Args {
+        width: 640,
+        height: 480,
+        fps: 10.0,
+        seed: 1,
+        out: std::env::temp_dir().join("uwsld-assess"),
+        only: None,
+        reuse: false,
+        true_calib: false,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut value = || it.next().ok_or(format!("{flag} needs a value"));
+        match flag.as_str() {
+            "--width" => a.width = value()?.parse().map_err(|e| format!("--width: {e}"))?,
+            "--height" => a.height = value()?.parse().map_err(|e| format!("--height: {e}"))?,
+            "--fps" => a.fps = value()?.parse().map_err(|e| format!("--fps: {e}"))?,
+            "--seed" => a.seed = value()?.parse().map_err(|e| format!("--seed: {e}"))?,
+            "--out" => a.out = PathBuf::from(value()?),
+            "--only" => a.only = Some(value()?),
+            "--reuse" => a.reuse = true,
+            "--true-calib" => a.true_calib = true,
+            other => return Err(format!("unknown argument {other}")),
+        }
+    }
+    Ok(a)
+}
+
+fn print_run(scenario: &str, r: &ScenarioRun) {
+    let e = &r.evaluation;
+    println!("\n### {scenario}\n");
+    if let Some(l) = &e.length {
+        println!(
+            "- length: measured {:.2} mm, truth {:.2} mm, error {:+.3} mm ({:+.3} %)",
+            l.measured_mm, l.truth_mm, l.error_mm, l.relative_error_pct
+        );
+    }
+    for s in &e.segments {
+        println!(
+            "- {}: measured {:.2} mm, truth {:.2} mm, error {:+.3} mm ({:+.3} %)",
+            s.name, s.measured_mm, s.truth_mm, s.error_mm, s.relative_error_pct
+        );
+    }
+    let d = &e.defects;
+    println!(
+        "- defects: {} true, {} reported, {} matched; missed {:?}; false alarms {:?}",
+        d.truth,
+        d.reported,
+        d.matched.len(),
+        d.missed,
+        d.false_alarms
+    );
+    if !d.matched.is_empty() {
+        println!("\n| defect | kind (reported) | length truth / error mm | width truth / error mm | depth·height truth / error mm (%) |");
+        println!("|---|---|---:|---:|---:|");
+        for m in &d.matched {
+            let size = match (m.size_truth_mm, m.size_error_mm, m.size_relative_error_pct) {
+                (Some(t), Some(e), Some(p)) => format!("{t:.2} / {e:+.3} ({p:+.2} %)"),
+                _ => "—".into(),
+            };
+            println!(
+                "| {} | {}{} | {:.2} / {:+.3} | {:.2} / {:+.3} | {size} |",
+                m.truth_id,
+                m.measured_kind,
+                if m.kind_correct { "" } else { " (wrong)" },
+                m.length_truth_mm,
+                m.length_error_mm,
+                m.width_truth_mm,
+                m.width_error_mm,
+            );
+        }
+    }
+    if !e.states.is_empty() {
+        println!("\n| segment | state (truth) | embedment error mm | gap truth / error mm | span truth / error mm |");
+        println!("|---|---|---:|---:|---:|");
+        let f = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:+.2}"));
+        for s in &e.states {
+            println!(
+                "| {} {} | {} ({}){} | {} | {} / {} | {} / {} |",
+                s.kind,
+                s.segment,
+                s.measured_state.as_deref().unwrap_or("unknown"),
+                s.truth_state.as_deref().unwrap_or("—"),
+                if s.correct { "" } else { " **wrong**" },
+                f(s.embedment_error_mm),
+                s.gap_truth_mm.map_or("—".into(), |v| format!("{v:.2}")),
+                f(s.gap_error_mm),
+                s.span_length_truth_mm
+                    .map_or("—".into(), |v| format!("{v:.2}")),
+                f(s.span_length_error_mm),
+            );
+        }
+    }
+    for w in &e.warnings {
+        println!("- evaluate: {w}");
+    }
+    for w in &r.outcome.report.warnings {
+        println!("- reconstruct: {w}");
+    }
+}
+
+fn main() {
+    let a = match parse() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("assess_scenarios: {e}");
+            std::process::exit(2);
+        }
+    };
+    for scenario in SCENARIOS {
+        if a.only.as_deref().is_some_and(|o| o != scenario) {
+            continue;
+        }
+        eprintln!("{scenario}: simulating, calibrating, reconstructing, evaluating");
+        let o = ScenarioOptions {
+            sim: SimOptions {
+                width: Some(a.width),
+                height: Some(a.height),
+                fps: Some(a.fps),
+                ..SimOptions::named(scenario, a.seed)
+            },
+            dir: a.out.join(scenario),
+            reuse: a.reuse,
+            true_calib: a.true_calib,
+        };
+        let run = run_scenario(&o, |truth, cfg| uwsld::pipeline::ReconstructConfig {
+            mode: Mode::Translation,
+            speed_m_s: truth.motion.speed_m_s.filter(|v| *v > 0.0),
+            ..cfg
+        });
+        match run {
+            Ok(r) => print_run(scenario, &r),
+            Err(e) => println!("\n### {scenario}\n\n- failed: {e}"),
+        }
+    }
+}
