@@ -155,7 +155,8 @@ fn an_unobservable_lean_is_fixed_and_the_axis_is_off_by_the_lean() {
 
 #[test]
 #[ignore = "misses: 0.31° on seed 3, the laser's 0.3° lean in its holder, which a 24° sweep \
-            cannot observe (docs/LASER-CALIBRATION.md)"]
+            cannot observe; the camera sees the stripe over ~35° at most, where ~40 views give \
+            the lean ± 0.06–0.3° (docs/LASER-CALIBRATION.md)"]
 fn the_axis_direction_is_within_the_target() {
     let axis = folder().errors.axis_direction_deg.unwrap();
     assert!(axis <= 0.1, "axis direction {axis}°");

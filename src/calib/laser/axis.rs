@@ -181,6 +181,153 @@ pub fn initial_model(planes: &[ReadingPlane]) -> Option<(SheetModel, bool)> {
         .then_some((model, observable))
 }
 
+/// Huber threshold of the cone fit to the normals, in robust sigmas.
+const CONE_HUBER_SIGMA: f64 = 1.345;
+/// The cone fit's robust sigma never falls below this (rad, 0.001°).
+const MIN_CONE_SIGMA_RAD: f64 = 1.745e-5;
+
+/// The cone the sheet's normals turn on, from the per-reading planes' normals alone.
+#[derive(Debug, Clone)]
+pub struct NormalCone {
+    /// Unit axis, oriented so the normals turn positively about it as the reading grows.
+    pub direction: Vector3<f64>,
+    /// n·direction, the same for every normal on the cone: the sine of the sheet's lean
+    /// towards the axis.
+    pub sin_lean: f64,
+    /// 1-σ of the lean, degrees, from the normals' scatter about the cone (planes − 3 degrees
+    /// of freedom); infinite with 3 planes or fewer.
+    pub lean_sd_deg: f64,
+    /// 1-σ of the axis direction (the larger principal value), degrees, likewise.
+    pub direction_sd_deg: f64,
+}
+
+impl NormalCone {
+    pub fn lean_deg(&self) -> f64 {
+        self.sin_lean.clamp(-1.0, 1.0).asin().to_degrees()
+    }
+}
+
+/// The axis and the lean from the normals alone: the direction `a` and constant `c`
+/// minimising Σ (nᵢ·a − c)², i.e. `a` the smallest eigenvector of the normals' scatter about
+/// their mean (with the lean fixed at 0 it would be the uncentred scatter, as in
+/// [`initial_model`]). The lean lives in the normals only: a plane's offset carries it as
+/// cos(lean), and the offsets carry the board poses' depth errors (a few tenths of a mm per
+/// view), which a joint fit of the lean and the axis direction to every point follows
+/// instead: on the simulated 35° session the joint fit put the lean at −0.20 ± 0.57° and the
+/// axis 0.52° off, the normals 0.28 ± 0.07° (truth 0.30°) and 0.03°.
+pub fn normal_cone(planes: &[ReadingPlane]) -> Option<NormalCone> {
+    if planes.len() < 3 {
+        return None;
+    }
+    let normals: Vec<Vector3<f64>> = planes.iter().map(|p| normal_of(&p.plane)).collect();
+    let by_reading = |a: &&ReadingPlane, b: &&ReadingPlane| a.reading_rad.total_cmp(&b.reading_rad);
+    let lo = normal_of(&planes.iter().min_by(by_reading)?.plane);
+    let hi = normal_of(&planes.iter().max_by(by_reading)?.plane);
+    // Huber-reweighted: one reading's plane through boards that happen to sit at one depth can
+    // be ten times worse than the rest (0.10° against 0.01° on the simulated session), and
+    // the lean's signal is a few hundredths of a degree.
+    let mut weights = vec![1.0; normals.len()];
+    let mut fit = None;
+    for _ in 0..10 {
+        let total: f64 = weights.iter().sum();
+        let mean = normals
+            .iter()
+            .zip(&weights)
+            .fold(Vector3::zeros(), |acc, (n, w)| acc + n * *w)
+            / total;
+        let mut scatter = Matrix3::zeros();
+        for (n, w) in normals.iter().zip(&weights) {
+            scatter += (n - mean) * (n - mean).transpose() * *w;
+        }
+        let eig = scatter.symmetric_eigen();
+        let smallest = (0..3).min_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]))?;
+        let mut direction: Vector3<f64> = eig.eigenvectors.column(smallest).into_owned();
+        if lo.cross(&hi).dot(&direction) < 0.0 {
+            direction = -direction;
+        }
+        let sin_lean = mean.dot(&direction);
+        let residuals: Vec<f64> = normals
+            .iter()
+            .map(|n| n.dot(&direction) - sin_lean)
+            .collect();
+        // The floor keeps planes within a thousandth of a degree of the cone at full weight.
+        let sigma = robust_sigma(&residuals).max(MIN_CONE_SIGMA_RAD);
+        weights = residuals
+            .iter()
+            .map(|r| {
+                let a = r.abs() / sigma;
+                if a > CONE_HUBER_SIGMA {
+                    CONE_HUBER_SIGMA / a
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        fit = Some((direction, sin_lean, residuals));
+    }
+    let (direction, sin_lean, residuals) = fit?;
+    // Linearised about the fit: the direction's two tangent steps and the constant.
+    let (t1, t2) = tangent_basis(&direction);
+    let mut jtj = Matrix3::zeros();
+    let mut sum_sq = 0.0;
+    for ((n, w), r) in normals.iter().zip(&weights).zip(&residuals) {
+        let j = Vector3::new(n.dot(&t1), n.dot(&t2), -1.0);
+        jtj += j * j.transpose() * *w;
+        sum_sq += w * r * r;
+    }
+    let dof = normals.len() as f64 - 3.0;
+    let covariance = (dof > 0.0)
+        .then(|| jtj.try_inverse())
+        .flatten()
+        .map(|c| c * (sum_sq / dof));
+    let (lean_sd_deg, direction_sd_deg) = match covariance {
+        Some(cov) => {
+            let cos_lean = (1.0 - sin_lean * sin_lean).max(1e-12).sqrt();
+            let block = cov.fixed_view::<2, 2>(0, 0).into_owned();
+            (
+                (cov[(2, 2)].max(0.0).sqrt() / cos_lean).to_degrees(),
+                block
+                    .symmetric_eigen()
+                    .eigenvalues
+                    .max()
+                    .max(0.0)
+                    .sqrt()
+                    .to_degrees(),
+            )
+        }
+        None => (f64::INFINITY, f64::INFINITY),
+    };
+    direction
+        .iter()
+        .all(|v| v.is_finite())
+        .then_some(NormalCone {
+            direction,
+            sin_lean,
+            lean_sd_deg,
+            direction_sd_deg,
+        })
+}
+
+impl SheetModel {
+    /// This model turned onto `cone`: its axis along the cone's, its reference normal moved
+    /// onto the cone (kept in its plane through the axis), its axis point across the axis.
+    pub fn on_cone(&self, cone: &NormalCone) -> SheetModel {
+        let a = cone.direction;
+        let across = self.normal - a * self.normal.dot(&a);
+        let across = across
+            .try_normalize(1e-12)
+            .unwrap_or_else(|| tangent_basis(&a).0);
+        let sin = cone.sin_lean.clamp(-1.0, 1.0);
+        SheetModel {
+            direction: a,
+            point: self.point - a * self.point.dot(&a),
+            normal: across * (1.0 - sin * sin).sqrt() + a * sin,
+            axis_distance_m: self.axis_distance_m,
+            reference_reading_rad: self.reference_reading_rad,
+        }
+    }
+}
+
 /// What the joint refinement reached.
 #[derive(Debug, Clone)]
 pub struct Refined {
@@ -210,6 +357,9 @@ pub struct Freedoms {
     /// on a cone, not a great circle). Off: the axis is parallel to the sheet, as the paper and
     /// a line laser mounted square to its servo have it.
     pub cone: bool,
+    /// Estimate the axis direction from the points. Off: the direction, and with `cone` the
+    /// lean, stay at the start model's (taken from the normals' cone, [`normal_cone`]).
+    pub direction: bool,
 }
 
 /// The model moved by a local step: axis direction (2), axis point across the axis (2),
@@ -239,7 +389,10 @@ fn step(m: &SheetModel, delta: &SVector<f64, PARAMS>, free: Freedoms) -> SheetMo
 
 fn fixed_params(free: Freedoms) -> Vec<usize> {
     let mut fixed = Vec::new();
-    if !free.cone {
+    if !free.direction {
+        fixed.extend([0, 1]);
+    }
+    if !free.cone || !free.direction {
         fixed.push(5);
     }
     if !free.axis_distance {
@@ -412,6 +565,7 @@ pub fn refine(
     let (jtj, _) = normal_equations(&model, points, &res, &unit_w, free);
     let covariance = jtj.try_inverse().map(|c| c * variance);
     let direction_sd_deg = covariance
+        .filter(|_| free.direction)
         .map(|cov| {
             let block = cov.fixed_view::<2, 2>(0, 0).into_owned();
             block
@@ -426,7 +580,7 @@ pub fn refine(
     // The lean is asin(n·a): parameter 5 turns the normal towards the axis by that many
     // radians, and the axis's own steps (parameters 0, 1) change n·a by their part along n.
     let cone_sd_deg = match covariance {
-        Some(cov) if free.cone => {
+        Some(cov) if free.cone && free.direction => {
             let (t1, t2) = tangent_basis(&model.direction);
             let mut g = SVector::<f64, PARAMS>::zeros();
             g[0] = t1.dot(&model.normal);
@@ -539,6 +693,7 @@ mod tests {
     const FREE: Freedoms = Freedoms {
         axis_distance: true,
         cone: true,
+        direction: true,
     };
 
     #[test]
@@ -623,6 +778,132 @@ mod tests {
         assert!(worst.0 < 0.05 && worst.1 < 0.1, "planes off by {worst:?}");
         assert!(axis_err < 0.1, "axis off by {axis_err}°");
         assert!(fit.direction_sd_deg.is_finite());
+    }
+
+    /// The example sheet rolled `roll_deg` about its aim (the simulator's rolled line laser):
+    /// its normal leans that far towards the axis.
+    fn rolled(roll_deg: f64) -> TrueSheet {
+        let mut sheet = TrueSheet::example();
+        let aim = Vector3::new(0.0, 0.0, 0.32) - sheet.emitter;
+        sheet.normal0 =
+            Rotation3::from_axis_angle(&Unit::new_normalize(aim), roll_deg.to_radians())
+                * sheet.normal0;
+        sheet
+    }
+
+    /// Each reading's plane with its normal tilted both ways by up to `tilt_rad` (uniform; the
+    /// error a plane through a few board poses carries).
+    fn erred_planes(
+        sheet: &TrueSheet,
+        readings: &[f64],
+        tilt_rad: f64,
+        seed: usize,
+    ) -> Vec<ReadingPlane> {
+        readings
+            .iter()
+            .enumerate()
+            .map(|(k, &r)| {
+                let pl = sheet.plane(r);
+                let n = normal_of(&pl);
+                let (u, v) = tangent_basis(&n);
+                let j = |m: usize| jitter(seed * 7919 + k * 31 + m);
+                let e = (n + u * (tilt_rad * j(0)) + v * (tilt_rad * j(1))).normalize();
+                ReadingPlane {
+                    reading_rad: r,
+                    plane: [e.x, e.y, e.z, pl[3]],
+                }
+            })
+            .collect()
+    }
+
+    /// Cones through the normals of a 0.3° rolled sheet over noise draws: (RMS lean error,
+    /// mean reported lean sd, worst axis direction error), degrees.
+    fn lean_fits(half_sweep_rad: f64, readings: usize, tilt_deg: f64) -> (f64, f64, f64) {
+        let truth = rolled(0.3);
+        let true_lean = truth.normal0.dot(&truth.direction).asin().to_degrees();
+        let rs: Vec<f64> = (0..readings)
+            .map(|i| -half_sweep_rad + 2.0 * half_sweep_rad * i as f64 / (readings - 1) as f64)
+            .collect();
+        let draws = 40;
+        let (mut sq, mut sd, mut worst_axis) = (0.0, 0.0, 0.0f64);
+        for seed in 0..draws {
+            let cone = normal_cone(&erred_planes(&truth, &rs, tilt_deg.to_radians(), seed))
+                .expect("a cone");
+            sq += (cone.lean_deg() - true_lean).powi(2);
+            sd += cone.lean_sd_deg;
+            worst_axis = worst_axis.max(direction_angle_deg(&cone.direction, &truth.direction));
+        }
+        ((sq / draws as f64).sqrt(), sd / draws as f64, worst_axis)
+    }
+
+    #[test]
+    fn the_lean_sd_tells_a_determined_lean_from_an_undetermined_one() {
+        // The lean shows only as the normals' path curving off a great circle, a sagitta
+        // growing with the square of the sweep. Normals good to ~0.006° (1σ of a ±0.01°
+        // uniform tilt): over ±11.5° the lean is lost in them, over ±34° it is measured.
+        let (narrow_err, narrow_sd, _) = lean_fits(0.2, 7, 0.01);
+        let (wide_err, wide_sd, wide_axis) = lean_fits(0.6, 13, 0.01);
+        eprintln!(
+            "narrow: lean error RMS {narrow_err:.4}°, sd {narrow_sd:.4}°; wide: {wide_err:.4}°, \
+             sd {wide_sd:.4}°, axis up to {wide_axis:.4}°"
+        );
+        assert!(
+            narrow_sd > 0.1,
+            "narrow sweep: lean sd {narrow_sd}° (error {narrow_err}°)"
+        );
+        assert!(
+            wide_sd < 0.1 && wide_axis < 0.1,
+            "wide sweep: lean sd {wide_sd}°, axis up to {wide_axis}°"
+        );
+        // The reported sd is the lean's real scatter over noise draws, within a factor 2 (the
+        // decision between fitting and fixing the lean rests on it).
+        for (err, sd) in [(narrow_err, narrow_sd), (wide_err, wide_sd)] {
+            assert!(
+                (0.5..=2.0).contains(&(err / sd)),
+                "lean error RMS {err}° against the reported sd {sd}°"
+            );
+        }
+    }
+
+    #[test]
+    fn the_cones_axis_and_lean_refine_to_the_exact_sheets() {
+        let truth = rolled(0.3);
+        let readings = [-0.5, -0.3, -0.1, 0.02, 0.2, 0.4, 0.5];
+        let planes = erred_planes(&truth, &readings, 0.0, 0);
+        let cone = normal_cone(&planes).unwrap();
+        assert!(direction_angle_deg(&cone.direction, &truth.direction) < 1e-6);
+        let true_lean = truth.normal0.dot(&truth.direction).asin().to_degrees();
+        assert!((cone.lean_deg() - true_lean).abs() < 1e-6);
+        let (start, _) = initial_model(&planes).unwrap();
+        let points: Vec<SheetPoint> = readings
+            .iter()
+            .enumerate()
+            .flat_map(|(k, &r)| points_on(&truth, r, 0.0, k * 1000))
+            .collect();
+        let fixed_direction = Freedoms {
+            axis_distance: true,
+            cone: true,
+            direction: false,
+        };
+        let fit = refine(
+            &start.on_cone(&cone),
+            &points,
+            fixed_direction,
+            &AxisConfig::default(),
+            None,
+        );
+        let calib = fit.model.to_laser_calib(None);
+        for r in [-0.5, 0.0, 0.33, 0.5] {
+            let (a, b) = (calib.plane_at(r), truth.plane(r));
+            assert!(
+                angle_deg(&a, &b) < 1e-5,
+                "reading {r}: {}°",
+                angle_deg(&a, &b)
+            );
+            assert!((a[3] - b[3]).abs() < 1e-8, "reading {r}: {}", a[3] - b[3]);
+        }
+        // The direction and the lean stayed the cone's.
+        assert!(direction_angle_deg(&fit.model.direction, &cone.direction) < 1e-9);
     }
 
     #[test]

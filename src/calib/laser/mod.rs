@@ -48,13 +48,13 @@ pub struct LaserPlaneConfig {
     /// axis, [`axis::Freedoms::cone`]): Some(true) always, Some(false) never (the axis
     /// parallel to the sheet, as the paper takes it). Default None: decided by observability.
     /// The lean shows only in how the normals' path curves away from a great circle, which
-    /// grows with the square of the sweep; the sheet model is fitted with the lean free, and it
-    /// is kept free when its standard deviation is at most `cone_max_sd_deg`, else fixed at 0
-    /// with a warning (over a narrow sweep, freed, it wanders by degrees while the planes
-    /// barely change).
+    /// grows with the square of the sweep; the lean and the axis direction are taken from the
+    /// cone through the planes' normals when the lean's standard deviation is at most
+    /// `cone_max_sd_deg`, else the lean is fixed at 0 with a warning (over a narrow sweep,
+    /// freed, it wanders by degrees while the planes barely change).
     pub cone: Option<bool>,
-    /// The largest standard deviation (degrees, from the normal matrix with one independent
-    /// plane per reading) at which the lean is fitted rather than fixed. Default 0.1°, the
+    /// The largest standard deviation (degrees, from the scatter of the planes' normals about
+    /// their cone, [`axis::normal_cone`]) at which the lean is fitted rather than fixed. Default 0.1°, the
     /// axis direction target: a lean fixed at 0 puts the axis off by the laser's true lean in
     /// its holder, a free one by its standard deviation, so freeing pays once that is smaller
     /// than the leans a hand-aligned holder leaves (a few tenths of a degree).
@@ -403,14 +403,14 @@ pub struct RotationFit {
     /// Signed distance of the axis from the sheet, mm; 0 and not estimated with two planes.
     pub axis_distance_mm: f64,
     pub axis_distance_observable: bool,
-    /// Formal 1-σ of the axis direction from the joint fit, degrees (independent point errors
-    /// assumed, so a lower bound).
+    /// Formal 1-σ of the axis direction, degrees: from the normals' cone when the lean is
+    /// fitted, else from the joint fit.
     pub axis_direction_sd_deg: f64,
     /// The axis from the per-angle planes alone, before the joint refinement.
     pub initial_axis_direction: [f64; 3],
     /// Whether the sheet's lean towards the axis was fitted (see `LaserPlaneConfig::cone`).
     pub cone_free: bool,
-    /// 1-σ of that lean when fitted free, degrees (what decided `cone_free` by default).
+    /// 1-σ of the lean from the normals' cone, degrees (what decides `cone_free` by default).
     pub cone_sd_deg: f64,
     /// The model's lean of the sheet towards the axis, asin(n·a), degrees.
     pub sheet_lean_deg: f64,
@@ -750,49 +750,64 @@ fn fit_rotation(
             _ => 2 * g.len(),
         })
         .sum();
-    let refine_with = |cone: bool| {
-        axis::refine(
+    // The lean is decided on the normals alone ([`axis::normal_cone`]): fitted, the axis
+    // direction and the lean are the normals' cone and the points refine the rest; fixed at
+    // 0, the points refine the direction too.
+    let cone = axis::normal_cone(&planes);
+    let cone_sd_deg = cone.as_ref().map_or(f64::INFINITY, |c| c.lean_sd_deg);
+    let cone_free = cone.is_some() && cfg.cone.unwrap_or(cone_sd_deg <= cfg.cone_max_sd_deg);
+    let refined = match cone.as_ref().filter(|_| cone_free) {
+        Some(c) => axis::refine(
+            &start.on_cone(c),
+            &sheet_points,
+            axis::Freedoms {
+                axis_distance: observable,
+                cone: true,
+                direction: false,
+            },
+            &cfg.axis,
+            Some(independent),
+        ),
+        None => axis::refine(
             &start,
             &sheet_points,
             axis::Freedoms {
                 axis_distance: observable,
-                cone,
+                cone: false,
+                direction: true,
             },
             &cfg.axis,
             Some(independent),
-        )
+        ),
     };
-    let (refined, cone_sd_deg) = match cfg.cone {
-        Some(cone) => {
-            let r = refine_with(cone);
-            let sd = r.cone_sd_deg;
-            (r, sd)
-        }
-        None => {
-            let free = refine_with(true);
-            let sd = free.cone_sd_deg;
-            if sd <= cfg.cone_max_sd_deg {
-                (free, sd)
-            } else {
-                let (lo, hi) = (
-                    angles.first().map_or(0.0, |a| a.reading_rad),
-                    angles.last().map_or(0.0, |a| a.reading_rad),
-                );
-                warnings.push(format!(
-                    "the sheet's lean towards the servo axis is not observable from this sweep \
-                     ({:.1}° over {} planes: ± {sd:.2}° against the {:.2}° needed), so the axis is \
-                     taken parallel to the sheet; the planes inside the calibrated readings hold, \
-                     but the axis direction is off by the laser's lean in its holder. A wider \
-                     sweep, or more boards per reading, makes it observable",
-                    (hi - lo).to_degrees(),
-                    planes.len(),
-                    cfg.cone_max_sd_deg
-                ));
-                (refine_with(false), sd)
-            }
-        }
-    };
-    let cone_free = cfg.cone.unwrap_or(cone_sd_deg <= cfg.cone_max_sd_deg);
+    if !cone_free && cfg.cone.is_none() {
+        let (lo, hi) = (
+            angles.first().map_or(0.0, |a| a.reading_rad),
+            angles.last().map_or(0.0, |a| a.reading_rad),
+        );
+        // The lean's sd falls with the square of the sweep (the sagitta) and with the
+        // square root of the planes: what it would take, in either currency.
+        let short = cone_sd_deg / cfg.cone_max_sd_deg;
+        warnings.push(format!(
+            "the sheet's lean towards the servo axis is not observable from this sweep ({:.1}° \
+             over {} planes: ± {cone_sd_deg:.2}° against the {:.2}° needed), so the axis is taken \
+             parallel to the sheet; the planes inside the calibrated readings hold, but the axis \
+             direction is off by the laser's lean in its holder. Observing it takes about {:.1}× \
+             this sweep, or {:.0}× the board poses at this sweep",
+            (hi - lo).to_degrees(),
+            planes.len(),
+            cfg.cone_max_sd_deg,
+            short.sqrt(),
+            short * short
+        ));
+    }
+    if cfg.cone == Some(true) && !cone_free {
+        warnings.push(format!(
+            "the sheet's lean was asked for, but {} plane(s) give no cone of normals: the axis is \
+             taken parallel to the sheet",
+            planes.len()
+        ));
+    }
     if !refined.converged {
         warnings.push(format!(
             "the joint sheet refinement did not converge in {} iterations",
@@ -852,7 +867,10 @@ fn fit_rotation(
         calibrated_range_rad: range,
         axis_distance_mm: m.axis_distance_m * 1e3,
         axis_distance_observable: observable,
-        axis_direction_sd_deg: refined.direction_sd_deg,
+        axis_direction_sd_deg: match (&cone, cone_free) {
+            (Some(c), true) => c.direction_sd_deg,
+            _ => refined.direction_sd_deg,
+        },
         initial_axis_direction: start.direction.into(),
         cone_free,
         cone_sd_deg,
