@@ -181,6 +181,17 @@ pub fn initial_model(planes: &[ReadingPlane]) -> Option<(SheetModel, bool)> {
         .then_some((model, observable))
 }
 
+/// 1-σ of a direction (the larger principal value of its two tangent steps' covariance), deg.
+fn direction_sd_of(tangent_covariance: &nalgebra::Matrix2<f64>) -> f64 {
+    tangent_covariance
+        .symmetric_eigen()
+        .eigenvalues
+        .max()
+        .max(0.0)
+        .sqrt()
+        .to_degrees()
+}
+
 /// Huber threshold of the cone fit to the normals, in robust sigmas.
 const CONE_HUBER_SIGMA: f64 = 1.345;
 /// The cone fit's robust sigma never falls below this (rad, 0.001°).
@@ -283,16 +294,9 @@ pub fn normal_cone(planes: &[ReadingPlane]) -> Option<NormalCone> {
     let (lean_sd_deg, direction_sd_deg) = match covariance {
         Some(cov) => {
             let cos_lean = (1.0 - sin_lean * sin_lean).max(1e-12).sqrt();
-            let block = cov.fixed_view::<2, 2>(0, 0).into_owned();
             (
                 (cov[(2, 2)].max(0.0).sqrt() / cos_lean).to_degrees(),
-                block
-                    .symmetric_eigen()
-                    .eigenvalues
-                    .max()
-                    .max(0.0)
-                    .sqrt()
-                    .to_degrees(),
+                direction_sd_of(&cov.fixed_view::<2, 2>(0, 0).into_owned()),
             )
         }
         None => (f64::INFINITY, f64::INFINITY),
@@ -566,16 +570,7 @@ pub fn refine(
     let covariance = jtj.try_inverse().map(|c| c * variance);
     let direction_sd_deg = covariance
         .filter(|_| free.direction)
-        .map(|cov| {
-            let block = cov.fixed_view::<2, 2>(0, 0).into_owned();
-            block
-                .symmetric_eigen()
-                .eigenvalues
-                .max()
-                .max(0.0)
-                .sqrt()
-                .to_degrees()
-        })
+        .map(|cov| direction_sd_of(&cov.fixed_view::<2, 2>(0, 0).into_owned()))
         .unwrap_or(f64::INFINITY);
     // The lean is asin(n·a): parameter 5 turns the normal towards the axis by that many
     // radians, and the axis's own steps (parameters 0, 1) change n·a by their part along n.
