@@ -62,7 +62,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .fold(0.0, f64::max);
     let used = fit.views.iter().filter(|v| v.skipped.is_none()).count();
     println!(
-        "range [{lo},{hi}] N {n} B {} fill {:?} tilt {:?} seed {seed}: views {used}, planes {}, worst normal {:.4}° offset {:.4} mm (depths {:.4}), axis {:.4}°, line {:.3} mm, lean {:+.4}° ± {:.4}° free {}",
+        "angles {:?} B {} fill {:?} tilt {:?} seed {seed}: views {used}, planes {}, worst normal {:.4}° offset {:.4} mm (depths {:.4}), axis {:.4}°, line {:.3} mm, lean {:+.4}° ± {:.4}° free {}",
+        cfg.calib.laser_angles_deg,
         cfg.calib.laser_views,
         cfg.calib.laser_fill,
         cfg.calib.laser_tilt_deg,
