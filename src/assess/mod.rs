@@ -7,9 +7,11 @@
 //! refined from the points themselves (not from bin centres).
 pub mod block;
 mod cylinder;
+pub mod defect;
 pub mod frame;
 mod seabed;
 mod segment;
+pub mod unroll;
 
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
@@ -17,8 +19,12 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 
 pub use block::{measure_block, BlockConfig, BlockMeasurement, Dimension};
+pub use defect::{
+    find_defects, Defect, DefectConfig, DefectFindings, DefectKind, DefectUncertainty,
+};
 pub use frame::{PipeFrame, StraightFrame};
 pub use seabed::SeabedModel;
+pub use unroll::{unroll, UnrollConfig, UnrolledSurface};
 
 /// Every tunable of [`fit_pipe`]. The defaults are chosen for inspection-class clouds
 /// (pipe OD 20–500 mm, noise ≤ 1 mm, point spacing ≤ a few mm); see each field.

@@ -1,0 +1,999 @@
+//! Defects on the unrolled pipe surface: detection on the cell grid, measurement from the
+//! points.
+//!
+//! Detection: cells whose median deviation from the nominal surface exceeds a noise-adaptive
+//! threshold (k σ of a cell median, with a floor) are grouped into connected regions, inward
+//! and outward separately; a region is kept when one of its cells clears a stronger seed
+//! threshold and it covers a minimum area. Openings are cells without data enclosed by the
+//! seen surface (the underside, the pipe ends, flanges and the flanks beyond the scanner's view
+//! are not enclosed).
+//!
+//! Measurement (all from the points, so it is not limited by the cell size):
+//! - the peak displacement is the vertex of a quadratic surface fitted to the points around the
+//!   peak (cells above 80 % of the peak cell), not one noisy point;
+//! - length and width are the distance between the two crossings of half the peak along the
+//!   axis (through the centre) and around the pipe (arc on the nominal surface). Each crossing
+//!   is a straight-line fit of deviation against position over the points of a narrow strip
+//!   near it, solved for half the peak; the points are chosen by position, not by their
+//!   (noisy) deviation, so the fit is unbiased;
+//! - an opening's edges are placed by counting points: with ρ points per mm in a strip beside
+//!   the hole, and N points between a reference position on the surface and the hole centre,
+//!   the edge is N/ρ from the reference. Symmetric noise blurs the edge but does not move it.
+use std::collections::{HashSet, VecDeque};
+
+use nalgebra::{Point3, SMatrix, SVector};
+use serde::Serialize;
+
+use super::frame::PipeFrame;
+use super::median_mut;
+use super::unroll::{pipe_points, PipePoint, UnrolledSurface};
+use crate::error::{Error, Result};
+
+/// Every tunable of [`find_defects`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DefectConfig {
+    /// A cell deviates when |median deviation| exceeds this many sigmas of a cell median
+    /// (σ_cell = 1.2533 · noise / √count) … Default 4 (≈ 6·10⁻⁵ of noise cells per sign).
+    pub threshold_sigmas: f64,
+    /// … and at least this much. Default 0.25 mm: above the residual misfit of a fitted
+    /// cylinder to a real pipe (sag, ovality) yet below the smallest reported dents.
+    pub threshold_floor_mm: f64,
+    /// A region is a defect only when one of its cells exceeds this many cell sigmas …
+    /// Default 6.
+    pub seed_sigmas: f64,
+    /// … and this displacement. Default 0.5 mm.
+    pub seed_floor_mm: f64,
+    /// Smaller regions are noise. Default 2 mm² (8 cells of 0.5 mm).
+    pub min_area_mm2: f64,
+    /// The seen arc: the clock rows around the best-covered one whose share of columns with
+    /// data is at least this fraction of the best row's. Default 0.5.
+    pub band_min_coverage: f64,
+    /// Below this many points per mm² of seen section surface the cloud is refused as too
+    /// sparse to measure. Default 4 /mm² (0.5 mm spacing): the half-maximum crossings then
+    /// rest on ≥ 10 points each for a 10 mm defect, and the 0.3 mm length target is within
+    /// reach; at sparser spacing the edges are quantised to the spacing itself.
+    pub min_density_per_mm2: f64,
+    /// An enclosed gap in the data is an opening (leakage) when it covers this area …
+    /// Default 2 mm²: a dropped camera column or a missing profile leaves gaps one cell wide.
+    pub min_hole_area_mm2: f64,
+    /// … and spans at least this much in both directions. Default 1 mm.
+    pub min_hole_extent_mm: f64,
+    /// An inward region deeper than this share of the nominal radius is an opening seen as
+    /// points far inside the wall (the bore of the hole, or what lies behind it), not a dent.
+    /// Default 0.25 (dent limits in pipeline codes are ≈ 6 % of OD, i.e. 0.12 R).
+    pub leak_depth_fraction: f64,
+    /// Cells of a region above this fraction of its peak cell carry the quadratic peak fit.
+    /// Default 0.8: the top of a smooth bump is close to quadratic there (the vertex of a
+    /// (1 − q²)² profile comes out 0.2 % low).
+    pub peak_fit_fraction: f64,
+    /// Half-width of the strip through the centre whose points give the half-maximum
+    /// crossings. Default 0.4 mm: wide enough for 2–3 points per profile across the track,
+    /// narrow enough that the contour's curvature across it moves an edge < 0.05 mm on a
+    /// 10 mm defect.
+    pub strip_half_mm: f64,
+    /// Points whose deviation is within this fraction of the peak from the half maximum
+    /// locate a crossing coarsely; the line fit then uses the points within that position
+    /// range. Default 0.2.
+    pub edge_band_fraction: f64,
+    /// Margin around a region's cells within which its points are gathered. Default 3 mm.
+    pub window_margin_mm: f64,
+}
+
+impl Default for DefectConfig {
+    fn default() -> Self {
+        Self {
+            threshold_sigmas: 4.0,
+            threshold_floor_mm: 0.25,
+            seed_sigmas: 6.0,
+            seed_floor_mm: 0.5,
+            min_area_mm2: 2.0,
+            band_min_coverage: 0.5,
+            min_density_per_mm2: 4.0,
+            min_hole_area_mm2: 2.0,
+            min_hole_extent_mm: 1.0,
+            leak_depth_fraction: 0.25,
+            peak_fit_fraction: 0.8,
+            strip_half_mm: 0.4,
+            edge_band_fraction: 0.2,
+            window_margin_mm: 3.0,
+        }
+    }
+}
+
+/// Serialised as `"depression"` / `"attachment"` / `"leakage"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DefectKind {
+    /// Inward displacement of the surface (a dent).
+    Depression,
+    /// Outward growth on the surface.
+    Attachment,
+    /// An opening: surface missing inside the seen area, or points far inside the wall.
+    Leakage,
+}
+
+/// One-sigma uncertainties, mm.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DefectUncertainty {
+    pub axial: f64,
+    pub length: f64,
+    pub width: f64,
+    /// Of the depth or height (0 for an opening, which has neither).
+    pub depth_or_height: f64,
+}
+
+/// A measured defect: the report.json `defects[]` entry.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Defect {
+    /// `D1`, `D2`, … in axial order.
+    pub id: String,
+    pub kind: DefectKind,
+    /// Centre (midpoint of the half-maximum extents; of the opening), from the pipe start.
+    pub axial_mm: f64,
+    /// Centre clock angle in [0, 360).
+    pub clock_deg: f64,
+    /// Axial extent at half the peak displacement (openings: at the outer surface).
+    pub length_mm: f64,
+    /// Arc length on the nominal surface at half the peak displacement (openings: at the
+    /// outer surface).
+    pub width_mm: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub depth_mm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub height_mm: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub depth_pct_od: Option<f64>,
+    pub uncertainty_mm: DefectUncertainty,
+    /// The detected region touches the edge of the seen surface (the flank the scanner does not
+    /// see beyond, a flange, a pipe end): what is reported is what was seen, and a half-maximum
+    /// crossing beyond the edge is replaced by the outermost seen point above half maximum.
+    pub cut_off: bool,
+    /// Points of the cloud the measurement used.
+    pub points: usize,
+    /// Axial extent of the detected region (cells beyond the threshold), mm.
+    pub outline_axial_mm: [f64; 2],
+    /// Clock extent of the detected region, deg in [0, 360), from the first to the second
+    /// going clockwise (the first is the larger when the region spans 0°).
+    pub outline_clock_deg: [f64; 2],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DefectFindings {
+    pub defects: Vec<Defect>,
+    pub warnings: Vec<String>,
+    /// Set (and `defects` empty) when the cloud cannot be measured, with the reason.
+    pub refused: Option<String>,
+}
+
+/// Finds and measures the defects of a pipe's unrolled surface. `points` (world frame, metres)
+/// and `frame` must be those `surface` was built from.
+///
+/// Errors: [`Error::Usage`] for an invalid `cfg` or a `surface` whose arrays disagree. A cloud
+/// too sparse to measure is not an error: `refused` says why.
+pub fn find_defects(
+    points: &[Point3<f64>],
+    frame: &dyn PipeFrame,
+    surface: &UnrolledSurface,
+    cfg: &DefectConfig,
+) -> Result<DefectFindings> {
+    check_config(cfg)?;
+    let (rows, cols) = (surface.rows(), surface.cols());
+    let n_cells = rows * cols;
+    if rows == 0
+        || cols == 0
+        || surface.deviation_mm.len() != n_cells
+        || surface.count.len() != n_cells
+        || surface.excluded.len() != cols
+        || surface.nominal_radius_mm.len() != cols
+    {
+        return Err(Error::Usage(
+            "find_defects: the unrolled surface's arrays disagree in size".into(),
+        ));
+    }
+    let refuse = |why: String| {
+        Ok(DefectFindings {
+            defects: Vec::new(),
+            warnings: Vec::new(),
+            refused: Some(why),
+        })
+    };
+    let usable: Vec<usize> = (0..cols).filter(|&c| !surface.excluded[c]).collect();
+    if usable.is_empty() {
+        return refuse("no section surface clear of the flanges and pipe ends to search".into());
+    }
+    let coverage: Vec<f64> = (0..rows)
+        .map(|r| {
+            let n = usable
+                .iter()
+                .filter(|&&c| surface.count[surface.idx(r, c)] > 0)
+                .count();
+            n as f64 / usable.len() as f64
+        })
+        .collect();
+    let best = (0..rows)
+        .max_by(|&a, &b| coverage[a].total_cmp(&coverage[b]))
+        .unwrap_or(0);
+    if coverage[best] <= 0.0 {
+        return refuse("no point on the pipe's sections".into());
+    }
+    let in_band = seen_band(&coverage, best, cfg.band_min_coverage * coverage[best]);
+
+    let arc_step = surface.clock_step_deg.to_radians() * surface.section_radius_mm;
+    let cell_area = surface.axial_step_mm * arc_step;
+    let seen = |i: usize| {
+        let (r, c) = (i / cols, i % cols);
+        in_band[r] && !surface.excluded[c] && surface.count[i] > 0
+    };
+    // Over the whole seen area, empty cells included: on a sparse cloud every occupied cell
+    // holds one point, whatever the spacing.
+    let band_cells = in_band.iter().filter(|b| **b).count() * usable.len();
+    let seen_points: usize = (0..n_cells)
+        .filter(|&i| seen(i))
+        .map(|i| surface.count[i] as usize)
+        .sum();
+    let density = seen_points as f64 / (band_cells.max(1) as f64 * cell_area);
+    if density < cfg.min_density_per_mm2 {
+        return refuse(format!(
+            "cloud too sparse to measure defects: {density:.2} points per mm² on the seen pipe \
+             surface, below the {:.2} /mm² limit (about {:.2} mm point spacing) at which \
+             defect edges can be placed to a few tenths of a millimetre",
+            cfg.min_density_per_mm2,
+            1.0 / cfg.min_density_per_mm2.sqrt()
+        ));
+    }
+    let noise = surface.noise_mm;
+    if !(noise.is_finite() && noise >= 0.0) {
+        return refuse("too few points per cell to estimate the surface noise".into());
+    }
+
+    let grid = Grid {
+        rows,
+        cols,
+        in_band: &in_band,
+        excluded: &surface.excluded,
+    };
+    // Cells without data inside the seen area: open. Those connected to the outside of the
+    // seen area (out-of-band rows, excluded columns, the grid's ends) are exterior.
+    let open: Vec<bool> = (0..n_cells)
+        .map(|i| grid.searchable(i) && surface.count[i] == 0)
+        .collect();
+    let exterior = grid.exterior(&open);
+
+    let mut warnings = Vec::new();
+    let mut pts = pipe_points(points, frame, surface.max_deviation_fraction);
+    pts.sort_unstable_by(|a, b| a.s.total_cmp(&b.s));
+    let ctx = Ctx {
+        surface,
+        grid: &grid,
+        exterior: &exterior,
+        pts: &pts,
+        cfg,
+        noise,
+    };
+
+    // Openings.
+    let enclosed: Vec<bool> = (0..n_cells).map(|i| open[i] && !exterior[i]).collect();
+    let mut holes: Vec<Vec<usize>> = grid
+        .components(|i| enclosed[i], false)
+        .into_iter()
+        .filter(|h| ctx.hole_is_opening(h))
+        .collect();
+    holes.sort_by_key(|h| h[0]);
+    let near_hole: HashSet<usize> = holes
+        .iter()
+        .flat_map(|h| grid.dilate(h, 2))
+        .collect::<HashSet<usize>>();
+
+    let mut defects: Vec<Defect> = Vec::new();
+    for h in &holes {
+        if let Some(d) = ctx.measure_opening(h) {
+            defects.push(d);
+        }
+    }
+
+    // Bumps and dents.
+    let sigma_cell = |i: usize| 1.2533 * noise / (surface.count[i].max(1) as f64).sqrt();
+    let thr = |i: usize| (cfg.threshold_sigmas * sigma_cell(i)).max(cfg.threshold_floor_mm);
+    let seed = |i: usize| (cfg.seed_sigmas * sigma_cell(i)).max(cfg.seed_floor_mm);
+    for sign in [1.0, -1.0] {
+        let flagged = |i: usize| seen(i) && sign * surface.deviation_mm[i] > thr(i);
+        for comp in grid.components(flagged, true) {
+            let area = comp.len() as f64 * cell_area;
+            if area < cfg.min_area_mm2 {
+                continue;
+            }
+            if !comp
+                .iter()
+                .any(|&i| sign * surface.deviation_mm[i] > seed(i))
+            {
+                continue;
+            }
+            if sign < 0.0 && comp.iter().any(|i| near_hole.contains(i)) {
+                // The bore of an opening, already reported as the opening.
+                continue;
+            }
+            if let Some(d) = ctx.measure_bump(&comp, sign) {
+                defects.push(d);
+            }
+        }
+    }
+    defects.sort_by(|a, b| a.axial_mm.total_cmp(&b.axial_mm));
+    for (k, d) in defects.iter_mut().enumerate() {
+        d.id = format!("D{}", k + 1);
+        if d.cut_off {
+            warnings.push(format!(
+                "defect {} ({:?} at {:.1} mm, {:.0}°) reaches the edge of the seen surface: \
+                 its dimensions are those of the part seen",
+                d.id, d.kind, d.axial_mm, d.clock_deg
+            ));
+        }
+    }
+    Ok(DefectFindings {
+        defects,
+        warnings,
+        refused: None,
+    })
+}
+
+/// The contiguous run of rows around `best` (wrapping round the clock) whose coverage is at
+/// least `min`.
+fn seen_band(coverage: &[f64], best: usize, min: f64) -> Vec<bool> {
+    let rows = coverage.len();
+    let mut band = vec![false; rows];
+    band[best] = true;
+    for dir in [1isize, -1] {
+        let mut r = best;
+        for _ in 1..rows {
+            r = (r as isize + dir).rem_euclid(rows as isize) as usize;
+            if band[r] || coverage[r] < min {
+                break;
+            }
+            band[r] = true;
+        }
+    }
+    band
+}
+
+struct Grid<'a> {
+    rows: usize,
+    cols: usize,
+    in_band: &'a [bool],
+    excluded: &'a [bool],
+}
+
+impl Grid<'_> {
+    fn searchable(&self, i: usize) -> bool {
+        self.in_band[i / self.cols] && !self.excluded[i % self.cols]
+    }
+    /// Neighbours of a cell (clock wraps, the axis does not); `None` marks a neighbour beyond
+    /// the grid's axial ends.
+    fn neighbours(&self, i: usize, diagonal: bool) -> Vec<Option<usize>> {
+        let (r, c) = ((i / self.cols) as isize, (i % self.cols) as isize);
+        let mut out = Vec::with_capacity(8);
+        for dr in -1isize..=1 {
+            for dc in -1isize..=1 {
+                if (dr == 0 && dc == 0) || (!diagonal && dr != 0 && dc != 0) {
+                    continue;
+                }
+                let cc = c + dc;
+                if cc < 0 || cc >= self.cols as isize {
+                    out.push(None);
+                    continue;
+                }
+                let rr = (r + dr).rem_euclid(self.rows as isize);
+                out.push(Some(rr as usize * self.cols + cc as usize));
+            }
+        }
+        out
+    }
+    /// Whether a cell borders what is not searchable surface.
+    fn on_edge(&self, i: usize, exterior: &[bool]) -> bool {
+        self.neighbours(i, true).iter().any(|n| match n {
+            None => true,
+            Some(j) => !self.searchable(*j) || exterior[*j],
+        })
+    }
+    /// Open cells connected to anything outside the searchable area.
+    fn exterior(&self, open: &[bool]) -> Vec<bool> {
+        let mut ext = vec![false; open.len()];
+        let mut queue = VecDeque::new();
+        for i in 0..open.len() {
+            if open[i]
+                && self.neighbours(i, false).iter().any(|n| match n {
+                    None => true,
+                    Some(j) => !self.searchable(*j),
+                })
+            {
+                ext[i] = true;
+                queue.push_back(i);
+            }
+        }
+        while let Some(i) = queue.pop_front() {
+            for j in self.neighbours(i, false).into_iter().flatten() {
+                if open[j] && !ext[j] {
+                    ext[j] = true;
+                    queue.push_back(j);
+                }
+            }
+        }
+        ext
+    }
+    /// Connected components of the cells where `member` holds.
+    fn components(&self, member: impl Fn(usize) -> bool, diagonal: bool) -> Vec<Vec<usize>> {
+        let n = self.rows * self.cols;
+        let mut seen = vec![false; n];
+        let mut out = Vec::new();
+        for start in 0..n {
+            if seen[start] || !member(start) {
+                continue;
+            }
+            seen[start] = true;
+            let mut comp = vec![start];
+            let mut k = 0;
+            while k < comp.len() {
+                let i = comp[k];
+                k += 1;
+                for j in self.neighbours(i, diagonal).into_iter().flatten() {
+                    if !seen[j] && member(j) {
+                        seen[j] = true;
+                        comp.push(j);
+                    }
+                }
+            }
+            out.push(comp);
+        }
+        out
+    }
+    fn dilate(&self, cells: &[usize], steps: usize) -> HashSet<usize> {
+        let mut set: HashSet<usize> = cells.iter().copied().collect();
+        let mut front: Vec<usize> = cells.to_vec();
+        for _ in 0..steps {
+            let mut next = Vec::new();
+            for &i in &front {
+                for j in self.neighbours(i, true).into_iter().flatten() {
+                    if set.insert(j) {
+                        next.push(j);
+                    }
+                }
+            }
+            front = next;
+        }
+        set
+    }
+}
+
+struct Ctx<'a> {
+    surface: &'a UnrolledSurface,
+    grid: &'a Grid<'a>,
+    exterior: &'a [bool],
+    /// Sorted by axial position.
+    pts: &'a [PipePoint],
+    cfg: &'a DefectConfig,
+    noise: f64,
+}
+
+/// Signed angle difference wrapped to (−180, 180].
+fn wrap180(d: f64) -> f64 {
+    let w = d.rem_euclid(360.0);
+    if w > 180.0 {
+        w - 360.0
+    } else {
+        w
+    }
+}
+
+/// A point near a region: axial offset and arc offset from the region's reference (mm), and
+/// its deviation signed so the defect is positive.
+#[derive(Clone, Copy)]
+struct Local {
+    x: f64,
+    y: f64,
+    v: f64,
+    cell: usize,
+}
+
+/// Where a half-maximum crossing lies along one direction from the centre.
+struct Edge {
+    pos: f64,
+    sigma: f64,
+    /// False when the data end before the crossing (cut off) or it could not be fitted.
+    found: bool,
+}
+
+impl Ctx<'_> {
+    fn cell_of(&self, s: f64, clock: f64) -> Option<usize> {
+        let c = self.surface.col_of(s)?;
+        Some(self.surface.idx(self.surface.row_of(clock), c))
+    }
+
+    /// The region's reference (centre cell), its radius and its bounding box in local mm.
+    fn frame_of(&self, cells: &[usize], reference: usize) -> (f64, f64, f64, [f64; 4]) {
+        let s = self.surface;
+        let cols = s.cols();
+        let (s0, c0) = (s.axial_mm[reference % cols], s.clock_deg[reference / cols]);
+        let radius = s.nominal_radius_mm[reference % cols];
+        let half_arc = 0.5 * s.clock_step_deg.to_radians() * radius;
+        let mut bb = [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for &i in cells {
+            let x = s.axial_mm[i % cols] - s0;
+            let y = wrap180(s.clock_deg[i / cols] - c0).to_radians() * radius;
+            bb[0] = bb[0].min(x - 0.5 * s.axial_step_mm);
+            bb[1] = bb[1].max(x + 0.5 * s.axial_step_mm);
+            bb[2] = bb[2].min(y - half_arc);
+            bb[3] = bb[3].max(y + half_arc);
+        }
+        (s0, c0, radius, bb)
+    }
+
+    /// Points within `margin` of a local box, in local coordinates.
+    fn gather(
+        &self,
+        s0: f64,
+        c0: f64,
+        radius: f64,
+        bb: [f64; 4],
+        margin: f64,
+        sign: f64,
+    ) -> Vec<Local> {
+        let lo = self.pts.partition_point(|p| p.s < s0 + bb[0] - margin);
+        let hi = self.pts.partition_point(|p| p.s <= s0 + bb[1] + margin);
+        self.pts[lo..hi.max(lo)]
+            .iter()
+            .filter_map(|p| {
+                let y = wrap180(p.clock - c0).to_radians() * radius;
+                if y < bb[2] - margin || y > bb[3] + margin {
+                    return None;
+                }
+                Some(Local {
+                    x: p.s - s0,
+                    y,
+                    v: sign * p.dev,
+                    cell: self.cell_of(p.s, p.clock)?,
+                })
+            })
+            .collect()
+    }
+
+    fn touches_edge(&self, cells: &[usize]) -> bool {
+        cells.iter().any(|&i| self.grid.on_edge(i, self.exterior))
+    }
+
+    fn outline(&self, s0: f64, c0: f64, radius: f64, bb: [f64; 4]) -> ([f64; 2], [f64; 2]) {
+        let deg = |y: f64| (c0 + (y / radius).to_degrees()).rem_euclid(360.0);
+        ([s0 + bb[0], s0 + bb[1]], [deg(bb[2]), deg(bb[3])])
+    }
+
+    /// A depression or attachment region (`sign` +1 outward, −1 inward).
+    fn measure_bump(&self, cells: &[usize], sign: f64) -> Option<Defect> {
+        let s = self.surface;
+        let cfg = self.cfg;
+        let peak_cell = *cells
+            .iter()
+            .max_by(|&&a, &&b| (sign * s.deviation_mm[a]).total_cmp(&(sign * s.deviation_mm[b])))?;
+        let p0 = sign * s.deviation_mm[peak_cell];
+        let (s0, c0, radius, bb) = self.frame_of(cells, peak_cell);
+        let local = self.gather(s0, c0, radius, bb, cfg.window_margin_mm, sign);
+        if local.is_empty() {
+            return None;
+        }
+
+        // Peak: quadratic surface over the points of the top cells.
+        let top: HashSet<usize> = cells
+            .iter()
+            .copied()
+            .filter(|&i| sign * s.deviation_mm[i] >= cfg.peak_fit_fraction * p0)
+            .collect();
+        let top_pts: Vec<(f64, f64, f64)> = local
+            .iter()
+            .filter(|p| top.contains(&p.cell))
+            .map(|p| (p.x, p.y, p.v))
+            .collect();
+        let (peak, mut xc, mut yc, peak_sigma) = match peak_fit(&top_pts) {
+            Some(f) if f.value > 0.5 * p0 && f.value < 1.5 * p0 => (f.value, f.x, f.y, f.sigma),
+            _ => {
+                let mut v: Vec<f64> = top_pts.iter().map(|p| p.2).collect();
+                let n = v.len().max(1) as f64;
+                let m = median_mut(&mut v);
+                let m = if m.is_finite() { m } else { p0 };
+                (m, 0.0, 0.0, 1.2533 * self.noise / n.sqrt())
+            }
+        };
+        if peak.is_nan() || peak <= 0.0 {
+            return None;
+        }
+        let half = 0.5 * peak;
+        let mut edges = [(); 4].map(|_| Edge {
+            pos: 0.0,
+            sigma: 0.0,
+            found: false,
+        });
+        // Two passes: the second centres the strips on the first pass's extents.
+        for _ in 0..2 {
+            let along: Vec<(f64, f64)> = local
+                .iter()
+                .filter(|p| (p.y - yc).abs() <= cfg.strip_half_mm)
+                .map(|p| (p.x, p.v))
+                .collect();
+            let across: Vec<(f64, f64)> = local
+                .iter()
+                .filter(|p| (p.x - xc).abs() <= cfg.strip_half_mm)
+                .map(|p| (p.y, p.v))
+                .collect();
+            edges = [
+                half_max_edge(&along, xc, -1.0, half, peak, cfg),
+                half_max_edge(&along, xc, 1.0, half, peak, cfg),
+                half_max_edge(&across, yc, -1.0, half, peak, cfg),
+                half_max_edge(&across, yc, 1.0, half, peak, cfg),
+            ];
+            xc = 0.5 * (edges[0].pos + edges[1].pos);
+            yc = 0.5 * (edges[2].pos + edges[3].pos);
+        }
+        let all_found = edges.iter().all(|e| e.found);
+        let cut_off = self.touches_edge(cells) || !all_found;
+        let length = edges[1].pos - edges[0].pos;
+        let width = edges[3].pos - edges[2].pos;
+        if !(length > 0.0 && width > 0.0) {
+            return None;
+        }
+        let sl = edges[0].sigma.hypot(edges[1].sigma);
+        let sw = edges[2].sigma.hypot(edges[3].sigma);
+        let (outline_axial_mm, outline_clock_deg) = self.outline(s0, c0, radius, bb);
+        let od = 2.0 * radius;
+        let deep = sign < 0.0 && peak >= cfg.leak_depth_fraction * radius;
+        let kind = if deep {
+            DefectKind::Leakage
+        } else if sign > 0.0 {
+            DefectKind::Attachment
+        } else {
+            DefectKind::Depression
+        };
+        Some(Defect {
+            id: String::new(),
+            kind,
+            axial_mm: s0 + xc,
+            clock_deg: (c0 + (yc / radius).to_degrees()).rem_euclid(360.0),
+            length_mm: length,
+            width_mm: width,
+            depth_mm: (kind == DefectKind::Depression).then_some(peak),
+            height_mm: (kind == DefectKind::Attachment).then_some(peak),
+            depth_pct_od: (kind == DefectKind::Depression).then_some(100.0 * peak / od),
+            uncertainty_mm: DefectUncertainty {
+                axial: 0.5 * sl,
+                length: sl,
+                width: sw,
+                depth_or_height: if deep { 0.0 } else { peak_sigma },
+            },
+            cut_off,
+            points: local.len(),
+            outline_axial_mm,
+            outline_clock_deg,
+        })
+    }
+
+    fn hole_is_opening(&self, cells: &[usize]) -> bool {
+        let s = self.surface;
+        let (_, _, _, bb) = self.frame_of(cells, cells[0]);
+        let arc_step = s.clock_step_deg.to_radians() * s.section_radius_mm;
+        let area = cells.len() as f64 * s.axial_step_mm * arc_step;
+        area >= self.cfg.min_hole_area_mm2
+            && bb[1] - bb[0] >= self.cfg.min_hole_extent_mm
+            && bb[3] - bb[2] >= self.cfg.min_hole_extent_mm
+    }
+
+    /// An enclosed gap in the data: the opening's extent at the outer surface.
+    fn measure_opening(&self, cells: &[usize]) -> Option<Defect> {
+        let s = self.surface;
+        let cfg = self.cfg;
+        let cols = s.cols();
+        // Reference: the cell nearest the gap's centroid (cells are whole, so its centre row
+        // and column are good to half a cell; the edges below are placed from the points).
+        let (_, _, _, bb0) = self.frame_of(cells, cells[0]);
+        let reference = {
+            let (s0, c0, radius) = (
+                s.axial_mm[cells[0] % cols],
+                s.clock_deg[cells[0] / cols],
+                s.nominal_radius_mm[cells[0] % cols],
+            );
+            let xm = s0 + 0.5 * (bb0[0] + bb0[1]);
+            let cm = c0 + (0.5 * (bb0[2] + bb0[3]) / radius).to_degrees();
+            self.cell_of(xm, cm).unwrap_or(cells[0])
+        };
+        let (s0, c0, radius, bb) = self.frame_of(cells, reference);
+        let margin = cfg.window_margin_mm + 3.0;
+        // Surface points only: the bore of the hole and anything seen through it would count
+        // as surface and pull the edges inward.
+        let on_surface = (5.0 * self.noise).max(cfg.threshold_floor_mm);
+        let local: Vec<Local> = self
+            .gather(s0, c0, radius, bb, margin, -1.0)
+            .into_iter()
+            .filter(|p| p.v.abs() <= on_surface)
+            .collect();
+        let strip = cfg
+            .strip_half_mm
+            .max(0.5 * s.clock_step_deg.to_radians() * radius);
+        let (mut xc, mut yc) = (0.5 * (bb[0] + bb[1]), 0.5 * (bb[2] + bb[3]));
+        let mut edges = [(0.0, 0.0); 4];
+        for _ in 0..2 {
+            let along: Vec<f64> = local
+                .iter()
+                .filter(|p| (p.y - yc).abs() <= strip)
+                .map(|p| p.x)
+                .collect();
+            let across: Vec<f64> = local
+                .iter()
+                .filter(|p| (p.x - xc).abs() <= strip.max(s.axial_step_mm))
+                .map(|p| p.y)
+                .collect();
+            edges = [
+                count_edge(&along, xc, bb[0], -1.0, self.noise)?,
+                count_edge(&along, xc, bb[1], 1.0, self.noise)?,
+                count_edge(&across, yc, bb[2], -1.0, self.noise)?,
+                count_edge(&across, yc, bb[3], 1.0, self.noise)?,
+            ];
+            xc = 0.5 * (edges[0].0 + edges[1].0);
+            yc = 0.5 * (edges[2].0 + edges[3].0);
+        }
+        let length = edges[1].0 - edges[0].0;
+        let width = edges[3].0 - edges[2].0;
+        if !(length > 0.0 && width > 0.0) {
+            return None;
+        }
+        let sl = edges[0].1.hypot(edges[1].1);
+        let sw = edges[2].1.hypot(edges[3].1);
+        let (outline_axial_mm, outline_clock_deg) = self.outline(s0, c0, radius, bb);
+        Some(Defect {
+            id: String::new(),
+            kind: DefectKind::Leakage,
+            axial_mm: s0 + xc,
+            clock_deg: (c0 + (yc / radius).to_degrees()).rem_euclid(360.0),
+            length_mm: length,
+            width_mm: width,
+            depth_mm: None,
+            height_mm: None,
+            depth_pct_od: None,
+            uncertainty_mm: DefectUncertainty {
+                axial: 0.5 * sl,
+                length: sl,
+                width: sw,
+                depth_or_height: 0.0,
+            },
+            cut_off: false,
+            points: local.len(),
+            outline_axial_mm,
+            outline_clock_deg,
+        })
+    }
+}
+
+struct PeakFit {
+    value: f64,
+    x: f64,
+    y: f64,
+    sigma: f64,
+}
+
+/// Vertex of the quadratic surface v = c₀ + c₁x + c₂y + c₃x² + c₄xy + c₅y² fitted to the
+/// points, with the one-sigma uncertainty of its value. `None` when there are too few points,
+/// the surface is not a cap (no maximum), or the vertex lies outside the points.
+fn peak_fit(pts: &[(f64, f64, f64)]) -> Option<PeakFit> {
+    if pts.len() < 12 {
+        return None;
+    }
+    let basis = |x: f64, y: f64| SVector::<f64, 6>::from([1.0, x, y, x * x, x * y, y * y]);
+    let mut n = SMatrix::<f64, 6, 6>::zeros();
+    let mut b = SVector::<f64, 6>::zeros();
+    for &(x, y, v) in pts {
+        let f = basis(x, y);
+        n += f * f.transpose();
+        b += f * v;
+    }
+    let inv = n.try_inverse()?;
+    let c = inv * b;
+    let (hxx, hxy, hyy) = (2.0 * c[3], c[4], 2.0 * c[5]);
+    let det = hxx * hyy - hxy * hxy;
+    if !(hxx < 0.0 && det > 0.0) {
+        return None;
+    }
+    // Gradient zero: H · (x, y) = −(c₁, c₂).
+    let x = (-c[1] * hyy + c[2] * hxy) / det;
+    let y = (-c[2] * hxx + c[1] * hxy) / det;
+    let (xmin, xmax) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+        (a.0.min(p.0), a.1.max(p.0))
+    });
+    let (ymin, ymax) = pts.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+        (a.0.min(p.1), a.1.max(p.1))
+    });
+    if x < xmin || x > xmax || y < ymin || y > ymax {
+        return None;
+    }
+    let f = basis(x, y);
+    let value = c.dot(&f);
+    let ss: f64 = pts
+        .iter()
+        .map(|&(px, py, v)| (v - c.dot(&basis(px, py))).powi(2))
+        .sum();
+    let var = ss / (pts.len() - 6) as f64;
+    let sigma = (var * (f.transpose() * inv * f)[(0, 0)]).max(0.0).sqrt();
+    value.is_finite().then_some(PeakFit { value, x, y, sigma })
+}
+
+/// The crossing of `half` on the `dir` side of `centre` of samples (position, value) whose
+/// value falls from the peak. A coarse position from the samples near half maximum, then a
+/// line fit of value against position over the samples within that position range.
+fn half_max_edge(
+    samples: &[(f64, f64)],
+    centre: f64,
+    dir: f64,
+    half: f64,
+    peak: f64,
+    cfg: &DefectConfig,
+) -> Edge {
+    let side: Vec<(f64, f64)> = samples
+        .iter()
+        .copied()
+        .filter(|(c, _)| dir * (c - centre) > 0.0)
+        .collect();
+    let band = cfg.edge_band_fraction * peak;
+    let mut rough: Vec<f64> = side
+        .iter()
+        .filter(|(_, v)| (v - half).abs() <= band)
+        .map(|(c, _)| *c)
+        .collect();
+    // What is seen: the outermost sample above half maximum.
+    let outermost = side
+        .iter()
+        .filter(|(_, v)| *v >= half)
+        .map(|(c, _)| *c)
+        .fold(centre, |a, c| if dir * (c - a) > 0.0 { c } else { a });
+    let not_found = Edge {
+        pos: outermost,
+        sigma: 0.0,
+        found: false,
+    };
+    if rough.len() < 3 {
+        return not_found;
+    }
+    rough.sort_unstable_by(f64::total_cmp);
+    let q = |f: f64| rough[((rough.len() - 1) as f64 * f).round() as usize];
+    let mut e = q(0.5);
+    let w = (0.5 * (q(0.9) - q(0.1))).clamp(0.3, 3.0);
+    let mut sigma = f64::NAN;
+    let mut fitted = false;
+    for _ in 0..3 {
+        let sel: Vec<(f64, f64)> = side
+            .iter()
+            .copied()
+            .filter(|(c, _)| (c - e).abs() <= w)
+            .collect();
+        let Some((alpha, beta, res_var, sxx, n)) = line_fit(&sel, e) else {
+            break;
+        };
+        // The value must fall away from the centre.
+        if (dir * beta).is_nan() || dir * beta >= 0.0 {
+            break;
+        }
+        let dx = (half - alpha) / beta;
+        if !dx.is_finite() {
+            break;
+        }
+        e += dx.clamp(-w, w);
+        sigma = (res_var / (beta * beta) * (1.0 / n + dx * dx / sxx)).sqrt();
+        fitted = true;
+        if dx.abs() < 1e-3 {
+            break;
+        }
+    }
+    if !fitted {
+        return not_found;
+    }
+    // Data must continue beyond the crossing for it to be the defect's edge and not where the
+    // seen surface ends.
+    let beyond = side
+        .iter()
+        .any(|(c, v)| dir * (c - e) > w.min(1.0) && *v < half);
+    Edge {
+        pos: e,
+        sigma,
+        found: beyond,
+    }
+}
+
+/// Least squares v = α + β (c − c₀): (α, β, residual variance, Σ(c − c̄)², n).
+fn line_fit(pts: &[(f64, f64)], c0: f64) -> Option<(f64, f64, f64, f64, f64)> {
+    let n = pts.len();
+    if n < 5 {
+        return None;
+    }
+    let nf = n as f64;
+    let mx = pts.iter().map(|p| p.0 - c0).sum::<f64>() / nf;
+    let my = pts.iter().map(|p| p.1).sum::<f64>() / nf;
+    let sxx: f64 = pts.iter().map(|p| (p.0 - c0 - mx).powi(2)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - c0 - mx) * (p.1 - my)).sum();
+    if sxx.is_nan() || sxx <= 1e-12 {
+        return None;
+    }
+    let beta = sxy / sxx;
+    let alpha = my - beta * mx;
+    let res: f64 = pts
+        .iter()
+        .map(|p| (p.1 - alpha - beta * (p.0 - c0)).powi(2))
+        .sum();
+    Some((alpha, beta, res / (nf - 2.0), sxx, nf))
+}
+
+/// An opening's edge on the `dir` side of its centre by counting: `coarse` is the gap's
+/// cell-level edge; the reference sits on the surface beyond it, the plateau density is taken
+/// beyond that, and the edge is the reference moved toward the centre by the count of points
+/// between the reference and the centre over the density. Returns (edge, one sigma).
+fn count_edge(
+    coords: &[f64],
+    centre: f64,
+    coarse: f64,
+    dir: f64,
+    noise: f64,
+) -> Option<(f64, f64)> {
+    // Beyond the noise blur and the cell quantisation of the coarse edge.
+    let gap = 1.5 + 3.0 * noise;
+    let span = 3.0;
+    let reference = coarse + dir * gap;
+    let far = reference + dir * span;
+    let (a, b) = (reference.min(far), reference.max(far));
+    let plateau = coords.iter().filter(|&&c| c >= a && c < b).count();
+    if plateau < 5 {
+        return None;
+    }
+    let rho = plateau as f64 / span;
+    let (c0, c1) = (reference.min(centre), reference.max(centre));
+    let inside = coords.iter().filter(|&&c| c >= c0 && c < c1).count();
+    let edge = reference - dir * inside as f64 / rho;
+    // A stray moves the edge by 1/ρ; the blurred boundary's count scatters like the number of
+    // points within a noise width of it.
+    let sigma = (1.0 + rho * noise).sqrt() / rho;
+    Some((edge, sigma))
+}
+
+fn check_config(cfg: &DefectConfig) -> Result<()> {
+    let positive = [
+        ("threshold_sigmas", cfg.threshold_sigmas),
+        ("seed_sigmas", cfg.seed_sigmas),
+        ("strip_half_mm", cfg.strip_half_mm),
+        ("edge_band_fraction", cfg.edge_band_fraction),
+        ("peak_fit_fraction", cfg.peak_fit_fraction),
+        ("leak_depth_fraction", cfg.leak_depth_fraction),
+    ];
+    for (name, v) in positive {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::Usage(format!(
+                "defects: {name} must be a positive number, got {v}"
+            )));
+        }
+    }
+    let non_negative = [
+        ("threshold_floor_mm", cfg.threshold_floor_mm),
+        ("seed_floor_mm", cfg.seed_floor_mm),
+        ("min_area_mm2", cfg.min_area_mm2),
+        ("band_min_coverage", cfg.band_min_coverage),
+        ("min_density_per_mm2", cfg.min_density_per_mm2),
+        ("min_hole_area_mm2", cfg.min_hole_area_mm2),
+        ("min_hole_extent_mm", cfg.min_hole_extent_mm),
+        ("window_margin_mm", cfg.window_margin_mm),
+    ];
+    for (name, v) in non_negative {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(Error::Usage(format!(
+                "defects: {name} must be a non-negative number, got {v}"
+            )));
+        }
+    }
+    if cfg.peak_fit_fraction >= 1.0 || cfg.edge_band_fraction >= 0.5 {
+        return Err(Error::Usage(
+            "defects: peak_fit_fraction must be below 1 and edge_band_fraction below 0.5".into(),
+        ));
+    }
+    Ok(())
+}

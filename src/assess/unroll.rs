@@ -1,0 +1,330 @@
+//! The pipe surface unrolled onto a grid of (axial mm, clock deg) cells, each holding the
+//! median radial deviation of its points from the nominal surface (positive outward).
+//!
+//! The grid is what the defect search thresholds and labels; the measurements themselves go
+//! back to the points (see [`super::defect`]), so the cell size only sets what can be detected,
+//! not how precisely it is measured. Flanges and the surroundings of every change of nominal
+//! radius (the end faces and their shadows) are marked excluded: their deviations are not
+//! defects.
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::frame::PipeFrame;
+use super::median_mut;
+use crate::error::{Error, Result};
+use nalgebra::Point3;
+
+/// Every tunable of [`unroll`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct UnrollConfig {
+    /// Cell length along the axis. Default 0.5 mm: a few profiles per cell at 0.1–0.3 mm
+    /// spacing, and well below the smallest defect of interest (≈ 10 mm footprints).
+    pub axial_cell_mm: f64,
+    /// Cell size around the pipe as arc length on the nominal surface of the pipe's
+    /// sections (the clock step is this arc over the section radius). Default 0.5 mm.
+    pub arc_cell_mm: f64,
+    /// Points further from the nominal surface than this share of the nominal radius are not
+    /// pipe surface (seabed, strays, the inside of the pipe seen through an opening).
+    /// Default 0.5.
+    pub max_deviation_fraction: f64,
+    /// A column counts as flange when its nominal radius exceeds the sections' radius (the
+    /// length-weighted median nominal radius) by more than this. Default 1 mm.
+    pub flange_excess_mm: f64,
+    /// Columns within this axial distance of a change of nominal radius (a flange face, the
+    /// pipe ends) are excluded: the face itself, its shadow and the edge uncertainty of the
+    /// model lie there. Default 3 mm.
+    pub step_margin_mm: f64,
+    /// Cells with at least this many points enter the noise estimate. Default 3.
+    pub noise_min_points: u32,
+}
+
+impl Default for UnrollConfig {
+    fn default() -> Self {
+        Self {
+            axial_cell_mm: 0.5,
+            arc_cell_mm: 0.5,
+            max_deviation_fraction: 0.5,
+            flange_excess_mm: 1.0,
+            step_margin_mm: 3.0,
+            noise_min_points: 3,
+        }
+    }
+}
+
+/// The unrolled surface. Cell (row, col) is `deviation_mm[row * axial_mm.len() + col]`: one
+/// row per clock angle, one column per axial position.
+#[derive(Debug, Clone, Serialize)]
+pub struct UnrolledSurface {
+    /// Column centres, mm from the pipe start.
+    pub axial_mm: Vec<f64>,
+    /// Row centres, deg in [0, 360).
+    pub clock_deg: Vec<f64>,
+    /// Median radial deviation of the cell's points from the nominal radius, mm; positive
+    /// outward; NaN (serialised as null) where the cell holds no point.
+    pub deviation_mm: Vec<f64>,
+    pub count: Vec<u32>,
+    /// Robust per-point noise: 1.4826 · MAD of the points about their cell median (corrected
+    /// for the median's own scatter), over cells with enough points, mm.
+    pub noise_mm: f64,
+    pub axial_step_mm: f64,
+    pub clock_step_deg: f64,
+    /// Nominal radius of each column (at its centre), mm.
+    pub nominal_radius_mm: Vec<f64>,
+    /// Radius of the sections (the length-weighted median nominal radius), mm.
+    pub section_radius_mm: f64,
+    /// Per column: on a flange.
+    pub flange: Vec<bool>,
+    /// Per column: left out of the defect search (flange, or near a change of radius).
+    pub excluded: Vec<bool>,
+    /// Points that landed in a cell.
+    pub points: usize,
+    /// The [`UnrollConfig::max_deviation_fraction`] the surface was built with (the defect
+    /// search maps the points again with the same limit).
+    pub max_deviation_fraction: f64,
+}
+
+impl UnrolledSurface {
+    pub fn cols(&self) -> usize {
+        self.axial_mm.len()
+    }
+    pub fn rows(&self) -> usize {
+        self.clock_deg.len()
+    }
+    pub(crate) fn idx(&self, row: usize, col: usize) -> usize {
+        row * self.cols() + col
+    }
+    /// Column of an axial position, if on the grid.
+    pub fn col_of(&self, axial_mm: f64) -> Option<usize> {
+        let c = (axial_mm / self.axial_step_mm).floor();
+        (c >= 0.0 && (c as usize) < self.cols()).then_some(c as usize)
+    }
+    /// Row of a clock angle (any real angle; wrapped).
+    pub fn row_of(&self, clock_deg: f64) -> usize {
+        let r = (clock_deg.rem_euclid(360.0) / self.clock_step_deg).floor() as usize;
+        r.min(self.rows() - 1)
+    }
+
+    /// Out-of-roundness over the seen arc between two axial positions: the range (max − min)
+    /// over clock rows of the rows' median deviation, mm. Only rows with data in at least half
+    /// the columns count, so a defect or a dropped column does not pose as ovality; `None`
+    /// when fewer than 3 rows qualify. It sees the visible arc only: a scanner from above
+    /// sees ovality as the difference between top and flanks.
+    pub fn radius_range_mm(&self, from_mm: f64, to_mm: f64) -> Option<f64> {
+        let cols: Vec<usize> = (0..self.cols())
+            .filter(|&c| {
+                !self.excluded[c] && self.axial_mm[c] >= from_mm && self.axial_mm[c] <= to_mm
+            })
+            .collect();
+        if cols.is_empty() {
+            return None;
+        }
+        let mut medians = Vec::new();
+        for r in 0..self.rows() {
+            let mut v: Vec<f64> = cols
+                .iter()
+                .map(|&c| self.deviation_mm[self.idx(r, c)])
+                .filter(|d| d.is_finite())
+                .collect();
+            if 2 * v.len() >= cols.len() {
+                medians.push(median_mut(&mut v));
+            }
+        }
+        if medians.len() < 3 {
+            return None;
+        }
+        let lo = medians.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = medians.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        Some(hi - lo)
+    }
+}
+
+/// A point in pipe coordinates: axial mm, clock deg, deviation from the nominal radius mm.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PipePoint {
+    pub s: f64,
+    pub clock: f64,
+    pub dev: f64,
+}
+
+/// Maps the points onto the pipe, keeping those on the grid's axial range and near the nominal
+/// surface.
+pub(crate) fn pipe_points(
+    points: &[Point3<f64>],
+    frame: &dyn PipeFrame,
+    max_deviation_fraction: f64,
+) -> Vec<PipePoint> {
+    let length = frame.length_mm();
+    points
+        .par_iter()
+        .filter_map(|p| {
+            if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
+                return None;
+            }
+            let (s, clock, r) = frame.to_pipe(p)?;
+            if !(s >= 0.0 && s < length) {
+                return None;
+            }
+            let nominal = frame.nominal_radius_mm(s);
+            let dev = r - nominal;
+            (dev.abs() <= max_deviation_fraction * nominal).then_some(PipePoint { s, clock, dev })
+        })
+        .collect()
+}
+
+/// Resamples a world-frame cloud (metres) onto the unrolled grid over `[0, frame.length_mm())`.
+///
+/// Errors: [`Error::Usage`] for an invalid `cfg`; [`Error::Input`] when the frame has no
+/// length or no point lies on the pipe surface.
+pub fn unroll(
+    points: &[Point3<f64>],
+    frame: &dyn PipeFrame,
+    cfg: &UnrollConfig,
+) -> Result<UnrolledSurface> {
+    check_config(cfg)?;
+    let length = frame.length_mm();
+    if !(length.is_finite() && length > 0.0) {
+        return Err(Error::input(
+            "pipe model",
+            format!("unroll: the pipe has no length ({length} mm)"),
+        ));
+    }
+    let cols = ((length / cfg.axial_cell_mm).ceil() as usize).clamp(1, 2_000_000);
+    let axial_step = length / cols as f64;
+    let axial_mm: Vec<f64> = (0..cols).map(|c| (c as f64 + 0.5) * axial_step).collect();
+    let nominal_radius_mm: Vec<f64> = axial_mm
+        .iter()
+        .map(|&s| frame.nominal_radius_mm(s))
+        .collect();
+    let section_radius_mm = {
+        let mut v = nominal_radius_mm.clone();
+        median_mut(&mut v)
+    };
+    if !(section_radius_mm.is_finite() && section_radius_mm > 0.0) {
+        return Err(Error::input(
+            "pipe model",
+            format!("unroll: the pipe's nominal radius is {section_radius_mm} mm"),
+        ));
+    }
+    let rows = ((360.0 / (cfg.arc_cell_mm / section_radius_mm).to_degrees()).round() as usize)
+        .clamp(8, 100_000);
+    let clock_step = 360.0 / rows as f64;
+    let clock_deg: Vec<f64> = (0..rows).map(|r| (r as f64 + 0.5) * clock_step).collect();
+
+    let flange: Vec<bool> = nominal_radius_mm
+        .iter()
+        .map(|&r| r > section_radius_mm + cfg.flange_excess_mm)
+        .collect();
+    // A column is near a step when the nominal radius within the margin differs from its own,
+    // or the margin reaches past a pipe end.
+    let reach = (cfg.step_margin_mm / axial_step).ceil() as isize;
+    let excluded: Vec<bool> = (0..cols)
+        .map(|c| {
+            if flange[c] {
+                return true;
+            }
+            let lo = c as isize - reach;
+            let hi = c as isize + reach;
+            if lo < 0 || hi >= cols as isize {
+                return true;
+            }
+            let r0 = nominal_radius_mm[c];
+            (lo..=hi).any(|k| (nominal_radius_mm[k as usize] - r0).abs() > 1e-6)
+        })
+        .collect();
+
+    let pts = pipe_points(points, frame, cfg.max_deviation_fraction);
+    if pts.is_empty() {
+        return Err(Error::input(
+            "point cloud",
+            "unroll: no point lies near the pipe surface",
+        ));
+    }
+    let mut keyed: Vec<(usize, f64)> = pts
+        .par_iter()
+        .map(|p| {
+            let c = ((p.s / axial_step) as usize).min(cols - 1);
+            let r = ((p.clock.rem_euclid(360.0) / clock_step) as usize).min(rows - 1);
+            (r * cols + c, p.dev)
+        })
+        .collect();
+    keyed.par_sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+
+    let n_cells = rows * cols;
+    let mut deviation_mm = vec![f64::NAN; n_cells];
+    let mut count = vec![0u32; n_cells];
+    let mut abs_res: Vec<f64> = Vec::new();
+    let mut res_cells = 0usize;
+    let mut res_points = 0usize;
+    let mut i = 0;
+    while i < keyed.len() {
+        let cell = keyed[i].0;
+        let mut j = i;
+        while j < keyed.len() && keyed[j].0 == cell {
+            j += 1;
+        }
+        // Sorted by deviation within the cell already.
+        let devs: Vec<f64> = keyed[i..j].iter().map(|k| k.1).collect();
+        let n = devs.len();
+        let med = if n % 2 == 1 {
+            devs[n / 2]
+        } else {
+            0.5 * (devs[n / 2 - 1] + devs[n / 2])
+        };
+        deviation_mm[cell] = med;
+        count[cell] = n as u32;
+        if n as u32 >= cfg.noise_min_points && !excluded[cell % cols] {
+            abs_res.extend(devs.iter().map(|d| (d - med).abs()));
+            res_cells += 1;
+            res_points += n;
+        }
+        i = j;
+    }
+    // Residuals about the cell's own median underestimate the scatter by about (n − 1)/n in
+    // variance; the mean cell size restores it.
+    let noise_mm = if abs_res.is_empty() {
+        f64::NAN
+    } else {
+        let n_mean = res_points as f64 / res_cells as f64;
+        1.4826 * median_mut(&mut abs_res) * (n_mean / (n_mean - 1.0).max(1.0)).sqrt()
+    };
+    Ok(UnrolledSurface {
+        axial_mm,
+        clock_deg,
+        deviation_mm,
+        count,
+        noise_mm,
+        axial_step_mm: axial_step,
+        clock_step_deg: clock_step,
+        nominal_radius_mm,
+        section_radius_mm,
+        flange,
+        excluded,
+        points: keyed.len(),
+        max_deviation_fraction: cfg.max_deviation_fraction,
+    })
+}
+
+fn check_config(cfg: &UnrollConfig) -> Result<()> {
+    for (name, v) in [
+        ("axial_cell_mm", cfg.axial_cell_mm),
+        ("arc_cell_mm", cfg.arc_cell_mm),
+        ("max_deviation_fraction", cfg.max_deviation_fraction),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(Error::Usage(format!(
+                "unroll: {name} must be a positive number, got {v}"
+            )));
+        }
+    }
+    for (name, v) in [
+        ("flange_excess_mm", cfg.flange_excess_mm),
+        ("step_margin_mm", cfg.step_margin_mm),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(Error::Usage(format!(
+                "unroll: {name} must be a non-negative number, got {v}"
+            )));
+        }
+    }
+    Ok(())
+}

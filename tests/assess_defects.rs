@@ -1,0 +1,701 @@
+//! Defect segmentation, classification and measurement against the simulator's exact surface.
+//!
+//! Clouds are cast from `sim::scene::Scene` the way a downward-looking laser scanner sees the
+//! pipe: one sheet profile every `profile_step` along world x, each a fan of rays from a point
+//! 0.3 m above the axis aimed at evenly spaced offsets across the track, every ray intersected
+//! with the scene (`Scene::intersect`: pipe sections, flanges, defects, seabed). Pipe hits
+//! further round than `seen_deg` from the top are dropped (the scanner's field of view), noise
+//! is Gaussian along the ray (triangulation depth), and a few profiles lose runs of columns.
+//! An opening (today's simulator has none) is cut into the cloud from its footprint on the
+//! true surface: the rays through it go on to the pipe's inner wall.
+//!
+//! Truth: length / width at half the peak displacement are found numerically on
+//! `Scene::pipe_radius` by bisection along the axis and around the pipe through the defect's
+//! centre, so the tests hold for any defect profile the simulator has (only `truth_of` needs
+//! to know where the peak is). The pipe model comes from `fit_pipe`, so the whole chain is
+//! tested: robust cylinder → frame → unroll → defects.
+use std::sync::OnceLock;
+
+use nalgebra::{Point3, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal, Uniform};
+use rayon::prelude::*;
+use uwsld::assess::{
+    find_defects, fit_pipe, unroll, Defect, DefectConfig, DefectFindings, DefectKind,
+    PipeFitConfig, PipeModel, StraightFrame, UnrollConfig, UnrolledSurface,
+};
+use uwsld::sim::scene::{
+    self, material, DefectSpec, PipeSpec, Scene, SceneSpec, SeabedSpec, SegmentSpec,
+};
+
+/// An opening cut into the cloud: an ellipse on the outer surface (axial length × arc width),
+/// through a wall of the given thickness.
+#[derive(Clone)]
+struct Hole {
+    axial_m: f64,
+    clock_deg: f64,
+    length_m: f64,
+    width_m: f64,
+    wall_m: f64,
+}
+
+#[derive(Clone)]
+struct Scan {
+    /// (kind, length m, radius m) from the pipe start.
+    segments: Vec<(scene::SegmentKind, f64, f64)>,
+    defects: Vec<DefectSpec>,
+    holes: Vec<Hole>,
+    profile_step_m: f64,
+    /// Ray spacing across the track at the pipe axis height.
+    across_step_m: f64,
+    noise_m: f64,
+    seen_deg: f64,
+    /// Yaw of the pipe axis from world x.
+    yaw_deg: f64,
+    dropouts: bool,
+    seed: u64,
+}
+
+const SENSOR_HEIGHT: f64 = 0.3;
+
+fn section(len: f64, r: f64) -> (scene::SegmentKind, f64, f64) {
+    (scene::SegmentKind::Section, len, r)
+}
+fn flange(len: f64, r: f64) -> (scene::SegmentKind, f64, f64) {
+    (scene::SegmentKind::Flange, len, r)
+}
+
+fn depression(id: &str, axial: f64, clock: f64, l: f64, w: f64, a: f64) -> DefectSpec {
+    DefectSpec {
+        id: id.into(),
+        kind: scene::DefectKind::Depression,
+        axial_m: axial,
+        clock_deg: clock,
+        length_m: l,
+        width_m: w,
+        amplitude_m: a,
+        profile_exponent: 2.0,
+    }
+}
+fn attachment(id: &str, axial: f64, clock: f64, l: f64, w: f64, a: f64) -> DefectSpec {
+    DefectSpec {
+        kind: scene::DefectKind::Attachment,
+        ..depression(id, axial, clock, l, w, a)
+    }
+}
+
+impl Scan {
+    fn base(segments: Vec<(scene::SegmentKind, f64, f64)>) -> Scan {
+        Scan {
+            segments,
+            defects: Vec::new(),
+            holes: Vec::new(),
+            profile_step_m: 0.2e-3,
+            across_step_m: 0.2e-3,
+            noise_m: 0.15e-3,
+            seen_deg: 65.0,
+            yaw_deg: 2.0,
+            dropouts: true,
+            seed: 1,
+        }
+    }
+
+    fn max_radius(&self) -> f64 {
+        self.segments.iter().map(|s| s.2).fold(0.0, f64::max)
+    }
+
+    fn scene(&self) -> Scene {
+        let mut start = 0.0;
+        let segments = self
+            .segments
+            .iter()
+            .map(|&(kind, len, r)| {
+                let s = SegmentSpec {
+                    kind,
+                    start_m: start,
+                    length_m: len,
+                    radius_m: r,
+                };
+                start += len;
+                s
+            })
+            .collect();
+        let length = start;
+        let yaw = self.yaw_deg.to_radians();
+        let z_axis = self.max_radius() + 0.004;
+        let spec = SceneSpec {
+            pipe: Some(PipeSpec {
+                start: [-0.5 * length * yaw.cos(), -0.5 * length * yaw.sin(), z_axis],
+                direction: [yaw.cos(), yaw.sin(), 0.0],
+                segments,
+            }),
+            block: None,
+            defects: self.defects.clone(),
+            seabed: SeabedSpec {
+                seed: 11,
+                octaves: vec![[0.12, 1.6e-3], [0.05, 0.8e-3]],
+                grid_m: 0.01,
+                x_range: [-0.5 * length - 0.1, 0.5 * length + 0.1],
+                y_range: [-0.2, 0.2],
+            },
+            texture_seed: 3,
+        };
+        Scene::new(&spec)
+    }
+
+    /// The scanned cloud (world = sim world, metres, z up).
+    fn cloud(&self, scene: &Scene) -> Vec<Point3<f64>> {
+        let spec = scene.spec().pipe.as_ref().expect("pipe scene");
+        let dir = Vector3::from(spec.direction);
+        let start = Point3::from(spec.start);
+        let length = scene.pipe_length();
+        let x0 = start.x - 0.02;
+        let x1 = (start + dir * length).x + 0.02;
+        let profiles = ((x1 - x0) / self.profile_step_m) as usize;
+        let r_max = self.max_radius();
+        let half_pipe = r_max * 1.0;
+        let across: Vec<f64> = {
+            let mut v = Vec::new();
+            let n = (half_pipe / self.across_step_m).ceil() as i64;
+            for k in -n..=n {
+                v.push(k as f64 * self.across_step_m);
+            }
+            v
+        };
+        let sand: Vec<f64> = (0..=60)
+            .map(|k| -0.12 + k as f64 * 0.004)
+            .filter(|y| y.abs() > half_pipe)
+            .collect();
+        (0..profiles)
+            .into_par_iter()
+            .flat_map_iter(|k| {
+                let mut rng = ChaCha8Rng::seed_from_u64(self.seed * 1_000_003 + k as u64);
+                let gauss = Normal::new(0.0, self.noise_m.max(1e-12)).expect("sigma");
+                let x = x0 + k as f64 * self.profile_step_m;
+                // The axis under the scanner at this x.
+                let t = (x - start.x) / dir.x;
+                let axis = start + dir * t;
+                let origin = Point3::new(x, axis.y, axis.z + SENSOR_HEIGHT);
+                // A few profiles lose a run of columns (glare, a dropped stripe segment).
+                let mut lost = 0..0;
+                if self.dropouts && Uniform::new(0.0, 1.0).expect("u").sample(&mut rng) < 0.03 {
+                    let a = Uniform::new(0, across.len()).expect("u").sample(&mut rng);
+                    lost = a..a + 6;
+                }
+                let mut out = Vec::new();
+                let targets = across
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| !lost.contains(i))
+                    .map(|(_, y)| *y)
+                    .chain(if k % 10 == 0 {
+                        sand.clone()
+                    } else {
+                        Vec::new()
+                    });
+                for y in targets {
+                    let target = Point3::new(x, axis.y + y, axis.z);
+                    let ray = (target - origin).normalize();
+                    let Some(hit) = scene.intersect(&origin, &ray, 2.0) else {
+                        continue;
+                    };
+                    let mut p = hit.point;
+                    if hit.material != material::SAND {
+                        let l = scene.to_local(&p);
+                        let clock = Scene::clock_angle(l.y, l.z).to_degrees();
+                        if clock.abs() > self.seen_deg {
+                            continue;
+                        }
+                        if let Some(h) = self.holes.iter().find(|h| in_hole(h, &l, clock)) {
+                            // Through the opening onto the far inner wall.
+                            match inner_wall(
+                                scene,
+                                &origin,
+                                &ray,
+                                r_max.min(l.yz().norm()) - h.wall_m,
+                            ) {
+                                Some(q) => p = q,
+                                None => continue,
+                            }
+                        }
+                    }
+                    out.push(p + ray * gauss.sample(&mut rng));
+                }
+                out
+            })
+            .collect()
+    }
+}
+
+fn in_hole(h: &Hole, local: &Vector3<f64>, clock_deg: f64) -> bool {
+    let r = local.yz().norm();
+    let u = (local.x - h.axial_m) / (0.5 * h.length_m);
+    let d = (clock_deg - h.clock_deg + 540.0).rem_euclid(360.0) - 180.0;
+    let w = r * d.to_radians() / (0.5 * h.width_m);
+    u * u + w * w < 1.0
+}
+
+/// The ray's exit through a cylinder of radius `r_in` about the pipe axis (the far wall seen
+/// from inside).
+fn inner_wall(scene: &Scene, o: &Point3<f64>, d: &Vector3<f64>, r_in: f64) -> Option<Point3<f64>> {
+    let lo = scene.to_local(o);
+    let ld = scene.to_local(&(o + d)) - lo;
+    let a = ld.y * ld.y + ld.z * ld.z;
+    let b = lo.y * ld.y + lo.z * ld.z;
+    let c = lo.y * lo.y + lo.z * lo.z - r_in * r_in;
+    let disc = b * b - a * c;
+    if disc < 0.0 || a <= 0.0 {
+        return None;
+    }
+    let t = (-b + disc.sqrt()) / a;
+    Some(o + d * t)
+}
+
+/// Half-maximum truth of a defect (mm): centre, length, width, peak displacement (signed).
+struct Truth {
+    id: String,
+    kind: DefectKind,
+    axial_mm: f64,
+    clock_deg: f64,
+    length_mm: f64,
+    width_mm: f64,
+    peak_mm: f64,
+}
+
+fn bisect(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
+    // f(a) > 0 ≥ f(b)
+    for _ in 0..80 {
+        let m = 0.5 * (a + b);
+        if f(m) > 0.0 {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    0.5 * (a + b)
+}
+
+fn truth_of(scene: &Scene, d: &DefectSpec, nominal: f64) -> Truth {
+    let th = d.clock_deg.to_radians();
+    let x = d.axial_m;
+    let peak = scene.pipe_radius(x, th) - nominal;
+    let excess = |x: f64, t: f64| (scene.pipe_radius(x, t) - nominal).abs() - 0.5 * peak.abs();
+    let xl = bisect(|v| excess(v, th), x, x - d.length_m);
+    let xr = bisect(|v| excess(v, th), x, x + d.length_m);
+    let dt = d.width_m / nominal;
+    let tl = bisect(|v| excess(x, v), th, th - dt);
+    let tr = bisect(|v| excess(x, v), th, th + dt);
+    Truth {
+        id: d.id.clone(),
+        kind: match d.kind {
+            scene::DefectKind::Depression => DefectKind::Depression,
+            scene::DefectKind::Attachment => DefectKind::Attachment,
+        },
+        axial_mm: 1e3 * 0.5 * (xl + xr),
+        clock_deg: (0.5 * (tl + tr)).to_degrees().rem_euclid(360.0),
+        length_mm: 1e3 * (xr - xl),
+        width_mm: 1e3 * nominal * (tr - tl),
+        peak_mm: 1e3 * peak,
+    }
+}
+
+fn hole_truth(h: &Hole, id: &str) -> Truth {
+    Truth {
+        id: id.into(),
+        kind: DefectKind::Leakage,
+        axial_mm: 1e3 * h.axial_m,
+        clock_deg: h.clock_deg.rem_euclid(360.0),
+        length_mm: 1e3 * h.length_m,
+        width_mm: 1e3 * h.width_m,
+        peak_mm: f64::NAN,
+    }
+}
+
+struct Run {
+    model: PipeModel,
+    surface: UnrolledSurface,
+    findings: DefectFindings,
+}
+
+fn assess(points: &[Point3<f64>]) -> Run {
+    let model = fit_pipe(points, &PipeFitConfig::default()).expect("pipe fit");
+    let frame = StraightFrame::new(&model);
+    let surface = unroll(points, &frame, &UnrollConfig::default()).expect("unroll");
+    let findings =
+        find_defects(points, &frame, &surface, &DefectConfig::default()).expect("defects");
+    Run {
+        model,
+        surface,
+        findings,
+    }
+}
+
+fn clock_diff(a: f64, b: f64) -> f64 {
+    (a - b + 540.0).rem_euclid(360.0) - 180.0
+}
+
+/// The found defect matching a truth (same kind, centre within 5 mm axially and 15° round).
+fn matching<'a>(found: &'a [Defect], t: &Truth) -> Option<&'a Defect> {
+    found
+        .iter()
+        .filter(|d| {
+            d.kind == t.kind
+                && (d.axial_mm - t.axial_mm).abs() < 5.0
+                && clock_diff(d.clock_deg, t.clock_deg).abs() < 15.0
+        })
+        .min_by(|a, b| {
+            (a.axial_mm - t.axial_mm)
+                .abs()
+                .total_cmp(&(b.axial_mm - t.axial_mm).abs())
+        })
+}
+
+/// Errors of one matched defect: (Δlength, Δwidth, relative Δpeak), printed for the record.
+fn report(t: &Truth, d: &Defect, pipe_start_offset_mm: f64) -> (f64, f64, f64) {
+    let peak = d.depth_mm.or(d.height_mm).unwrap_or(f64::NAN);
+    let dl = d.length_mm - t.length_mm;
+    let dw = d.width_mm - t.width_mm;
+    let rel = (peak - t.peak_mm.abs()) / t.peak_mm.abs();
+    eprintln!(
+        "{} {:?}: axial {:.2} (truth {:.2}, Δ {:+.2}) clock {:.1}° (truth {:.1}°) \
+         length {:.3} (truth {:.3}, Δ {:+.3} ± {:.3}) width {:.3} (truth {:.3}, Δ {:+.3} ± {:.3}) \
+         peak {:.3} (truth {:.3}, {:+.2} % ± {:.3}) cut_off {} points {}",
+        t.id,
+        d.kind,
+        d.axial_mm,
+        t.axial_mm,
+        d.axial_mm - t.axial_mm - pipe_start_offset_mm,
+        d.clock_deg,
+        t.clock_deg,
+        d.length_mm,
+        t.length_mm,
+        dl,
+        d.uncertainty_mm.length,
+        d.width_mm,
+        t.width_mm,
+        dw,
+        d.uncertainty_mm.width,
+        peak,
+        t.peak_mm.abs(),
+        100.0 * rel,
+        d.uncertainty_mm.depth_or_height,
+        d.cut_off,
+        d.points
+    );
+    (dl, dw, rel)
+}
+
+const R50: f64 = 0.025;
+
+/// Pipeline-A-like: three 50 mm OD sections and two 80 mm OD flanges, table 15's pipeline A
+/// defects (footprints; their half-maximum sizes come from the surface).
+fn pipeline_a_scan() -> Scan {
+    let mut s = Scan::base(vec![
+        section(0.1, R50),
+        flange(0.01, 0.04),
+        section(0.1, R50),
+        flange(0.01, 0.04),
+        section(0.1, R50),
+    ]);
+    s.defects = vec![
+        depression("A1", 0.030, 20.0, 0.012, 0.011, 2.0e-3),
+        depression("A2", 0.070, -25.0, 0.016, 0.017, 2.5e-3),
+        depression("A3", 0.150, 10.0, 0.023, 0.021, 3.0e-3),
+        attachment("A4", 0.245, -15.0, 0.030, 0.035, 5.0e-3),
+        depression("A5", 0.290, 30.0, 0.027, 0.021, 3.5e-3),
+    ];
+    s
+}
+
+struct Shared {
+    scan: Scan,
+    scene: Scene,
+    run: Run,
+    points: Vec<Point3<f64>>,
+}
+
+fn pipeline_a() -> &'static Shared {
+    static CELL: OnceLock<Shared> = OnceLock::new();
+    CELL.get_or_init(|| {
+        let scan = pipeline_a_scan();
+        let scene = scan.scene();
+        let points = scan.cloud(&scene);
+        let run = assess(&points);
+        Shared {
+            scan,
+            scene,
+            run,
+            points,
+        }
+    })
+}
+
+/// The fitted pipe start relative to the true one along the axis, mm (axial positions are
+/// measured from the fitted start).
+fn start_offset_mm(scene: &Scene, model: &PipeModel) -> f64 {
+    let spec = scene.spec().pipe.as_ref().expect("pipe");
+    let d = Vector3::from(spec.direction);
+    (model.axis.point - Point3::from(spec.start)).dot(&d) * 1e3
+}
+
+/// Radius error (mm) and axis offset (mm, the larger at the two ends) of a fitted model.
+fn model_errors(scene: &Scene, model: &PipeModel, true_radius: f64) -> (f64, f64) {
+    let spec = scene.spec().pipe.as_ref().expect("pipe");
+    let d = Vector3::from(spec.direction);
+    let o = Point3::from(spec.start);
+    let off = |p: Point3<f64>| {
+        let w = p - o;
+        (w - d * w.dot(&d)).norm() * 1e3
+    };
+    let a = model.axis.point;
+    let b = a + model.axis.direction * (model.length_mm * 1e-3);
+    (
+        0.5 * model.diameter_mm - true_radius * 1e3,
+        off(a).max(off(b)),
+    )
+}
+
+#[test]
+fn every_pipeline_a_defect_is_found_classified_and_measured() {
+    let sh = pipeline_a();
+    let f = &sh.run.findings;
+    assert!(f.refused.is_none(), "refused: {:?}", f.refused);
+    let offset = start_offset_mm(&sh.scene, &sh.run.model);
+    eprintln!(
+        "points {}, noise estimate {:.3} mm (applied {:.3} along the ray), fitted start offset {:+.3} mm",
+        sh.points.len(),
+        sh.run.surface.noise_mm,
+        sh.scan.noise_m * 1e3,
+        offset
+    );
+    let mut worst = (0.0f64, 0.0f64, 0.0f64);
+    for spec in &sh.scan.defects {
+        let t = truth_of(&sh.scene, spec, R50);
+        let Some(d) = matching(&f.defects, &t) else {
+            panic!("{} not found; found {:#?}", t.id, f.defects);
+        };
+        let (dl, dw, rel) = report(&t, d, offset);
+        assert!(!d.cut_off, "{} flagged cut off", t.id);
+        assert!(
+            (d.axial_mm - t.axial_mm - offset).abs() < 0.5,
+            "{} axial {:.2} vs {:.2}",
+            t.id,
+            d.axial_mm - offset,
+            t.axial_mm
+        );
+        assert!(clock_diff(d.clock_deg, t.clock_deg).abs() < 2.0);
+        assert!(dl.abs() <= 0.3, "{} length error {dl:.3} mm", t.id);
+        assert!(dw.abs() <= 0.3, "{} width error {dw:.3} mm", t.id);
+        if t.peak_mm.abs() >= 3.5 {
+            assert!(
+                rel.abs() <= 0.05,
+                "{} depth/height error {:.1} %",
+                t.id,
+                100.0 * rel
+            );
+        }
+        let pct = d
+            .depth_pct_od
+            .map(|p| p - 100.0 * t.peak_mm.abs() / (2e3 * R50));
+        if let Some(e) = pct {
+            assert!(e.abs() < 0.5, "{} depth % OD off by {e:.2}", t.id);
+        }
+        worst = (
+            worst.0.max(dl.abs()),
+            worst.1.max(dw.abs()),
+            worst.2.max(rel.abs()),
+        );
+    }
+    eprintln!(
+        "worst: length {:.3} mm, width {:.3} mm, depth/height {:.2} %",
+        worst.0,
+        worst.1,
+        100.0 * worst.2
+    );
+    assert_eq!(
+        f.defects.len(),
+        sh.scan.defects.len(),
+        "false alarms among {:#?}",
+        f.defects
+    );
+}
+
+#[test]
+fn flanges_are_marked_and_the_noise_is_estimated() {
+    let sh = pipeline_a();
+    let s = &sh.run.surface;
+    let flange_mm = s.flange.iter().filter(|f| **f).count() as f64 * s.axial_step_mm;
+    eprintln!(
+        "flange columns {:.1} mm (truth 20), noise {:.3} mm, section radius {:.3}",
+        flange_mm, s.noise_mm, s.section_radius_mm
+    );
+    assert!((flange_mm - 20.0).abs() <= 2.0);
+    // Noise along the ray is 0.15 mm; radially it is 0.15 · cos(clock) and the flanks carry
+    // fewer points, so the estimate lies between 0.5 and 1.0 of it.
+    assert!(s.noise_mm > 0.075 && s.noise_mm < 0.16, "{}", s.noise_mm);
+    let ov = s.radius_range_mm(5.0, 95.0).expect("ovality");
+    eprintln!("radius range over clock on section 1 (a round pipe with 2 dents): {ov:.3} mm");
+}
+
+#[test]
+fn defects_do_not_bias_the_pipe_model() {
+    let sh = pipeline_a();
+    let (dr, off) = model_errors(&sh.scene, &sh.run.model, R50);
+    // The same pipe without its defects, for comparison.
+    let mut clean = pipeline_a_scan();
+    clean.defects.clear();
+    let scene = clean.scene();
+    let model = fit_pipe(&clean.cloud(&scene), &PipeFitConfig::default()).expect("fit");
+    let (dr0, off0) = model_errors(&scene, &model, R50);
+    eprintln!(
+        "with defects: radius error {dr:+.4} mm, axis offset {off:.4} mm; \
+         without: {dr0:+.4} mm, {off0:.4} mm"
+    );
+    assert!(dr.abs() < 0.05 && off < 0.05);
+    assert!((dr - dr0).abs() < 0.05);
+}
+
+#[test]
+fn a_defect_free_pipe_with_noise_and_seabed_has_no_defect() {
+    let mut s = Scan::base(vec![
+        section(0.12, R50),
+        flange(0.01, 0.04),
+        section(0.12, R50),
+    ]);
+    s.noise_m = 0.2e-3;
+    s.seed = 5;
+    let scene = s.scene();
+    let points = s.cloud(&scene);
+    let run = assess(&points);
+    eprintln!(
+        "defect-free: {} points, noise {:.3} mm, {} defects",
+        points.len(),
+        run.surface.noise_mm,
+        run.findings.defects.len()
+    );
+    assert!(run.findings.refused.is_none());
+    assert!(
+        run.findings.defects.is_empty(),
+        "false alarms: {:#?}",
+        run.findings.defects
+    );
+}
+
+#[test]
+fn an_opening_is_found_as_leakage_beside_a_depression() {
+    // leakage-a-like: OD 110 mm, 6 mm wall; an opening 15 × 13 mm and a dent.
+    let r = 0.055;
+    let mut s = Scan::base(vec![section(0.16, r)]);
+    s.across_step_m = 0.3e-3;
+    s.holes = vec![Hole {
+        axial_m: 0.055,
+        clock_deg: 15.0,
+        length_m: 0.015,
+        width_m: 0.013,
+        wall_m: 0.006,
+    }];
+    s.defects = vec![depression("L2", 0.110, -20.0, 0.021, 0.012, 3.0e-3)];
+    let scene = s.scene();
+    let points = s.cloud(&scene);
+    let run = assess(&points);
+    let f = &run.findings;
+    assert!(f.refused.is_none(), "{:?}", f.refused);
+    let offset = start_offset_mm(&scene, &run.model);
+    let hole = hole_truth(&s.holes[0], "L1");
+    let Some(d) = matching(&f.defects, &hole) else {
+        panic!("opening not found: {:#?}", f.defects);
+    };
+    let (dl, dw, _) = report(&hole, d, offset);
+    assert!(d.depth_mm.is_none() && d.height_mm.is_none());
+    assert!(
+        dl.abs() <= 0.3 && dw.abs() <= 0.3,
+        "opening {dl:.3} × {dw:.3}"
+    );
+    let dent = truth_of(&scene, &s.defects[0], r);
+    let Some(d) = matching(&f.defects, &dent) else {
+        panic!("dent not found: {:#?}", f.defects);
+    };
+    let (dl, dw, _) = report(&dent, d, offset);
+    assert!(dl.abs() <= 0.3 && dw.abs() <= 0.3);
+    assert_eq!(f.defects.len(), 2, "{:#?}", f.defects);
+}
+
+#[test]
+fn a_defect_beyond_the_seen_flank_is_flagged_cut_off() {
+    let mut s = Scan::base(vec![section(0.12, R50)]);
+    s.defects = vec![
+        // Footprint reaches 55° + 0.6 rad ≈ 89°; the scanner sees 65°.
+        depression("C1", 0.040, 55.0, 0.020, 0.030, 3.5e-3),
+        depression("C2", 0.085, 0.0, 0.016, 0.016, 3.5e-3),
+    ];
+    let scene = s.scene();
+    let points = s.cloud(&scene);
+    let run = assess(&points);
+    let f = &run.findings;
+    let offset = start_offset_mm(&scene, &run.model);
+    let t1 = truth_of(&scene, &s.defects[0], R50);
+    let t2 = truth_of(&scene, &s.defects[1], R50);
+    let cut = f
+        .defects
+        .iter()
+        .find(|d| (d.axial_mm - offset - t1.axial_mm).abs() < 5.0)
+        .unwrap_or_else(|| panic!("cut defect not found: {:#?}", f.defects));
+    eprintln!(
+        "cut-off C1: length {:.2} width {:.2} (truth {:.2} × {:.2}) clock {:.1}° cut_off {}",
+        cut.length_mm, cut.width_mm, t1.length_mm, t1.width_mm, cut.clock_deg, cut.cut_off
+    );
+    assert!(cut.cut_off);
+    assert!(f
+        .warnings
+        .iter()
+        .any(|w| w.contains("edge of the seen surface")));
+    let whole = matching(&f.defects, &t2).expect("C2");
+    report(&t2, whole, offset);
+    assert!(!whole.cut_off);
+}
+
+#[test]
+fn a_sparse_cloud_is_refused() {
+    let mut s = Scan::base(vec![section(0.12, R50)]);
+    s.profile_step_m = 1.0e-3;
+    s.across_step_m = 1.0e-3;
+    s.defects = vec![depression("S1", 0.06, 0.0, 0.02, 0.02, 3.0e-3)];
+    let scene = s.scene();
+    let points = s.cloud(&scene);
+    let run = assess(&points);
+    eprintln!("sparse: {:?}", run.findings.refused);
+    let why = run.findings.refused.expect("refused");
+    assert!(why.contains("too sparse"));
+    assert!(run.findings.defects.is_empty());
+}
+
+#[test]
+fn defects_serialise_with_the_report_field_names() {
+    let sh = pipeline_a();
+    let v = serde_json::to_value(&sh.run.findings.defects).expect("json");
+    let first = &v[0];
+    for key in [
+        "id",
+        "kind",
+        "axial_mm",
+        "clock_deg",
+        "length_mm",
+        "width_mm",
+        "uncertainty_mm",
+        "cut_off",
+        "points",
+        "outline_axial_mm",
+        "outline_clock_deg",
+    ] {
+        assert!(first.get(key).is_some(), "missing {key}: {first}");
+    }
+    let att = v
+        .as_array()
+        .expect("array")
+        .iter()
+        .find(|d| d["kind"] == "attachment")
+        .expect("attachment");
+    assert!(att.get("height_mm").is_some() && att.get("depth_mm").is_none());
+    assert!(att.get("depth_pct_od").is_none());
+}
