@@ -602,6 +602,11 @@ fn an_opening_is_found_as_leakage_beside_a_depression() {
     let f = &run.findings;
     assert!(f.refused.is_none(), "{:?}", f.refused);
     let offset = start_offset_mm(&scene, &run.model);
+    // The opening and what is seen through it (the far inner wall, 6 mm inside) must not pull
+    // the cylinder either.
+    let (dr, off) = model_errors(&scene, &run.model, r);
+    eprintln!("opening: radius error {dr:+.4} mm, axis offset {off:.4} mm");
+    assert!(dr.abs() < 0.05 && off < 0.05);
     let hole = hole_truth(&s.holes[0], "L1");
     let Some(d) = matching(&f.defects, &hole) else {
         panic!("opening not found: {:#?}", f.defects);
@@ -698,4 +703,37 @@ fn defects_serialise_with_the_report_field_names() {
         .expect("attachment");
     assert!(att.get("height_mm").is_some() && att.get("depth_mm").is_none());
     assert!(att.get("depth_pct_od").is_none());
+}
+
+#[test]
+fn flat_topped_defects_with_steep_rims_are_measured() {
+    // The simulator's profile (1 − q^m)² flattens the top and steepens the rim as m grows;
+    // m = 8 has the half maximum at q = 0.86 with a slope 3.4× that of m = 2 there, m = 4 at
+    // q = 0.74.
+    let mut s = Scan::base(vec![section(0.14, R50)]);
+    let mut dent = depression("F1", 0.045, 15.0, 0.027, 0.021, 3.5e-3);
+    dent.profile_exponent = 8.0;
+    // A steep growth's outer rim faces away from a scanner above unless it is near the top
+    // (seen further round, its far flank is hidden behind it and it is reported cut off).
+    let mut growth = attachment("F2", 0.100, 0.0, 0.030, 0.025, 5.0e-3);
+    growth.profile_exponent = 4.0;
+    s.defects = vec![dent, growth];
+    s.seed = 9;
+    let scene = s.scene();
+    let points = s.cloud(&scene);
+    let run = assess(&points);
+    let f = &run.findings;
+    let offset = start_offset_mm(&scene, &run.model);
+    for spec in &s.defects {
+        let t = truth_of(&scene, spec, R50);
+        let d = matching(&f.defects, &t).unwrap_or_else(|| panic!("{} not found", t.id));
+        let (dl, dw, rel) = report(&t, d, offset);
+        assert!(
+            dl.abs() <= 0.3 && dw.abs() <= 0.3,
+            "{}: {dl:.3} × {dw:.3}",
+            t.id
+        );
+        assert!(rel.abs() <= 0.05, "{}: {:.2} %", t.id, 100.0 * rel);
+    }
+    assert_eq!(f.defects.len(), 2, "{:#?}", f.defects);
 }

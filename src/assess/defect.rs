@@ -66,6 +66,11 @@ pub struct DefectConfig {
     /// Default 0.8: the top of a smooth bump is close to quadratic there (the vertex of a
     /// (1 − q²)² profile comes out 0.2 % low).
     pub peak_fit_fraction: f64,
+    /// The peak is refitted (quadratic, value at the centre) on the points within this
+    /// fraction of the half-maximum half-extents around the centre. Default 0.4: a
+    /// (1 − q²)² cap comes out 0.04 % low, a flat top is flat there, and a 6 × 6 mm
+    /// footprint still holds ~150 points at 0.1 × 0.2 mm spacing.
+    pub peak_core_fraction: f64,
     /// Half-width of the strip through the centre whose points give the half-maximum
     /// crossings. Default 0.4 mm: wide enough for 2–3 points per profile across the track,
     /// narrow enough that the contour's curvature across it moves an edge < 0.05 mm on a
@@ -93,6 +98,7 @@ impl Default for DefectConfig {
             min_hole_extent_mm: 1.0,
             leak_depth_fraction: 0.25,
             peak_fit_fraction: 0.8,
+            peak_core_fraction: 0.4,
             strip_half_mm: 0.4,
             edge_band_fraction: 0.2,
             window_margin_mm: 3.0,
@@ -606,14 +612,40 @@ impl Ctx<'_> {
         if peak.is_nan() || peak <= 0.0 {
             return None;
         }
-        let half = 0.5 * peak;
         let mut edges = [(); 4].map(|_| Edge {
             pos: 0.0,
             sigma: 0.0,
             found: false,
         });
-        // Two passes: the second centres the strips on the first pass's extents.
-        for _ in 0..2 {
+        // Passes 1–2 place the extents (the second on strips centred by the first); then the
+        // peak is refitted on the central part of the half-maximum footprint, where a smooth
+        // cap is close to quadratic and a flat top is flat (the first fit, over everything
+        // above 80 % of the peak cell, overshoots a flat top with a steep rim by ~3 %), and
+        // pass 3 redoes the extents at the refitted half maximum.
+        let (mut peak, mut peak_sigma) = (peak, peak_sigma);
+        for pass in 0..3 {
+            if pass == 2 {
+                let (ax, ay) = (
+                    cfg.peak_core_fraction * 0.5 * (edges[1].pos - edges[0].pos),
+                    cfg.peak_core_fraction * 0.5 * (edges[3].pos - edges[2].pos),
+                );
+                let core: Vec<(f64, f64, f64)> = local
+                    .iter()
+                    .filter(|p| {
+                        ax > 0.0
+                            && ay > 0.0
+                            && ((p.x - xc) / ax).powi(2) + ((p.y - yc) / ay).powi(2) <= 1.0
+                    })
+                    .map(|p| (p.x, p.y, p.v))
+                    .collect();
+                if let Some((v, sd)) = quadratic_at(&core, xc, yc) {
+                    if v > 0.7 * peak && v < 1.3 * peak {
+                        peak = v;
+                        peak_sigma = sd;
+                    }
+                }
+            }
+            let half = 0.5 * peak;
             let along: Vec<(f64, f64)> = local
                 .iter()
                 .filter(|p| (p.y - yc).abs() <= cfg.strip_half_mm)
@@ -777,23 +809,46 @@ struct PeakFit {
     sigma: f64,
 }
 
-/// Vertex of the quadratic surface v = c₀ + c₁x + c₂y + c₃x² + c₄xy + c₅y² fitted to the
-/// points, with the one-sigma uncertainty of its value. `None` when there are too few points,
-/// the surface is not a cap (no maximum), or the vertex lies outside the points.
-fn peak_fit(pts: &[(f64, f64, f64)]) -> Option<PeakFit> {
+fn quad_basis(x: f64, y: f64) -> SVector<f64, 6> {
+    SVector::<f64, 6>::from([1.0, x, y, x * x, x * y, y * y])
+}
+
+/// Least-squares quadratic surface v = c₀ + c₁x + c₂y + c₃x² + c₄xy + c₅y²: coefficients,
+/// inverse normal matrix and residual variance. `None` below 12 points or when singular.
+fn quad_fit(pts: &[(f64, f64, f64)]) -> Option<(SVector<f64, 6>, SMatrix<f64, 6, 6>, f64)> {
     if pts.len() < 12 {
         return None;
     }
-    let basis = |x: f64, y: f64| SVector::<f64, 6>::from([1.0, x, y, x * x, x * y, y * y]);
     let mut n = SMatrix::<f64, 6, 6>::zeros();
     let mut b = SVector::<f64, 6>::zeros();
     for &(x, y, v) in pts {
-        let f = basis(x, y);
+        let f = quad_basis(x, y);
         n += f * f.transpose();
         b += f * v;
     }
     let inv = n.try_inverse()?;
     let c = inv * b;
+    let ss: f64 = pts
+        .iter()
+        .map(|&(px, py, v)| (v - c.dot(&quad_basis(px, py))).powi(2))
+        .sum();
+    Some((c, inv, ss / (pts.len() - 6) as f64))
+}
+
+/// Value (and its one sigma) at (x, y) of the quadratic surface fitted to the points.
+fn quadratic_at(pts: &[(f64, f64, f64)], x: f64, y: f64) -> Option<(f64, f64)> {
+    let (c, inv, var) = quad_fit(pts)?;
+    let f = quad_basis(x, y);
+    let value = c.dot(&f);
+    let sigma = (var * (f.transpose() * inv * f)[(0, 0)]).max(0.0).sqrt();
+    value.is_finite().then_some((value, sigma))
+}
+
+/// Vertex of the quadratic surface fitted to the points, with the one-sigma uncertainty of
+/// its value. `None` when there are too few points, the surface is not a cap (no maximum), or
+/// the vertex lies outside the points.
+fn peak_fit(pts: &[(f64, f64, f64)]) -> Option<PeakFit> {
+    let (c, _, _) = quad_fit(pts)?;
     let (hxx, hxy, hyy) = (2.0 * c[3], c[4], 2.0 * c[5]);
     let det = hxx * hyy - hxy * hxy;
     if !(hxx < 0.0 && det > 0.0) {
@@ -811,15 +866,8 @@ fn peak_fit(pts: &[(f64, f64, f64)]) -> Option<PeakFit> {
     if x < xmin || x > xmax || y < ymin || y > ymax {
         return None;
     }
-    let f = basis(x, y);
-    let value = c.dot(&f);
-    let ss: f64 = pts
-        .iter()
-        .map(|&(px, py, v)| (v - c.dot(&basis(px, py))).powi(2))
-        .sum();
-    let var = ss / (pts.len() - 6) as f64;
-    let sigma = (var * (f.transpose() * inv * f)[(0, 0)]).max(0.0).sqrt();
-    value.is_finite().then_some(PeakFit { value, x, y, sigma })
+    let (value, sigma) = quadratic_at(pts, x, y)?;
+    Some(PeakFit { value, x, y, sigma })
 }
 
 /// The crossing of `half` on the `dir` side of `centre` of samples (position, value) whose
@@ -964,6 +1012,7 @@ fn check_config(cfg: &DefectConfig) -> Result<()> {
         ("strip_half_mm", cfg.strip_half_mm),
         ("edge_band_fraction", cfg.edge_band_fraction),
         ("peak_fit_fraction", cfg.peak_fit_fraction),
+        ("peak_core_fraction", cfg.peak_core_fraction),
         ("leak_depth_fraction", cfg.leak_depth_fraction),
     ];
     for (name, v) in positive {
