@@ -365,7 +365,7 @@ fn report(t: &Truth, d: &Defect, pipe_start_offset_mm: f64) -> (f64, f64, f64) {
         d.kind,
         d.axial_mm,
         t.axial_mm,
-        d.axial_mm - t.axial_mm - pipe_start_offset_mm,
+        d.axial_mm + pipe_start_offset_mm - t.axial_mm,
         d.clock_deg,
         t.clock_deg,
         d.length_mm,
@@ -432,7 +432,7 @@ fn pipeline_a() -> &'static Shared {
 }
 
 /// The fitted pipe start relative to the true one along the axis, mm (axial positions are
-/// measured from the fitted start).
+/// measured from the fitted start, so a true position reads `offset` less).
 fn start_offset_mm(scene: &Scene, model: &PipeModel) -> f64 {
     let spec = scene.spec().pipe.as_ref().expect("pipe");
     let d = Vector3::from(spec.direction);
@@ -478,10 +478,10 @@ fn every_pipeline_a_defect_is_found_classified_and_measured() {
         let (dl, dw, rel) = report(&t, d, offset);
         assert!(!d.cut_off, "{} flagged cut off", t.id);
         assert!(
-            (d.axial_mm - t.axial_mm - offset).abs() < 0.5,
+            (d.axial_mm + offset - t.axial_mm).abs() < 0.5,
             "{} axial {:.2} vs {:.2}",
             t.id,
-            d.axial_mm - offset,
+            d.axial_mm + offset,
             t.axial_mm
         );
         assert!(clock_diff(d.clock_deg, t.clock_deg).abs() < 2.0);
@@ -644,7 +644,7 @@ fn a_defect_beyond_the_seen_flank_is_flagged_cut_off() {
     let cut = f
         .defects
         .iter()
-        .find(|d| (d.axial_mm - offset - t1.axial_mm).abs() < 5.0)
+        .find(|d| (d.axial_mm + offset - t1.axial_mm).abs() < 5.0)
         .unwrap_or_else(|| panic!("cut defect not found: {:#?}", f.defects));
     eprintln!(
         "cut-off C1: length {:.2} width {:.2} (truth {:.2} × {:.2}) clock {:.1}° cut_off {}",
@@ -734,6 +734,40 @@ fn flat_topped_defects_with_steep_rims_are_measured() {
             t.id
         );
         assert!(rel.abs() <= 0.05, "{}: {:.2} %", t.id, 100.0 * rel);
+    }
+    assert_eq!(f.defects.len(), 2, "{:#?}", f.defects);
+}
+
+#[test]
+fn profiles_wider_apart_than_a_cell_still_give_whole_defects() {
+    // 5 fps at 3 mm/s: profiles 0.6 mm apart, wider than the 0.5 mm cell.
+    let mut s = Scan::base(vec![section(0.14, R50)]);
+    s.profile_step_m = 0.6e-3;
+    s.defects = vec![
+        depression("P1", 0.040, 10.0, 0.023, 0.021, 3.0e-3),
+        attachment("P2", 0.095, -15.0, 0.030, 0.035, 5.0e-3),
+    ];
+    s.seed = 4;
+    let scene = s.scene();
+    let points = s.cloud(&scene);
+    let run = assess(&points);
+    let f = &run.findings;
+    eprintln!(
+        "0.6 mm profiles: axial cell {:.3} mm",
+        run.surface.axial_step_mm
+    );
+    assert!(f.refused.is_none(), "{:?}", f.refused);
+    let offset = start_offset_mm(&scene, &run.model);
+    for spec in &s.defects {
+        let t = truth_of(&scene, spec, R50);
+        let d = matching(&f.defects, &t).unwrap_or_else(|| panic!("{} not found", t.id));
+        let (dl, dw, rel) = report(&t, d, offset);
+        assert!(
+            dl.abs() <= 0.3 && dw.abs() <= 0.3,
+            "{}: {dl:.3} × {dw:.3}",
+            t.id
+        );
+        assert!(rel.abs() <= 0.05);
     }
     assert_eq!(f.defects.len(), 2, "{:#?}", f.defects);
 }

@@ -20,6 +20,12 @@ pub struct UnrollConfig {
     /// Cell length along the axis. Default 0.5 mm: a few profiles per cell at 0.1–0.3 mm
     /// spacing, and well below the smallest defect of interest (≈ 10 mm footprints).
     pub axial_cell_mm: f64,
+    /// The axial cell grows (× 1.5 per step) up to this size while more than
+    /// `max_empty_column_fraction` of the columns of the best-seen clock row are empty (profiles
+    /// spaced wider than the cell). Default 3 mm (profiles up to ~2 mm apart).
+    pub max_axial_cell_mm: f64,
+    /// Default 0.05: a few dropped profiles do not coarsen the grid.
+    pub max_empty_column_fraction: f64,
     /// Cell size around the pipe as arc length on the nominal surface of the pipe's
     /// sections (the clock step is this arc over the section radius). Default 0.5 mm.
     pub arc_cell_mm: f64,
@@ -42,6 +48,8 @@ impl Default for UnrollConfig {
     fn default() -> Self {
         Self {
             axial_cell_mm: 0.5,
+            max_axial_cell_mm: 3.0,
+            max_empty_column_fraction: 0.05,
             arc_cell_mm: 0.5,
             max_deviation_fraction: 0.5,
             flange_excess_mm: 1.0,
@@ -181,6 +189,50 @@ pub fn unroll(
     cfg: &UnrollConfig,
 ) -> Result<UnrolledSurface> {
     check_config(cfg)?;
+    let pts = pipe_points(points, frame, cfg.max_deviation_fraction);
+    if pts.is_empty() {
+        return Err(Error::input(
+            "point cloud",
+            "unroll: no point lies near the pipe surface",
+        ));
+    }
+    // Profiles spaced wider than a cell leave whole columns empty and would cut every defect
+    // into strips; the cell then grows until the best-seen row is (nearly) gap-free.
+    let mut axial_cell = cfg.axial_cell_mm;
+    loop {
+        let surface = build(&pts, frame, axial_cell, cfg)?;
+        let grown = axial_cell * 1.5;
+        if grown > cfg.max_axial_cell_mm
+            || empty_column_fraction(&surface) <= cfg.max_empty_column_fraction
+        {
+            return Ok(surface);
+        }
+        axial_cell = grown;
+    }
+}
+
+/// Share of the searchable columns without data in the best-covered row.
+fn empty_column_fraction(s: &UnrolledSurface) -> f64 {
+    let usable: Vec<usize> = (0..s.cols()).filter(|&c| !s.excluded[c]).collect();
+    if usable.is_empty() {
+        return 0.0;
+    }
+    let empty_in = |r: usize| {
+        usable
+            .iter()
+            .filter(|&&c| s.count[s.idx(r, c)] == 0)
+            .count()
+    };
+    let best = (0..s.rows()).map(empty_in).min().unwrap_or(0);
+    best as f64 / usable.len() as f64
+}
+
+fn build(
+    pts: &[PipePoint],
+    frame: &dyn PipeFrame,
+    axial_cell_mm: f64,
+    cfg: &UnrollConfig,
+) -> Result<UnrolledSurface> {
     let length = frame.length_mm();
     if !(length.is_finite() && length > 0.0) {
         return Err(Error::input(
@@ -188,7 +240,7 @@ pub fn unroll(
             format!("unroll: the pipe has no length ({length} mm)"),
         ));
     }
-    let cols = ((length / cfg.axial_cell_mm).ceil() as usize).clamp(1, 2_000_000);
+    let cols = ((length / axial_cell_mm).ceil() as usize).clamp(1, 2_000_000);
     let axial_step = length / cols as f64;
     let axial_mm: Vec<f64> = (0..cols).map(|c| (c as f64 + 0.5) * axial_step).collect();
     let nominal_radius_mm: Vec<f64> = axial_mm
@@ -232,13 +284,6 @@ pub fn unroll(
         })
         .collect();
 
-    let pts = pipe_points(points, frame, cfg.max_deviation_fraction);
-    if pts.is_empty() {
-        return Err(Error::input(
-            "point cloud",
-            "unroll: no point lies near the pipe surface",
-        ));
-    }
     let mut keyed: Vec<(usize, f64)> = pts
         .par_iter()
         .map(|p| {
@@ -309,6 +354,7 @@ fn check_config(cfg: &UnrollConfig) -> Result<()> {
         ("axial_cell_mm", cfg.axial_cell_mm),
         ("arc_cell_mm", cfg.arc_cell_mm),
         ("max_deviation_fraction", cfg.max_deviation_fraction),
+        ("max_axial_cell_mm", cfg.max_axial_cell_mm),
     ] {
         if !(v.is_finite() && v > 0.0) {
             return Err(Error::Usage(format!(
@@ -319,6 +365,7 @@ fn check_config(cfg: &UnrollConfig) -> Result<()> {
     for (name, v) in [
         ("flange_excess_mm", cfg.flange_excess_mm),
         ("step_margin_mm", cfg.step_margin_mm),
+        ("max_empty_column_fraction", cfg.max_empty_column_fraction),
     ] {
         if !(v.is_finite() && v >= 0.0) {
             return Err(Error::Usage(format!(
