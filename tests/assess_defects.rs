@@ -722,20 +722,7 @@ fn flat_topped_defects_with_steep_rims_are_measured() {
     let scene = s.scene();
     let points = s.cloud(&scene);
     let run = assess(&points);
-    let f = &run.findings;
-    let offset = start_offset_mm(&scene, &run.model);
-    for spec in &s.defects {
-        let t = truth_of(&scene, spec, R50);
-        let d = matching(&f.defects, &t).unwrap_or_else(|| panic!("{} not found", t.id));
-        let (dl, dw, rel) = report(&t, d, offset);
-        assert!(
-            dl.abs() <= 0.3 && dw.abs() <= 0.3,
-            "{}: {dl:.3} × {dw:.3}",
-            t.id
-        );
-        assert!(rel.abs() <= 0.05, "{}: {:.2} %", t.id, 100.0 * rel);
-    }
-    assert_eq!(f.defects.len(), 2, "{:#?}", f.defects);
+    assert_all_within_targets(&scene, &s.defects, &run);
 }
 
 #[test]
@@ -751,15 +738,21 @@ fn profiles_wider_apart_than_a_cell_still_give_whole_defects() {
     let scene = s.scene();
     let points = s.cloud(&scene);
     let run = assess(&points);
-    let f = &run.findings;
     eprintln!(
         "0.6 mm profiles: axial cell {:.3} mm",
         run.surface.axial_step_mm
     );
+    assert_all_within_targets(&scene, &s.defects, &run);
+}
+
+/// Every truth defect found with its kind, length and width within 0.3 mm and depth/height
+/// within 5 %, and nothing else found.
+fn assert_all_within_targets(scene: &Scene, specs: &[DefectSpec], run: &Run) {
+    let f = &run.findings;
     assert!(f.refused.is_none(), "{:?}", f.refused);
-    let offset = start_offset_mm(&scene, &run.model);
-    for spec in &s.defects {
-        let t = truth_of(&scene, spec, R50);
+    let offset = start_offset_mm(scene, &run.model);
+    for spec in specs {
+        let t = truth_of(scene, spec, R50);
         let d = matching(&f.defects, &t).unwrap_or_else(|| panic!("{} not found", t.id));
         let (dl, dw, rel) = report(&t, d, offset);
         assert!(
@@ -767,7 +760,7 @@ fn profiles_wider_apart_than_a_cell_still_give_whole_defects() {
             "{}: {dl:.3} × {dw:.3}",
             t.id
         );
-        assert!(rel.abs() <= 0.05);
+        assert!(rel.abs() <= 0.05, "{}: {:.2} %", t.id, 100.0 * rel);
     }
-    assert_eq!(f.defects.len(), 2, "{:#?}", f.defects);
+    assert_eq!(f.defects.len(), specs.len(), "{:#?}", f.defects);
 }
