@@ -1,8 +1,9 @@
 //! The stage sequence of `reconstruct`: log → frames → stripe → triangulation → world frame via
 //! motion → pipe model → output files. Each stage is called through its module's public API.
 use crate::assess::{
-    assess_states, fit_pipe_profiles, measure_block, BlockConfig, PipeFitConfig, PipeModel,
-    StateAssessment, StateConfig, StraightFrame,
+    assess_states, find_defects, fit_pipe_profiles, measure_block, unroll, BlockConfig, Defect,
+    DefectConfig, PipeFitConfig, PipeFrame, PipeModel, StateAssessment, StateConfig, StraightFrame,
+    UnrollConfig, UnrolledSurface,
 };
 use crate::calib::CalibrationFile;
 use crate::camera::CameraModel;
@@ -101,6 +102,10 @@ pub struct ReconstructConfig {
     pub pipe: PipeFitConfig,
     /// Seabed relation per segment (`assess::state`).
     pub states: StateConfig,
+    /// The pipe surface unrolled onto (axial, clock) (`assess::unroll`).
+    pub unroll: UnrollConfig,
+    /// Defect segmentation and measurement (`assess::defect`).
+    pub defects: DefectConfig,
     pub outliers: OutlierConfig,
     /// Triangulated points farther than this from the camera are discarded (default 2 m: the
     /// laser is invisible beyond ~1.5 m in turbid water, so such points are mismatches).
@@ -132,6 +137,8 @@ impl Default for ReconstructConfig {
             stripe: StripeConfig::default(),
             pipe: PipeFitConfig::default(),
             states: StateConfig::default(),
+            unroll: UnrollConfig::default(),
+            defects: DefectConfig::default(),
             outliers: OutlierConfig::default(),
             max_range_m: 2.0,
             batch_frames: 64,
@@ -424,6 +431,10 @@ pub fn reconstruct(
             }
         }
     });
+    let surface = pipe.as_ref().map(|m| {
+        let frame = StraightFrame::new(m);
+        assess_surface(&world, &frame, states.as_ref(), cfg, &mut warnings)
+    });
     let fit_s = t_fit.elapsed().as_secs_f64();
 
     progress(Progress::Stage("writing outputs"));
@@ -509,7 +520,15 @@ pub fn reconstruct(
             .map(|b| b.dimensions.clone())
             .unwrap_or_default(),
         block: block.as_ref().map(report::BlockReport::from_measurement),
-        defects: Vec::new(),
+        defects: surface
+            .as_ref()
+            .map(|f| {
+                f.defects
+                    .iter()
+                    .filter_map(|d| serde_json::to_value(d).ok())
+                    .collect()
+            })
+            .unwrap_or_default(),
         quality: report::Quality {
             points: cloud.len() as u64,
             pipe_points: pipe.as_ref().map(|p| p.pipe_points as u64),
@@ -535,9 +554,20 @@ pub fn reconstruct(
         Some(p) => report::Supplied::Data(p),
         None => report::Supplied::missing("no pipe was fitted to this cloud"),
     };
-    html.height_map = report::Supplied::missing(
-        "the unrolled surface and defect assessment are not in this version",
-    );
+    let height_map = surface
+        .as_ref()
+        .and_then(|f| f.unrolled.as_ref())
+        .map(height_map);
+    let outlines: Vec<report::DefectOutline> = surface
+        .as_ref()
+        .map(|f| f.defects.iter().map(defect_outline).collect())
+        .unwrap_or_default();
+    html.height_map = match (&height_map, &surface) {
+        (Some(h), _) => report::Supplied::Data(h),
+        (None, Some(f)) => report::Supplied::missing(f.why_no_surface.clone()),
+        (None, None) => report::Supplied::missing("no pipe was fitted to this cloud"),
+    };
+    html.defect_outlines = &outlines;
     report::write_html(&html_path, &html)?;
     Ok(ReconstructOutcome {
         report,
@@ -546,6 +576,131 @@ pub fn reconstruct(
         trajectory_path,
         html_path,
     })
+}
+
+/// What the pipe's surface showed: the unrolled map and the defects measured on it.
+struct SurfaceFindings {
+    unrolled: Option<UnrolledSurface>,
+    defects: Vec<Defect>,
+    /// Why there is no unrolled surface (for the page), when there is none.
+    why_no_surface: String,
+}
+
+/// Unrolls the pipe's surface and finds its defects. Sand that meets a partly buried pipe
+/// would read as growth along the contact line, so points below the seabed level beside the
+/// pipe (plus the state stage's sand clearance) are left out first. Failures become warnings:
+/// the cloud and the pipe model stand without them.
+fn assess_surface(
+    world: &[Point3<f64>],
+    frame: &dyn PipeFrame,
+    states: Option<&StateAssessment>,
+    cfg: &ReconstructConfig,
+    warnings: &mut Vec<String>,
+) -> SurfaceFindings {
+    let above_sand: Vec<Point3<f64>> = match states {
+        Some(a) if a.profile.iter().any(|b| b.level_mm.is_finite()) => {
+            let bin = cfg.states.bin_mm;
+            world
+                .iter()
+                .filter(|p| {
+                    let Some((s, clock, r)) = frame.to_pipe(p) else {
+                        return false;
+                    };
+                    let level = r * clock.to_radians().cos();
+                    let k = (s / bin).floor();
+                    let sand = (k >= 0.0)
+                        .then(|| a.profile.get(k as usize))
+                        .flatten()
+                        .map_or(f64::NAN, |b| b.level_mm);
+                    sand.is_nan() || level >= sand + cfg.states.sand_clearance_mm
+                })
+                .copied()
+                .collect()
+        }
+        _ => world.to_vec(),
+    };
+    let unrolled = match unroll(&above_sand, frame, &cfg.unroll) {
+        Ok(u) => u,
+        Err(e) => {
+            warnings.push(format!("pipe surface not unrolled, no defect search: {e}"));
+            return SurfaceFindings {
+                unrolled: None,
+                defects: Vec::new(),
+                why_no_surface: format!("the pipe surface could not be unrolled: {e}"),
+            };
+        }
+    };
+    let defects = match find_defects(&above_sand, frame, &unrolled, &cfg.defects) {
+        Ok(f) => {
+            warnings.extend(f.warnings);
+            if let Some(why) = f.refused {
+                warnings.push(format!("defects not measured: {why}"));
+            }
+            f.defects
+        }
+        Err(e) => {
+            warnings.push(format!("defect search failed: {e}"));
+            Vec::new()
+        }
+    };
+    SurfaceFindings {
+        unrolled: Some(unrolled),
+        defects,
+        why_no_surface: String::new(),
+    }
+}
+
+/// Signed clock angle in (−180, 180]: the seen top arc is one piece with 0° in the middle.
+fn signed_clock(c: f64) -> f64 {
+    if c > 180.0 {
+        c - 360.0
+    } else {
+        c
+    }
+}
+
+/// The unrolled surface for report.html: rows reordered to signed clock angles (top in the
+/// middle) and cut to the rows that hold data.
+fn height_map(u: &UnrolledSurface) -> report::HeightMap {
+    let cols = u.axial_mm.len();
+    let mut rows: Vec<(f64, usize)> = u
+        .clock_deg
+        .iter()
+        .enumerate()
+        .filter(|(r, _)| {
+            u.deviation_mm[r * cols..(r + 1) * cols]
+                .iter()
+                .any(|v| v.is_finite())
+        })
+        .map(|(r, &c)| (signed_clock(c), r))
+        .collect();
+    rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+    report::HeightMap {
+        axial_mm: u.axial_mm.clone(),
+        clock_deg: rows.iter().map(|r| r.0).collect(),
+        deviation_mm: rows
+            .iter()
+            .flat_map(|&(_, r)| u.deviation_mm[r * cols..(r + 1) * cols].iter())
+            .map(|&v| v as f32)
+            .collect(),
+    }
+}
+
+fn defect_outline(d: &Defect) -> report::DefectOutline {
+    let [c0, c1] = d.outline_clock_deg;
+    let (mut a, b) = (signed_clock(c0), signed_clock(c1));
+    if a > b {
+        a -= 360.0;
+    }
+    report::DefectOutline {
+        id: d.id.clone(),
+        kind: serde_json::to_value(d.kind)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default(),
+        axial_mm: d.outline_axial_mm,
+        clock_deg: [a, b],
+    }
 }
 
 /// The pipe's side view for report.html: its top from the radius profile, its bottom from the
