@@ -251,8 +251,10 @@ impl From<ModeArg> for Mode {
 
 #[derive(Args)]
 struct SimulateArgs {
-    /// Scenario: `pipeline-a` (the paper's Pipeline A: 1280x960, 30 fps, 3 mm/s, about 5700
-    /// frames), `pipeline-a-variable` (pipeline A starting at 3 mm/s, then fluctuating
+    /// Scenario: `pipeline-a` (the paper's Pipeline A, defect-free: 1280x960, 30 fps, 3 mm/s,
+    /// about 5700 frames), `pipeline-a-defects` / `pipeline-b-defects` (table 15's defects),
+    /// `leakage-a` / `attachment-a` (305 and 452 mm plain pipes), `seabed-states-a` /
+    /// `seabed-states-b` (buried, normal, exposed, suspended sections), `pipeline-a-variable` (pipeline A starting at 3 mm/s, then fluctuating
     /// irregularly, with 0.1° attitude sway), `dvl-outage` (pipeline-a-variable at 320x240 and
     /// 10 fps with the DVL invalid for 20-40 s), `demo` (480x360, 10 fps, 15 mm/s), `tiny`
     /// (160x120, 5 fps, 20 mm/s), or `checkerboard-water` (only the calibration views, with

@@ -165,7 +165,66 @@ pub struct SceneConfig {
     pub seabed_grid_m: f64,
     /// The stepped block instead of the pipe (`None`: the pipe).
     pub block: Option<BlockConfig>,
+    /// Wall thickness of the sections, m: hollow sections, needed by leakage openings
+    /// (`None`: solid; a leakage scene without one gets a fifth of the radius).
+    #[serde(default)]
+    pub wall_thickness_m: Option<f64>,
+    /// Sand levels per section (`None`: the base seabed alone, the pipe resting on its
+    /// highest supports).
+    #[serde(default)]
+    pub relief: Option<ReliefConfig>,
 }
+
+// ---- SIMDEF: seabed relief per section ----
+
+/// Seabed relief set per pipe section relative to the section's bottom ([`super::relief`]).
+/// The pipe keeps the height it has on the base seabed; the sand is raised or lowered.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ReliefConfig {
+    /// Designed embedment e of each section in order along the pipe: seabed level under the
+    /// axis minus the section's bottom, mean over its central 60 % (negative: a gap), m. The
+    /// relief level is set so that the truth's e (roughness included) is exactly this.
+    pub section_embedment_m: Vec<f64>,
+    /// Designed embedment of each flange (against its own bottom), m; empty: each step is
+    /// centred on its flange and the flange gets the halfway level. A flange sits on the step
+    /// between its sections, so its level is set by moving the step's centre along the axis
+    /// (within `max_step_shift_m`), which the base roughness would otherwise leave to chance.
+    #[serde(default)]
+    pub flange_embedment_m: Vec<f64>,
+    /// Farthest a step may move off its flange's centre, m.
+    pub max_step_shift_m: f64,
+    /// Width of the step between two sections' levels, centred on the joint (the flange's
+    /// centre), m.
+    pub blend_m: f64,
+    /// Width of the step from the first and last section's level back to the base seabed,
+    /// centred this half-width beyond the pipe end (so the end sections are level), m.
+    pub end_blend_m: f64,
+    /// The relief is laterally flat within ± this many section ODs of the axis …
+    pub flat_half_width_od: f64,
+    /// … and fades into the base seabed over this much further out, m.
+    pub lateral_blend_m: f64,
+}
+
+impl Default for ReliefConfig {
+    fn default() -> Self {
+        ReliefConfig {
+            section_embedment_m: Vec::new(),
+            flange_embedment_m: Vec::new(),
+            // With the 60 mm step a 6.5 mm shift still keeps it 1.5 mm short of a 160 mm
+            // section's central 60 %.
+            max_step_shift_m: 0.0065,
+            // 60 mm: the step reaches 25 mm into a 160 mm section beside a 10 mm flange,
+            // short of its central 60 % (which starts 32 mm in), and keeps the sand's slope
+            // ≤ 1.9·Δlevel/60 mm.
+            blend_m: 0.06,
+            end_blend_m: 0.15,
+            flat_half_width_od: 3.0,
+            lateral_blend_m: 0.10,
+        }
+    }
+}
+
+// ---- end SIMDEF ----
 
 /// The stepped calibration block (paper table 9). Its frame: u along the direction of travel,
 /// v across, z up from the floor; tiers stand on the floor.
@@ -378,6 +437,12 @@ pub const SCENARIOS: &[&str] = &[
     "block-translation",
     "block-translation-rotation",
     "block-translation-rotation-variable",
+    "pipeline-a-defects",
+    "pipeline-b-defects",
+    "leakage-a",
+    "attachment-a",
+    "seabed-states-a",
+    "seabed-states-b",
 ];
 
 /// block-rotation's sweep, sheet angles (degrees): from the stripe 10 mm beyond the block's far
@@ -457,31 +522,12 @@ impl ScenarioConfig {
                 section_length_m: 0.16,
                 flange_length_m: 0.01,
                 sections: 3,
-                defects: vec![
-                    DefectSpec {
-                        id: "D1".into(),
-                        kind: DefectKind::Depression,
-                        axial_m: 0.08,
-                        clock_deg: 0.0,
-                        length_m: 0.020,
-                        width_m: 0.015,
-                        amplitude_m: 0.003,
-                        profile_exponent: 4.0,
-                    },
-                    DefectSpec {
-                        id: "A1".into(),
-                        kind: DefectKind::Attachment,
-                        axial_m: 0.42,
-                        clock_deg: 20.0,
-                        length_m: 0.025,
-                        width_m: 0.020,
-                        amplitude_m: 0.004,
-                        profile_exponent: 6.0,
-                    },
-                ],
+                defects: Vec::new(),
                 seabed_octaves: vec![[0.12, 1.6e-3], [0.05, 0.8e-3], [0.02, 0.35e-3]],
                 seabed_grid_m: 0.004,
                 block: None,
+                wall_thickness_m: None,
+                relief: None,
             },
             imu: ImuConfig {
                 rate_hz: 200.0,
@@ -605,6 +651,7 @@ impl ScenarioConfig {
         c.calib.laser_fill = c.calib.fill;
         c.calib.max_tilt_deg = 45.0;
         c.calib.laser_tilt_deg = [10.0, 35.0];
+        c.scene.defects = tiny_defects();
         c
     }
 
@@ -762,7 +809,173 @@ impl ScenarioConfig {
                 Some(Self::block_translation_rotation_variable())
             }
             "laser-rotation-calib" => Some(Self::laser_rotation_calib()),
+            "pipeline-a-defects" => Some(Self::pipeline_a_defects()),
+            "pipeline-b-defects" => Some(Self::pipeline_b_defects()),
+            "leakage-a" => Some(Self::leakage_a()),
+            "attachment-a" => Some(Self::attachment_a()),
+            "seabed-states-a" => Some(Self::seabed_states_a()),
+            "seabed-states-b" => Some(Self::seabed_states_b()),
             _ => None,
         }
     }
 }
+
+// ---- SIMDEF: defect and seabed-state scenarios ----
+
+/// The two smooth defects `tiny` has always had (pipeline A had them too before it became the
+/// defect-free false-alarm check); kept so `testdata/tiny/log.mcap` keeps its bytes.
+fn tiny_defects() -> Vec<DefectSpec> {
+    vec![
+        DefectSpec {
+            id: "D1".into(),
+            kind: DefectKind::Depression,
+            axial_m: 0.08,
+            clock_deg: 0.0,
+            length_m: 0.020,
+            width_m: 0.015,
+            amplitude_m: 0.003,
+            profile_exponent: 4.0,
+            rim_m: None,
+        },
+        DefectSpec {
+            id: "A1".into(),
+            kind: DefectKind::Attachment,
+            axial_m: 0.42,
+            clock_deg: 20.0,
+            length_m: 0.025,
+            width_m: 0.020,
+            amplitude_m: 0.004,
+            profile_exponent: 6.0,
+            rim_m: None,
+        },
+    ]
+}
+
+/// Rim of the defects with definite edges: a 1.2 mm cosine ramp across the shorter axis.
+pub const DEFECT_RIM_M: f64 = 1.2e-3;
+
+/// A defect with definite edges from table-15 style numbers: mm, degrees.
+fn table_defect(
+    id: &str,
+    kind: DefectKind,
+    axial_mm: f64,
+    clock_deg: f64,
+    length_mm: f64,
+    width_mm: f64,
+    amplitude_mm: f64,
+) -> DefectSpec {
+    DefectSpec::flat(
+        id,
+        kind,
+        axial_mm * 1e-3,
+        clock_deg,
+        length_mm * 1e-3,
+        width_mm * 1e-3,
+        amplitude_mm * 1e-3,
+        DEFECT_RIM_M,
+    )
+}
+
+impl ScenarioConfig {
+    /// Pipeline A with table 15's pipeline-A defects (length × width at half the peak,
+    /// depth/height): A1 12×11×2.0, A2 16×17×2.5, A3 23×21×3.0 depressions, A4 a 30×35×5
+    /// attachment, A5 a 27×21×3.5 depression, spread over the three sections within ±40° of
+    /// the top.
+    pub fn pipeline_a_defects() -> Self {
+        use DefectKind::{Attachment, Depression};
+        let mut c = Self::pipeline_a();
+        c.name = "pipeline-a-defects".into();
+        c.scene.defects = vec![
+            table_defect("A1", Depression, 45.0, -25.0, 12.0, 11.0, 2.0),
+            table_defect("A2", Depression, 115.0, 20.0, 16.0, 17.0, 2.5),
+            table_defect("A3", Depression, 215.0, 10.0, 23.0, 21.0, 3.0),
+            table_defect("A4", Attachment, 285.0, -15.0, 30.0, 35.0, 5.0),
+            table_defect("A5", Depression, 420.0, 30.0, 27.0, 21.0, 3.5),
+        ];
+        c
+    }
+
+    /// Pipeline B: three 160 mm sections of OD 60 mm (5 mm wall) and two 10 mm flanges of OD
+    /// 90 mm (500 mm), with table 15's pipeline-B defects: B1 a 15×13 leakage opening, B2 a
+    /// 21×12×3.0 depression, B3 a 33×31×5 attachment, B4 a 15×12×4.0 depression.
+    pub fn pipeline_b_defects() -> Self {
+        use DefectKind::{Attachment, Depression};
+        let mut c = Self::pipeline_a();
+        c.name = "pipeline-b-defects".into();
+        c.scene.pipe_diameter_m = 0.060;
+        c.scene.flange_diameter_m = 0.090;
+        c.scene.wall_thickness_m = Some(0.005);
+        c.scene.defects = vec![
+            DefectSpec::leakage("B1", 0.080, -15.0, 0.015, 0.013),
+            table_defect("B2", Depression, 215.0, 20.0, 21.0, 12.0, 3.0),
+            table_defect("B3", Attachment, 285.0, -10.0, 33.0, 31.0, 5.0),
+            table_defect("B4", Depression, 420.0, 25.0, 15.0, 12.0, 4.0),
+        ];
+        c
+    }
+
+    /// One plain pipe `length_m` long of OD 110 mm (no flanges), resting on its ends.
+    fn plain_pipe(name: &str, length_m: f64) -> Self {
+        let mut c = Self::pipeline_a();
+        c.name = name.into();
+        c.scene.pipe_diameter_m = 0.110;
+        c.scene.sections = 1;
+        c.scene.section_length_m = length_m;
+        c
+    }
+
+    /// Paper table 11's leakage pipe: 305 mm, OD 110 mm, 6 mm wall, with L1 a 20×16 mm
+    /// leakage opening on the top and D1 a 25×20×3.0 depression.
+    pub fn leakage_a() -> Self {
+        let mut c = Self::plain_pipe("leakage-a", 0.305);
+        c.scene.wall_thickness_m = Some(0.006);
+        c.scene.defects = vec![
+            DefectSpec::leakage("L1", 0.110, 5.0, 0.020, 0.016),
+            table_defect("D1", DefectKind::Depression, 215.0, -15.0, 25.0, 20.0, 3.0),
+        ];
+        c
+    }
+
+    /// Paper table 11's attachment pipe: 452 mm, OD 110 mm, with three attachments T1
+    /// 30×25×5, T2 40×30×4, T3 20×18×3.5.
+    pub fn attachment_a() -> Self {
+        use DefectKind::Attachment;
+        let mut c = Self::plain_pipe("attachment-a", 0.452);
+        c.scene.defects = vec![
+            table_defect("T1", Attachment, 110.0, -10.0, 30.0, 25.0, 5.0),
+            table_defect("T2", Attachment, 250.0, 20.0, 40.0, 30.0, 4.0),
+            table_defect("T3", Attachment, 370.0, 0.0, 20.0, 18.0, 3.5),
+        ];
+        c
+    }
+
+    /// Pipeline A's pipe with the sand set per section: buried (e = 40 mm, 0.8 OD), normal
+    /// (20 mm, 0.4 OD), exposed (1 mm); the flanges (OD 80 mm), on the steps between, buried
+    /// (47 mm) and normal (25 mm).
+    pub fn seabed_states_a() -> Self {
+        let mut c = Self::pipeline_a();
+        c.name = "seabed-states-a".into();
+        c.scene.relief = Some(ReliefConfig {
+            section_embedment_m: vec![0.040, 0.020, 0.001],
+            flange_embedment_m: vec![0.047, 0.025],
+            ..ReliefConfig::default()
+        });
+        c
+    }
+
+    /// Pipeline A's pipe with the sand set per section: buried (e = 40 mm), a free span with a
+    /// 16 mm gap under the middle section (e = −16 mm), normal (20 mm); both flanges normal
+    /// (27 and 18 mm).
+    pub fn seabed_states_b() -> Self {
+        let mut c = Self::pipeline_a();
+        c.name = "seabed-states-b".into();
+        c.scene.relief = Some(ReliefConfig {
+            section_embedment_m: vec![0.040, -0.016, 0.020],
+            flange_embedment_m: vec![0.027, 0.018],
+            ..ReliefConfig::default()
+        });
+        c
+    }
+}
+
+// ---- end SIMDEF ----

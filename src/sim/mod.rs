@@ -25,6 +25,7 @@ pub mod config;
 pub mod motion;
 pub mod noise;
 pub mod optics;
+pub mod relief;
 pub mod render;
 pub mod scene;
 pub mod sensors;
@@ -180,6 +181,7 @@ pub fn scene_spec(cfg: &ScenarioConfig, seed: u64) -> SceneSpec {
         grid_m: sc.seabed_grid_m,
         x_range: [-0.45, 0.95],
         y_range: [-0.35, 0.35],
+        relief: None,
     };
     let texture_seed = noise::mix(seed, noise::stream::SCENE + 100);
     if let Some(b) = &sc.block {
@@ -195,6 +197,7 @@ pub fn scene_spec(cfg: &ScenarioConfig, seed: u64) -> SceneSpec {
                 start_m: x,
                 length_m: sc.flange_length_m,
                 radius_m: rf,
+                wall_m: None,
             });
             x += sc.flange_length_m;
         }
@@ -203,6 +206,7 @@ pub fn scene_spec(cfg: &ScenarioConfig, seed: u64) -> SceneSpec {
             start_m: x,
             length_m: sc.section_length_m,
             radius_m: rp,
+            wall_m: sc.wall_thickness_m,
         });
         x += sc.section_length_m;
     }
@@ -247,8 +251,96 @@ pub fn scene_spec(cfg: &ScenarioConfig, seed: u64) -> SceneSpec {
         .fold(f64::MIN, f64::max);
     pipe.start = [0.0, 0.0, axis_z];
     spec.pipe = Some(pipe);
+    if let Some(relief) = &sc.relief {
+        spec.seabed.relief = Some(relief_spec(relief, &spec));
+    }
     spec
 }
+
+// ---- SIMDEF: seabed relief per section ----
+
+/// The relief that gives each section its designed embedment over the base seabed of `spec`
+/// (which has none yet): one zone per section from joint to joint (joints at the flanges'
+/// centres), each level set against the base sand's mean under that section's central 60 %.
+fn relief_spec(cfg: &config::ReliefConfig, spec: &SceneSpec) -> relief::ReliefSpec {
+    let base = Scene::new(spec);
+    let segments = spec
+        .pipe
+        .as_ref()
+        .map(|p| p.segments.as_slice())
+        .unwrap_or_default();
+    let axis_z = spec.pipe.as_ref().map(|p| p.start[2]).unwrap_or(0.0);
+    let end = base.pipe_length();
+    let sections: Vec<&SegmentSpec> = segments
+        .iter()
+        .filter(|s| s.kind == SegmentKind::Section)
+        .collect();
+    // A joint is the middle of whatever lies between two sections.
+    let joints: Vec<f64> = sections
+        .windows(2)
+        .map(|w| 0.5 * (w[0].start_m + w[0].length_m + w[1].start_m))
+        .collect();
+    let zones = sections
+        .iter()
+        .zip(&cfg.section_embedment_m)
+        .enumerate()
+        .map(|(i, (s, &e))| {
+            let x0 = if i == 0 {
+                -0.5 * cfg.end_blend_m
+            } else {
+                joints[i - 1]
+            };
+            let x1 = joints
+                .get(i)
+                .copied()
+                .unwrap_or(end + 0.5 * cfg.end_blend_m);
+            let bottom = axis_z - s.radius_m;
+            let sand = relief::mean_seabed_under_axis(&base, s.start_m, s.start_m + s.length_m);
+            relief::ReliefZone {
+                x: [x0, x1],
+                level_m: bottom + e - sand,
+            }
+        })
+        .collect();
+    let od = sections.first().map(|s| 2.0 * s.radius_m).unwrap_or(0.0);
+    let mut out = relief::ReliefSpec {
+        zones,
+        blend_m: cfg.blend_m,
+        end_blend_m: cfg.end_blend_m,
+        flat_half_width_m: cfg.flat_half_width_od * od,
+        lateral_blend_m: cfg.lateral_blend_m,
+    };
+    let flanges = segments.iter().filter(|s| s.kind == SegmentKind::Flange);
+    for (i, (f, &target)) in flanges.zip(&cfg.flange_embedment_m).enumerate() {
+        let (Some(&joint), true) = (joints.get(i), i + 1 < out.zones.len()) else {
+            break;
+        };
+        let (x0, x1) = (f.start_m, f.start_m + f.length_m);
+        let base_sand = relief::mean_seabed_under_axis(&base, x0, x1);
+        let bottom = axis_z - f.radius_m;
+        // The flange's embedment with the step centred at `joint + shift`; monotonic in the
+        // shift (the step's level difference has one sign).
+        let embedment = |out: &mut relief::ReliefSpec, shift: f64| {
+            out.zones[i].x[1] = joint + shift;
+            out.zones[i + 1].x[0] = joint + shift;
+            base_sand + relief::mean_along_axis(out, x0, x1) - bottom
+        };
+        let (mut lo, mut hi) = (-cfg.max_step_shift_m, cfg.max_step_shift_m);
+        let rising = embedment(&mut out, hi) > embedment(&mut out, lo);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if (embedment(&mut out, mid) < target) == rising {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        embedment(&mut out, 0.5 * (lo + hi));
+    }
+    out
+}
+
+// ---- end SIMDEF ----
 
 /// The block scene: the block's centre at (`centre_x_m`, 0) on the floor, turned by its yaw.
 fn block_scene_spec(b: &config::BlockConfig, seabed: SeabedSpec, texture_seed: u64) -> SceneSpec {
@@ -753,65 +845,17 @@ fn build_truth(
     );
     let rp = 0.5 * cfg.scene.pipe_diameter_m;
     let cam_pos = (plan.traj.pose(plan.t_first) * renderer.t_base_cam()) * Point3::origin();
-    let pipe = spec.pipe.as_ref().map(|pipe| {
-        let segments = pipe
-            .segments
-            .iter()
-            .map(|s| truth::SegmentTruth {
-                kind: match s.kind {
-                    SegmentKind::Section => "section".into(),
-                    SegmentKind::Flange => "flange".into(),
-                },
-                start_mm: s.start_m * 1e3,
-                length_mm: s.length_m * 1e3,
-                diameter_mm: 2e3 * s.radius_m,
-            })
-            .collect();
-        let section_states = pipe
-            .segments
-            .iter()
-            .filter(|s| s.kind == SegmentKind::Section)
-            .map(|s| {
-                // Lowest pipe point over the section against the sand under it.
-                let gap = (0..=20)
-                    .map(|k| {
-                        let x = s.start_m + s.length_m * k as f64 / 20.0;
-                        pipe.start[2] - s.radius_m - plan.scene.seabed_height(x, 0.0).0
-                    })
-                    .fold(f64::MAX, f64::min);
-                if gap > 1e-3 { "suspended" } else { "normal" }.to_string()
-            })
-            .collect();
-        truth::PipeTruth {
-            diameter_mm: 2e3 * rp,
-            flange_diameter_mm: cfg.scene.flange_diameter_m * 1e3,
-            length_mm: plan.scene.pipe_length() * 1e3,
-            axis: truth::AxisTruth {
-                point: pipe.start,
-                direction: pipe.direction,
-            },
-            segments,
-            section_states,
-        }
+    let pipe = spec.pipe.as_ref().map(|pipe| truth::PipeTruth {
+        diameter_mm: 2e3 * rp,
+        flange_diameter_mm: cfg.scene.flange_diameter_m * 1e3,
+        length_mm: plan.scene.pipe_length() * 1e3,
+        axis: truth::AxisTruth {
+            point: pipe.start,
+            direction: pipe.direction,
+        },
+        segments: truth::segment_truths(&plan.scene),
     });
-    let defects = spec
-        .defects
-        .iter()
-        .map(|d| {
-            let depth = d.kind == DefectKind::Depression;
-            truth::DefectTruth {
-                id: d.id.clone(),
-                kind: if depth { "depression" } else { "attachment" }.into(),
-                axial_position_mm: d.axial_m * 1e3,
-                clock_position_deg: d.clock_deg,
-                length_mm: d.length_m * 1e3,
-                width_mm: d.width_m * 1e3,
-                depth_mm: depth.then_some(d.amplitude_m * 1e3),
-                height_mm: (!depth).then_some(d.amplitude_m * 1e3),
-                depth_percent_od: depth.then_some(100.0 * d.amplitude_m / (2.0 * rp)),
-            }
-        })
-        .collect();
+    let defects = truth::defect_truths(spec);
     Truth {
         format: truth::TRUTH_FORMAT.into(),
         scenario: cfg.name.clone(),

@@ -358,7 +358,13 @@ impl<'a> Renderer<'a> {
         let w = self.cam.width as usize;
         let s = self.p.ss;
         let spec = self.scene.spec();
-        let relief: f64 = spec.seabed.octaves.iter().map(|o| o[1].abs()).sum::<f64>() * 1.5 + 0.01;
+        let relief: f64 = spec.seabed.octaves.iter().map(|o| o[1].abs()).sum::<f64>() * 1.5
+            + 0.01
+            + spec
+                .seabed
+                .relief
+                .as_ref()
+                .map_or(0.0, |r| r.max_abs_level());
         let height = cfg.motion.camera_height_m;
         let z_near = (height - self.scene.object_top_z() - relief).max(0.01);
         let z_far = height + relief;

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::block::{BlockHit, BlockSpec};
 use super::noise;
+use super::relief::ReliefSpec;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -16,11 +17,21 @@ pub enum DefectKind {
     Depression,
     /// Growth: material on the surface, up to `amplitude_m` high.
     Attachment,
+    /// An opening through the pipe wall (the footprint is the hole at the outer surface, cut
+    /// radially down to the bore); `amplitude_m` and the profile are unused.
+    Leakage,
 }
 
-/// A smooth defect on a pipe section. Footprint: an ellipse `length_m` (axial) by `width_m`
-/// (arc length on the nominal surface); radial displacement `amplitude_m · (1 − q^m)²` with q the
-/// normalised elliptic radius and m = `profile_exponent` (C¹ at the rim; larger m = flatter top).
+/// A defect on a pipe section. Footprint: an ellipse `length_m` (axial) by `width_m` (arc length
+/// on the nominal surface), outside which the surface is nominal; q is the normalised elliptic
+/// radius. Radial displacement `amplitude_m · f(q)`:
+/// - smooth (`rim_m` absent): f = (1 − q^m)², m = `profile_exponent` (C¹ at the rim; larger m =
+///   flatter top);
+/// - with definite edges (`rim_m` given): f = 1 (a flat bottom or top) for q ≤ q₁, then a cosine
+///   ramp ½(1 + cos π(q − q₁)/(1 − q₁)) to 0 at q = 1 (C¹), q₁ = 1 − `rim_m` / min(semi-axes):
+///   the rim is `rim_m` wide across the footprint's shorter semi-axis ([`DefectSpec::flat`]).
+///
+/// The truth's length and width are the extents at half the peak ([`DefectSpec::half_max_extent`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DefectSpec {
     pub id: String,
@@ -33,7 +44,130 @@ pub struct DefectSpec {
     pub width_m: f64,
     pub amplitude_m: f64,
     pub profile_exponent: f64,
+    /// Width of the steep rim of a flat-bottomed (or flat-topped) defect, m; absent: smooth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rim_m: Option<f64>,
 }
+
+// ---- SIMDEF: defect profiles with definite edges, leakage openings ----
+
+/// The radial profile f(q) of a defect, q the normalised elliptic radius of its footprint.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Profile {
+    /// (1 − q^m)².
+    Smooth { m: f64 },
+    /// 1 up to q₁, cosine ramp to 0 at 1.
+    Flat { q1: f64 },
+}
+
+impl Profile {
+    fn of(spec: &DefectSpec) -> Profile {
+        match spec.rim_m {
+            Some(rim) => {
+                let semi = 0.5 * spec.length_m.min(spec.width_m).max(1e-6);
+                Profile::Flat {
+                    q1: (1.0 - rim.max(1e-6) / semi).clamp(0.0, 1.0 - 1e-6),
+                }
+            }
+            None => Profile::Smooth {
+                m: spec.profile_exponent.max(2.0),
+            },
+        }
+    }
+
+    /// q where f = ½: the half-maximum contour.
+    fn q_half(self) -> f64 {
+        match self {
+            Profile::Smooth { m } => (1.0 - std::f64::consts::FRAC_1_SQRT_2).powf(1.0 / m),
+            Profile::Flat { q1 } => 0.5 * (1.0 + q1),
+        }
+    }
+
+    /// max |df/dq| over [0, 1].
+    fn max_slope(self) -> f64 {
+        match self {
+            // Sampled: the smooth profile's bound as it always was (rendering stays bitwise).
+            Profile::Smooth { m } => (1..1000)
+                .map(|k| {
+                    let q = k as f64 / 1000.0;
+                    2.0 * m * q.powf(m - 1.0) * (1.0 - q.powf(m))
+                })
+                .fold(0.0, f64::max),
+            // ½ π sin(·) / (1 − q₁) peaks mid-rim.
+            Profile::Flat { q1 } => std::f64::consts::FRAC_PI_2 / (1.0 - q1),
+        }
+    }
+}
+
+impl DefectSpec {
+    /// A defect with definite edges given by what a report measures: `length_m` × `width_m`
+    /// at half the peak displacement, `amplitude_m` deep or high, the rim `rim_m` wide across
+    /// the shorter axis. The footprint grows by the outer half of the rim.
+    #[allow(clippy::too_many_arguments)]
+    pub fn flat(
+        id: &str,
+        kind: DefectKind,
+        axial_m: f64,
+        clock_deg: f64,
+        length_m: f64,
+        width_m: f64,
+        amplitude_m: f64,
+        rim_m: f64,
+    ) -> DefectSpec {
+        // Along the shorter semi-axis c (at half maximum) the footprint is c + rim/2 and the
+        // profile is elliptic, so every axis scales by the same factor.
+        let c = 0.5 * length_m.min(width_m);
+        let grow = (c + 0.5 * rim_m) / c.max(1e-9);
+        DefectSpec {
+            id: id.into(),
+            kind,
+            axial_m,
+            clock_deg,
+            length_m: length_m * grow,
+            width_m: width_m * grow,
+            amplitude_m,
+            profile_exponent: 2.0,
+            rim_m: Some(rim_m),
+        }
+    }
+
+    /// A leakage opening `length_m` × `width_m` at the outer surface.
+    pub fn leakage(
+        id: &str,
+        axial_m: f64,
+        clock_deg: f64,
+        length_m: f64,
+        width_m: f64,
+    ) -> DefectSpec {
+        DefectSpec {
+            id: id.into(),
+            kind: DefectKind::Leakage,
+            axial_m,
+            clock_deg,
+            length_m,
+            width_m,
+            amplitude_m: 0.0,
+            profile_exponent: 2.0,
+            rim_m: None,
+        }
+    }
+
+    /// (length, width) in m: for a depression or attachment the axial extent and the arc length
+    /// on the nominal surface of the region displaced by at least half the peak (the half-maximum
+    /// contour is the footprint ellipse scaled by q½); for a leakage opening the hole at the
+    /// outer surface.
+    pub fn half_max_extent(&self) -> (f64, f64) {
+        match self.kind {
+            DefectKind::Leakage => (self.length_m, self.width_m),
+            _ => {
+                let q = Profile::of(self).q_half();
+                (self.length_m * q, self.width_m * q)
+            }
+        }
+    }
+}
+
+// ---- end SIMDEF ----
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -49,6 +183,10 @@ pub struct SegmentSpec {
     pub start_m: f64,
     pub length_m: f64,
     pub radius_m: f64,
+    /// Wall thickness of a hollow section, m (absent: solid, as every scene without a leakage
+    /// opening is drawn; a leakage scene gives its sections one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wall_m: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -70,6 +208,9 @@ pub struct SeabedSpec {
     pub grid_m: f64,
     pub x_range: [f64; 2],
     pub y_range: [f64; 2],
+    /// Sand levels per pipe stretch, added to the height field (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub relief: Option<ReliefSpec>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -93,6 +234,8 @@ pub mod material {
     pub const FLANGE: u8 = 3;
     pub const FACE: u8 = 4;
     pub const GROWTH: u8 = 5;
+    /// The bore and the cut faces of a leakage opening, seen through the hole.
+    pub const BORE: u8 = 6;
     /// Block faces: `BLOCK + 2·tier` for a tier's top, `+ 1` for its sides (one id per face
     /// kind and tier, so every step edge is a silhouette to the renderer).
     pub const BLOCK: u8 = 8;
@@ -125,6 +268,8 @@ struct Piece {
     r_hi: f64,
     /// Lipschitz bound of ρ − r_surf along a unit-speed ray.
     lipschitz: f64,
+    /// Leakage openings through this piece's wall (indices into `Scene::holes`).
+    holes: Vec<usize>,
 }
 
 #[derive(Debug, Clone)]
@@ -144,10 +289,18 @@ struct Defect {
     amp: f64,
     /// Nominal radius of the section it sits on.
     radius: f64,
-    m: f64,
+    profile: Profile,
 }
 
 impl Defect {
+    /// u² + w² (< 1 inside the footprint) at pipe-local axial x and clock angle θ.
+    #[inline]
+    fn footprint_q2(&self, x: f64, theta: f64) -> f64 {
+        let u = (x - self.x_c) / self.half_l;
+        let w = self.radius * wrap_angle(theta - self.theta_c) / self.half_w;
+        u * u + w * w
+    }
+
     /// (δ, ∂δ/∂x, ∂δ/∂θ) at pipe-local axial x and clock angle θ.
     #[inline]
     fn eval(&self, x: f64, theta: f64) -> (f64, f64, f64) {
@@ -160,17 +313,60 @@ impl Defect {
         if q2 >= 1.0 {
             return (0.0, 0.0, 0.0);
         }
-        let qm = q2.powf(0.5 * self.m);
+        let m = match self.profile {
+            Profile::Smooth { m } => m,
+            Profile::Flat { q1 } => {
+                let q = q2.sqrt();
+                if q <= q1 {
+                    return (self.amp, 0.0, 0.0);
+                }
+                let span = 1.0 - q1;
+                let (sin, cos) = (std::f64::consts::PI * (q - q1) / span).sin_cos();
+                let delta = self.amp * 0.5 * (1.0 + cos);
+                // df/dq / q, as below.
+                let k = -self.amp * 0.5 * std::f64::consts::PI * sin / (span * q);
+                return (
+                    delta,
+                    k * u / self.half_l,
+                    k * w * self.radius / self.half_w,
+                );
+            }
+        };
+        let qm = q2.powf(0.5 * m);
         let one = 1.0 - qm;
         let delta = self.amp * one * one;
         // d/dq (1 − q^m)² / q = −2 m q^(m−2) (1 − q^m)
-        let k = -2.0 * self.amp * self.m * q2.powf(0.5 * self.m - 1.0) * one;
+        let k = -2.0 * self.amp * m * q2.powf(0.5 * m - 1.0) * one;
         (
             delta,
             k * u / self.half_l,
             k * w * self.radius / self.half_w,
         )
     }
+}
+
+/// Ray parameters where the ray meets the infinite cylinder ρ = r about the local x axis.
+fn cylinder_roots(o: &Vector3<f64>, d: &Vector3<f64>, r: f64) -> Option<(f64, f64)> {
+    let a = d.y * d.y + d.z * d.z;
+    if a < 1e-18 {
+        return None;
+    }
+    let b = o.y * d.y + o.z * d.z;
+    let c = o.y * o.y + o.z * o.z - r * r;
+    let disc = b * b - a * c;
+    if disc < 0.0 {
+        return None;
+    }
+    let s = disc.sqrt();
+    Some(((-b - s) / a, (-b + s) / a))
+}
+
+/// The hit with its normal turned to face the incoming ray.
+fn face_ray(mut h: LocalHit, d: &Vector3<f64>) -> LocalHit {
+    if h.normal.dot(d) > 0.0 {
+        h.normal = -h.normal;
+    }
+    h
 }
 
 fn wrap_angle(a: f64) -> f64 {
@@ -193,6 +389,7 @@ struct Seabed {
     y0: f64,
     step: f64,
     c: Vec<f64>,
+    relief: Option<ReliefSpec>,
 }
 
 #[inline]
@@ -247,12 +444,26 @@ impl Seabed {
             y0,
             step,
             c,
+            relief: spec.relief.clone(),
         }
     }
 
-    /// (h, ∂h/∂x, ∂h/∂y).
+    /// (h, ∂h/∂x, ∂h/∂y): the B-spline roughness plus the relief.
     #[inline]
     fn eval(&self, x: f64, y: f64) -> (f64, f64, f64) {
+        let base = self.eval_base(x, y);
+        match &self.relief {
+            None => base,
+            Some(r) => {
+                let (h, hx, hy) = r.eval(x, y);
+                (base.0 + h, base.1 + hx, base.2 + hy)
+            }
+        }
+    }
+
+    /// The B-spline height field alone.
+    #[inline]
+    fn eval_base(&self, x: f64, y: f64) -> (f64, f64, f64) {
         let gx = (x - self.x0) / self.step;
         let gy = (y - self.y0) / self.step;
         let fx = noise::fast_floor(gx);
@@ -359,6 +570,10 @@ pub struct Scene {
     pieces: Vec<Piece>,
     faces: Vec<Face>,
     defects: Vec<Defect>,
+    /// Leakage openings (their `amp` is unused).
+    holes: Vec<Defect>,
+    /// Radius of the pipe's bore, reached only through an opening; `None` without openings.
+    bore: Option<f64>,
     seabed: Seabed,
     tex: noise::NoiseTable,
 }
@@ -411,10 +626,12 @@ impl Scene {
                 r_lo: s.radius_m,
                 r_hi: s.radius_m,
                 lipschitz: 1.0,
+                holes: Vec::new(),
             })
             .collect();
         let length = pieces.last().map(|p| p.x1).unwrap_or(0.0);
         let mut defects = Vec::new();
+        let mut holes = Vec::new();
         for d in &spec.defects {
             // A defect belongs to the section that holds its centre.
             let Some(pi) = pieces.iter().position(|p| {
@@ -426,8 +643,9 @@ impl Scene {
             let amp = match d.kind {
                 DefectKind::Depression => -d.amplitude_m.abs(),
                 DefectKind::Attachment => d.amplitude_m.abs(),
+                DefectKind::Leakage => 0.0,
             };
-            let m = d.profile_exponent.max(2.0);
+            let profile = Profile::of(d);
             let def = Defect {
                 x_c: d.axial_m,
                 theta_c: d.clock_deg.to_radians(),
@@ -435,15 +653,14 @@ impl Scene {
                 half_w: 0.5 * d.width_m.max(1e-6),
                 amp,
                 radius,
-                m,
+                profile,
             };
-            // Max |dg/dq| of (1 − q^m)², sampled.
-            let gmax = (1..1000)
-                .map(|k| {
-                    let q = k as f64 / 1000.0;
-                    2.0 * m * q.powf(m - 1.0) * (1.0 - q.powf(m))
-                })
-                .fold(0.0, f64::max);
+            if d.kind == DefectKind::Leakage {
+                pieces[pi].holes.push(holes.len());
+                holes.push(def);
+                continue;
+            }
+            let gmax = profile.max_slope();
             let slope = amp.abs() * gmax / def.half_l.min(def.half_w);
             let p = &mut pieces[pi];
             p.defects.push(defects.len());
@@ -477,6 +694,16 @@ impl Scene {
             }
         }
         let r_max = pieces.iter().map(|p| p.r_hi).fold(0.0, f64::max);
+        // One bore for the whole pipe, the narrowest section's; a leakage scene whose sections
+        // give no wall gets a wall of a fifth of the radius.
+        let bore = (!holes.is_empty()).then(|| {
+            pipe.segments
+                .iter()
+                .filter(|s| s.kind == SegmentKind::Section)
+                .map(|s| s.radius_m - s.wall_m.unwrap_or(0.2 * s.radius_m))
+                .fold(f64::INFINITY, f64::min)
+                .max(1e-4)
+        });
         Scene {
             spec: spec.clone(),
             origin: Point3::from(pipe.start),
@@ -486,6 +713,8 @@ impl Scene {
             pieces,
             faces,
             defects,
+            holes,
+            bore,
             seabed: Seabed::new(&spec.seabed),
             tex: noise::NoiseTable::new(spec.texture_seed),
         }
@@ -621,6 +850,9 @@ impl Scene {
         if a < 1e-18 || self.pieces.is_empty() {
             return None;
         }
+        if let Some(inside) = self.ray_from_inside(o, d, t_max) {
+            return inside.map(|h| face_ray(h, d));
+        }
         let b = o.y * d.y + o.z * d.z;
         let c0 = o.y * o.y + o.z * o.z;
         let roots = |r: f64| -> Option<(f64, f64)> {
@@ -666,6 +898,13 @@ impl Scene {
                             s_end
                         };
                         if let Some(h) = self.march_piece(piece, o, d, s0, s_stop) {
+                            let h = match self.opening_at(piece, &h.p) {
+                                Some(k) => match self.opening_passage(k, o, d, h.t, t_best) {
+                                    Some(h) => h,
+                                    None => continue,
+                                },
+                                None => h,
+                            };
                             if h.t < t_best {
                                 t_best = h.t;
                                 best = Some(h);
@@ -680,6 +919,13 @@ impl Scene {
                     if t > EPS_T && t < t_best {
                         let p = o + d * t;
                         if p.x >= piece.x0 && p.x <= piece.x1 {
+                            if let Some(k) = self.opening_at(piece, &p) {
+                                if let Some(h) = self.opening_passage(k, o, d, t, t_best) {
+                                    t_best = h.t;
+                                    best = Some(h);
+                                }
+                                break;
+                            }
                             let rho = (p.y * p.y + p.z * p.z).sqrt();
                             t_best = t;
                             best = Some(LocalHit {
@@ -715,13 +961,172 @@ impl Scene {
                 }
             }
         }
-        best.map(|mut h| {
-            if h.normal.dot(d) > 0.0 {
-                h.normal = -h.normal;
+        best.map(|h| face_ray(h, d))
+    }
+
+    // ---- SIMDEF: rays through leakage openings ----
+
+    /// The opening of `piece` whose footprint holds the pipe-local point `p`, if any.
+    fn opening_at(&self, piece: &Piece, p: &Vector3<f64>) -> Option<usize> {
+        if piece.holes.is_empty() {
+            return None;
+        }
+        let theta = Self::clock_angle(p.y, p.z);
+        piece
+            .holes
+            .iter()
+            .copied()
+            .find(|&k| self.holes[k].footprint_q2(p.x, theta) < 1.0)
+    }
+
+    /// Whether (axial x, clock θ) lies in a leakage opening (pipe-local, m and rad).
+    pub fn in_opening(&self, x: f64, theta: f64) -> bool {
+        self.holes.iter().any(|h| h.footprint_q2(x, theta) < 1.0)
+    }
+
+    /// Radius of the bore behind the leakage openings, m (`None`: no openings).
+    pub fn bore_radius(&self) -> Option<f64> {
+        self.bore
+    }
+
+    /// A ray starting inside the pipe's wall envelope: in the bore or inside an opening (the
+    /// shadow rays of points seen through an opening). `None`: the origin is outside.
+    fn ray_from_inside(
+        &self,
+        o: &Vector3<f64>,
+        d: &Vector3<f64>,
+        t_max: f64,
+    ) -> Option<Option<LocalHit>> {
+        let bore = self.bore?;
+        if o.x < 0.0 || o.x > self.length {
+            return None;
+        }
+        let rho = o.y.hypot(o.z);
+        if rho < bore {
+            return Some(self.bore_exit(o, d, EPS_T, t_max));
+        }
+        let piece = self.pieces.iter().find(|p| o.x >= p.x0 && o.x <= p.x1)?;
+        if rho >= piece.radius {
+            return None;
+        }
+        let k = self.opening_at(piece, o)?;
+        Some(self.opening_passage(k, o, d, EPS_T, t_max))
+    }
+
+    /// Follows a ray that is inside opening `k` at `t_a` (between the bore and the outer
+    /// surface): it meets the opening's cut face, or enters the bore and meets its far wall,
+    /// or leaves through the opening (`None`).
+    fn opening_passage(
+        &self,
+        k: usize,
+        o: &Vector3<f64>,
+        d: &Vector3<f64>,
+        t_a: f64,
+        t_lim: f64,
+    ) -> Option<LocalHit> {
+        let hole = &self.holes[k];
+        let bore = self.bore?;
+        let (_, t_out) = cylinder_roots(o, d, hole.radius)?;
+        let (end, into_bore) = match cylinder_roots(o, d, bore) {
+            Some((b0, _)) if b0 > t_a => (b0, true),
+            _ => (t_out, false),
+        };
+        let q2_at = |t: f64| {
+            let p = o + d * t;
+            hole.footprint_q2(p.x, Self::clock_angle(p.y, p.z))
+        };
+        // The cut face is where the ray leaves the footprint; the wall is a few mm of ray, so
+        // 48 samples cannot step over the face (q² is smooth and the footprint convex in (x, θ)).
+        const SAMPLES: usize = 48;
+        let mut prev = t_a;
+        for i in 1..=SAMPLES {
+            let t = t_a + (end - t_a) * i as f64 / SAMPLES as f64;
+            if q2_at(t) < 1.0 {
+                prev = t;
+                continue;
             }
-            h
+            let (mut lo, mut hi) = (prev, t);
+            for _ in 0..60 {
+                let mid = 0.5 * (lo + hi);
+                if q2_at(mid) < 1.0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            let t_face = 0.5 * (lo + hi);
+            if t_face <= EPS_T || t_face >= t_lim {
+                return None;
+            }
+            let p = o + d * t_face;
+            let rho2 = p.y * p.y + p.z * p.z;
+            let u = (p.x - hole.x_c) / hole.half_l;
+            let w =
+                hole.radius * wrap_angle(Self::clock_angle(p.y, p.z) - hole.theta_c) / hole.half_w;
+            // ∇(u² + w²) with ∇θ = (0, −z, y)/ρ².
+            let g_theta = 2.0 * w * hole.radius / hole.half_w;
+            let normal = Vector3::new(
+                2.0 * u / hole.half_l,
+                -g_theta * p.z / rho2,
+                g_theta * p.y / rho2,
+            )
+            .normalize();
+            return Some(LocalHit {
+                t: t_face,
+                normal,
+                material: material::BORE,
+                p,
+            });
+        }
+        if into_bore {
+            self.bore_exit(o, d, end, t_lim)
+        } else {
+            None
+        }
+    }
+
+    /// A ray inside the bore from `t_from` on: the bore's far wall, an end cap from inside, or
+    /// another opening it leaves through.
+    fn bore_exit(
+        &self,
+        o: &Vector3<f64>,
+        d: &Vector3<f64>,
+        t_from: f64,
+        t_lim: f64,
+    ) -> Option<LocalHit> {
+        let bore = self.bore?;
+        let (_, b1) = cylinder_roots(o, d, bore)?;
+        let p = o + d * b1;
+        if p.x < 0.0 || p.x > self.length {
+            if d.x.abs() < 1e-15 {
+                return None;
+            }
+            let x_cap = if d.x > 0.0 { self.length } else { 0.0 };
+            let t = (x_cap - o.x) / d.x;
+            return (t > t_from && t < t_lim).then(|| LocalHit {
+                t,
+                normal: Vector3::x(),
+                material: material::FACE,
+                p: o + d * t,
+            });
+        }
+        if b1 <= t_from || b1 >= t_lim {
+            return None;
+        }
+        let piece = self.pieces.iter().find(|q| p.x >= q.x0 && p.x <= q.x1)?;
+        if let Some(k) = self.opening_at(piece, &p) {
+            return self.opening_passage(k, o, d, b1, t_lim);
+        }
+        let rho = p.y.hypot(p.z);
+        Some(LocalHit {
+            t: b1,
+            normal: Vector3::new(0.0, p.y / rho, p.z / rho),
+            material: material::BORE,
+            p,
         })
     }
+
+    // ---- end SIMDEF ----
 
     /// Whether the ray segment [s0, s1] passes over any defect footprint of the piece (the
     /// polar angle of a point moving on a line is monotonic, so end angles bound it).
@@ -926,6 +1331,12 @@ impl Scene {
                 let a = 0.3 + self.tex.fbm(4, u, v, &GROWTH, footprint);
                 (a.clamp(0.05, 0.95), 0.0)
             }
+            material::BORE => {
+                // The unpainted inside and the cut, dull and in the pipe's own shade.
+                const STEEL: [[f64; 2]; 2] = [[0.004, 0.04], [0.001, 0.03]];
+                let a = 0.25 + self.tex.fbm(6, u, v, &STEEL, footprint);
+                (a.clamp(0.05, 0.95), 0.05)
+            }
             m if material::is_block(m) => {
                 // Machined and painted: a mottled finish with detail down to the sub-mm scale
                 // the image aid tracks, darker on the sides than on the tops.
@@ -966,7 +1377,16 @@ impl Scene {
         };
         let mut best = f64::INFINITY;
         for piece in &self.pieces {
-            let d = if l.x >= piece.x0 && l.x <= piece.x1 {
+            let opening = (rho <= piece.radius)
+                .then(|| self.opening_at(piece, &l))
+                .flatten();
+            let d = if let (Some(k), Some(bore)) = (opening, self.bore) {
+                // In an opening: the bore below, or the cut face beside (first order).
+                let hole = &self.holes[k];
+                let to_face =
+                    (1.0 - hole.footprint_q2(l.x, theta).sqrt()) * hole.half_l.min(hole.half_w);
+                (rho - bore).abs().min(to_face)
+            } else if l.x >= piece.x0 && l.x <= piece.x1 {
                 let (r, rx, rt) = self.piece_radius(piece, l.x, theta);
                 let g2 = rx * rx + (rt / piece.radius) * (rt / piece.radius);
                 (rho - r).abs() / (1.0 + g2).sqrt()

@@ -1,12 +1,13 @@
 //! `truth.json` (`"format": "uwsld-truth/1"`): what the simulated log really shows. Field names
 //! match report.json wherever both hold the same quantity (`pipe.diameter_mm`, `length_mm`, …).
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 use super::block::{BlockSpec, TierSpec};
 use super::motion::Trajectory;
-use super::scene::{Scene, SceneSpec};
+use super::relief;
+use super::scene::{DefectKind, Scene, SceneSpec, SegmentKind, SegmentSpec};
 use super::sensors::{DvlTruth, ImuTruth};
 use super::servo::ServoMotion;
 use super::SimOptions;
@@ -143,6 +144,20 @@ pub struct SegmentTruth {
     pub start_mm: f64,
     pub length_mm: f64,
     pub diameter_mm: f64,
+    /// "normal" | "buried" | "exposed" | "suspended" ([`super::relief::state_of`]).
+    #[serde(default)]
+    pub state: String,
+    /// Seabed level under the axis (as if the pipe were absent) minus the segment's bottom,
+    /// mean over its central 60 %, mm; negative = a gap.
+    #[serde(default)]
+    pub embedment_mm: f64,
+    /// Suspended only: −embedment, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gap_mm: Option<f64>,
+    /// Suspended only: summed length of the contiguous run of suspended segments this one
+    /// belongs to, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub span_length_mm: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -154,27 +169,132 @@ pub struct PipeTruth {
     /// Axis in the sim world; `point` is the pipe start.
     pub axis: AxisTruth,
     pub segments: Vec<SegmentTruth>,
-    /// Per section: "suspended" (resting on its flanges, clear of the sand) or "normal".
-    pub section_states: Vec<String>,
 }
 
+/// One defect as report.json names it (the session-6 contract): dimensions at half the peak
+/// radial displacement ([`super::scene::DefectSpec::half_max_extent`]); the older names still load.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DefectTruth {
     pub id: String,
-    /// "depression" | "attachment"
+    /// "depression" | "attachment" | "leakage"
     pub kind: String,
-    pub axial_position_mm: f64,
-    /// 0 = top, clockwise looking along the axis direction.
-    pub clock_position_deg: f64,
+    /// Centre from the pipe start along the axis, mm.
+    #[serde(alias = "axial_position_mm")]
+    pub axial_mm: f64,
+    /// 0 = top, clockwise looking along the axis direction, in [0, 360).
+    #[serde(alias = "clock_position_deg")]
+    pub clock_deg: f64,
     pub length_mm: f64,
     pub width_mm: f64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub depth_mm: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub height_mm: Option<f64>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub depth_percent_od: Option<f64>,
+    /// 100 · depth / the section's OD.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        alias = "depth_percent_od"
+    )]
+    pub depth_pct_od: Option<f64>,
 }
+
+// ---- SIMDEF: defect and segment-state truth from the true geometry ----
+
+/// m → mm, rounded to the nanometre so that designed values read as written (285 mm, not
+/// 285.00000000000006); far below anything a measurement resolves.
+fn mm(v_m: f64) -> f64 {
+    (v_m * 1e9).round() / 1e6
+}
+
+/// The truth of every defect the scene draws (those whose centre lies on a section).
+pub fn defect_truths(spec: &SceneSpec) -> Vec<DefectTruth> {
+    let sections: Vec<&SegmentSpec> = spec
+        .pipe
+        .iter()
+        .flat_map(|p| &p.segments)
+        .filter(|s| s.kind == SegmentKind::Section)
+        .collect();
+    spec.defects
+        .iter()
+        .filter_map(|d| {
+            let section = sections
+                .iter()
+                .find(|s| d.axial_m >= s.start_m && d.axial_m < s.start_m + s.length_m)?;
+            let od_mm = 2e3 * section.radius_m;
+            let (length, width) = d.half_max_extent();
+            let peak_mm = mm(d.amplitude_m.abs());
+            let (kind, depth, height) = match d.kind {
+                DefectKind::Depression => ("depression", Some(peak_mm), None),
+                DefectKind::Attachment => ("attachment", None, Some(peak_mm)),
+                DefectKind::Leakage => ("leakage", None, None),
+            };
+            Some(DefectTruth {
+                id: d.id.clone(),
+                kind: kind.into(),
+                axial_mm: mm(d.axial_m),
+                clock_deg: d.clock_deg.rem_euclid(360.0),
+                length_mm: mm(length),
+                width_mm: mm(width),
+                depth_mm: depth,
+                height_mm: height,
+                depth_pct_od: depth.map(|v| 100.0 * v / od_mm),
+            })
+        })
+        .collect()
+}
+
+/// Every segment with its seabed state: the embedment measured on the true seabed under the
+/// axis against the segment's true bottom.
+pub fn segment_truths(scene: &Scene) -> Vec<SegmentTruth> {
+    let Some(pipe) = &scene.spec().pipe else {
+        return Vec::new();
+    };
+    let mut out: Vec<SegmentTruth> = pipe
+        .segments
+        .iter()
+        .map(|s| {
+            let mid = scene.from_local(&Vector3::new(s.start_m + 0.5 * s.length_m, 0.0, 0.0));
+            let bottom = mid.z - s.radius_m;
+            let sand = relief::mean_seabed_under_axis(scene, s.start_m, s.start_m + s.length_m);
+            let embedment_mm = mm(sand - bottom);
+            let diameter_mm = 2e3 * s.radius_m;
+            let state = relief::state_of(embedment_mm, diameter_mm);
+            SegmentTruth {
+                kind: match s.kind {
+                    SegmentKind::Section => "section".into(),
+                    SegmentKind::Flange => "flange".into(),
+                },
+                start_mm: s.start_m * 1e3,
+                length_mm: s.length_m * 1e3,
+                diameter_mm,
+                state: state.into(),
+                embedment_mm,
+                gap_mm: (state == "suspended").then_some(-embedment_mm),
+                span_length_mm: None,
+            }
+        })
+        .collect();
+    // Runs of suspended neighbours form one free span.
+    let mut i = 0;
+    while i < out.len() {
+        if out[i].state != "suspended" {
+            i += 1;
+            continue;
+        }
+        let j = (i..out.len())
+            .find(|&k| out[k].state != "suspended")
+            .unwrap_or(out.len());
+        let span: f64 = out[i..j].iter().map(|s| s.length_mm).sum();
+        out[i..j]
+            .iter_mut()
+            .for_each(|s| s.span_length_mm = Some(span));
+        i = j;
+    }
+    out
+}
+
+// ---- end SIMDEF ----
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MotionTruth {
