@@ -1,9 +1,10 @@
 //! The simulator's defects, leakage openings and seabed relief against analytic geometry and
 //! the contract's definitions (fast: scene queries only, no rendering of whole runs).
-use nalgebra::Vector3;
+use nalgebra::{Point3, Vector3};
 use uwsld::sim::config::ScenarioConfig;
+use uwsld::sim::render::Renderer;
 use uwsld::sim::scene::{material, DefectKind, DefectSpec, SegmentKind};
-use uwsld::sim::{scene_spec, truth, Scene, SceneSpec};
+use uwsld::sim::{plan, scene_spec, truth, Plan, Scene, SceneSpec, SimOptions};
 
 fn scene_of(name: &str) -> (SceneSpec, Scene) {
     let cfg = ScenarioConfig::by_name(name).unwrap();
@@ -420,5 +421,127 @@ fn pipeline_a_is_defect_free_and_tiny_keeps_its_two_smooth_defects() {
         "seabed-states-b",
     ] {
         assert!(uwsld::sim::scenario_names().contains(&name), "{name}");
+    }
+}
+
+/// Base pose time at which the laser sheet passes through `target` (sim world).
+fn time_for_sheet_through(p: &Plan, r: &Renderer, target: &Point3<f64>) -> f64 {
+    let mut t = p.t_first;
+    for _ in 0..20 {
+        let cam = p.traj.pose(t) * r.t_base_cam();
+        let e = cam * r.sheet().emitter;
+        let n = cam.rotation * r.sheet().normal;
+        t += n.dot(&(target - e)) / (n.x * p.cfg.motion.speed_m_s);
+    }
+    t
+}
+
+/// Intensity-weighted stripe row in one column around its peak (background removed linearly).
+fn stripe_row(img: &[f32], w: usize, h: usize, col: usize) -> f64 {
+    let column: Vec<f64> = (0..h).map(|y| img[y * w + col] as f64).collect();
+    let peak = (4..h - 4)
+        .max_by(|&a, &b| column[a].total_cmp(&column[b]))
+        .unwrap();
+    let (lo, hi) = (peak - 4, peak + 4);
+    let (b0, b1) = (column[lo], column[hi]);
+    let (mut sw, mut swy) = (0.0, 0.0);
+    for (y, c) in column.iter().enumerate().take(hi + 1).skip(lo) {
+        let bg = b0 + (b1 - b0) * (y - lo) as f64 / (hi - lo) as f64;
+        let v = (c - bg).max(0.0);
+        sw += v;
+        swy += v * y as f64;
+    }
+    swy / sw
+}
+
+/// One 320×240 frame of pipeline-a-defects with the stripe over the attachment A4 and over
+/// the depression A5: in the column of each defect's centre the stripe lies where the sheet
+/// meets the defect's flat top or bottom (R ± amplitude), not where it meets the nominal pipe.
+#[test]
+fn the_rendered_stripe_rises_over_an_attachment_and_dips_into_a_depression() {
+    let opts = SimOptions {
+        width: Some(320),
+        height: Some(240),
+        ..SimOptions::named("pipeline-a-defects", 3)
+    };
+    let p = plan(&opts).unwrap();
+    let r = Renderer::new(&p.cfg, p.cam.clone(), &p.scene);
+    let (w, h) = (p.cam.width as usize, p.cam.height as usize);
+    for (id, sign) in [("A4", 1.0), ("A5", -1.0)] {
+        let d = p.spec.defects.iter().find(|d| d.id == id).unwrap();
+        let theta = d.clock_deg.to_radians();
+        let on_radius = |rho: f64| {
+            p.scene
+                .from_local(&(Vector3::new(d.axial_m, 0.0, 0.0) + radial(theta) * rho))
+        };
+        let r0 = 0.025;
+        let top = on_radius(r0 + sign * d.amplitude_m);
+        let pose = p.traj.pose(time_for_sheet_through(&p, &r, &top));
+        let cam = pose * r.t_base_cam();
+        let img = r.render_radiance(&pose, None);
+        let (u, v_defect) = p.cam.project(&(cam.inverse() * top)).unwrap();
+        // Where the same sheet meets the nominal surface along the same clock line.
+        let e = cam * r.sheet().emitter;
+        let n = cam.rotation * r.sheet().normal;
+        let nominal_at = |x: f64| {
+            p.scene
+                .from_local(&(Vector3::new(x, 0.0, 0.0) + radial(theta) * r0))
+        };
+        let (a, b) = (nominal_at(d.axial_m - 0.02), nominal_at(d.axial_m + 0.02));
+        let s = n.dot(&(e - a)) / n.dot(&(b - a));
+        let nominal = a + (b - a) * s;
+        let (_, v_nominal) = p.cam.project(&(cam.inverse() * nominal)).unwrap();
+        let found = stripe_row(&img, w, h, u.round() as usize);
+        eprintln!(
+            "{id}: stripe row {found:.2}, defect surface {v_defect:.2}, nominal {v_nominal:.2} (col {u:.1})"
+        );
+        assert!(
+            (v_defect - v_nominal).abs() > 1.0,
+            "{id}: the defect moves the stripe < 1 px"
+        );
+        assert!(
+            (found - v_defect).abs() < 0.3,
+            "{id}: stripe at row {found}, defect surface projects to {v_defect}"
+        );
+    }
+}
+
+/// Rays from a camera-like point above the pipe over each leakage opening: every hit lies on a
+/// true surface (the bore and the cut faces included), and some see the bore.
+#[test]
+fn points_seen_through_an_opening_lie_on_the_bore_or_its_cut_faces() {
+    for (name, id) in [("pipeline-b-defects", "B1"), ("leakage-a", "L1")] {
+        let (spec, scene) = scene_of(name);
+        let d = spec.defects.iter().find(|d| d.id == id).unwrap();
+        let r0 = section_radius(&spec, d);
+        let eye = scene.from_local(&Vector3::new(d.axial_m - 0.03, 0.01, r0 + 0.3));
+        let mut bore_hits = 0;
+        let n = 41;
+        for i in 0..n {
+            for j in 0..n {
+                let x = d.axial_m + d.length_m * (i as f64 / (n - 1) as f64 - 0.5) * 1.4;
+                let theta = d.clock_deg.to_radians()
+                    + d.width_m / r0 * (j as f64 / (n - 1) as f64 - 0.5) * 1.4;
+                let target = scene.from_local(&(Vector3::new(x, 0.0, 0.0) + radial(theta) * r0));
+                let dir = (target - eye).normalize();
+                let Some(hit) = scene.intersect(&eye, &dir, 2.0) else {
+                    panic!("{name}: a ray towards the pipe top met nothing");
+                };
+                if hit.material == material::BORE {
+                    bore_hits += 1;
+                }
+                let dist = scene.surface_distance(hit.point);
+                assert!(
+                    dist < 2e-6,
+                    "{name}: material {} off the surface by {dist}",
+                    hit.material
+                );
+            }
+        }
+        eprintln!(
+            "{name}: {bore_hits} of {} rays see the bore or a cut face",
+            n * n
+        );
+        assert!(bore_hits > n * n / 4, "{name}: {bore_hits}");
     }
 }

@@ -1377,14 +1377,15 @@ impl Scene {
         };
         let mut best = f64::INFINITY;
         for piece in &self.pieces {
-            let opening = (rho <= piece.radius)
-                .then(|| self.opening_at(piece, &l))
-                .flatten();
-            let d = if let (Some(k), Some(bore)) = (opening, self.bore) {
-                // In an opening: the bore below, or the cut face beside (first order).
-                let hole = &self.holes[k];
-                let to_face =
-                    (1.0 - hole.footprint_q2(l.x, theta).sqrt()) * hole.half_l.min(hole.half_w);
+            // In an opening (its cut faces included, q² = 1 up to rounding): the bore below or
+            // the cut face beside, first order.
+            let opening = piece
+                .holes
+                .iter()
+                .map(|&k| (&self.holes[k], self.holes[k].footprint_q2(l.x, theta)))
+                .find(|(_, q2)| *q2 < 1.0 + 1e-6 && rho <= piece.radius);
+            let d = if let (Some((hole, q2)), Some(bore)) = (opening, self.bore) {
+                let to_face = (1.0 - q2.sqrt()).abs() * hole.half_l.min(hole.half_w);
                 (rho - bore).abs().min(to_face)
             } else if l.x >= piece.x0 && l.x <= piece.x1 {
                 let (r, rx, rt) = self.piece_radius(piece, l.x, theta);
@@ -1397,6 +1398,12 @@ impl Scene {
         }
         for f in &self.faces {
             best = best.min(seg(f.x, f.r_in, f.x, f.r_out));
+        }
+        if let Some(bore) = self.bore {
+            // A pipe with openings is hollow: its bore is a surface along the whole length.
+            if l.x >= 0.0 && l.x <= self.length {
+                best = best.min((rho - bore).abs());
+            }
         }
         best
     }
