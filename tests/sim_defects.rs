@@ -54,6 +54,8 @@ fn flat_profile(q: f64, q1: f64) -> f64 {
     }
 }
 
+const SEABED_SCENARIOS: [&str; 2] = ["seabed-states-a", "seabed-states-b"];
+
 const DEFECT_SCENARIOS: [&str; 4] = [
     "pipeline-a-defects",
     "pipeline-b-defects",
@@ -175,20 +177,15 @@ fn truth_length_and_width_are_the_half_maximum_extents_of_the_surface() {
             let wid = r
                 * (half_crossing(&around, peak, theta, theta + reach_t)
                     - half_crossing(&around, peak, theta, theta - reach_t));
-            assert!(
-                (len * 1e3 - t.length_mm).abs() < 1e-6,
-                "{name} {}: scanned length {} mm, truth {}",
-                d.id,
-                len * 1e3,
-                t.length_mm
-            );
-            assert!(
-                (wid * 1e3 - t.width_mm).abs() < 1e-6,
-                "{name} {}: scanned width {} mm, truth {}",
-                d.id,
-                wid * 1e3,
-                t.width_mm
-            );
+            for (what, scanned, truth) in [("length", len, t.length_mm), ("width", wid, t.width_mm)]
+            {
+                assert!(
+                    (scanned * 1e3 - truth).abs() < 1e-6,
+                    "{name} {}: scanned {what} {} mm, truth {truth}",
+                    d.id,
+                    scanned * 1e3
+                );
+            }
             let peak_mm = peak * 1e3;
             match d.kind {
                 DefectKind::Depression => {
@@ -387,6 +384,19 @@ fn seabed_states_follow_the_sand_under_each_section() {
                     assert!(relief(x, y).abs() < 1e-12, "{name} ({x}, {y})");
                 }
             }
+            // Camera-like rays over the steps (the steepest sand) all meet a true surface.
+            for x in [-0.03, 0.1, 0.165, 0.25, 0.335, 0.53] {
+                for k in 0..21 {
+                    let y = -0.2 + 0.02 * k as f64;
+                    let eye = Point3::new(x - 0.02, y * 0.5, 0.37);
+                    let dir = (Point3::new(x, y, 0.0) - eye).normalize();
+                    let hit = scene
+                        .intersect(&eye, &dir, 2.0)
+                        .unwrap_or_else(|| panic!("{name}: the ray to ({x}, {y}) met nothing"));
+                    let dist = scene.surface_distance(hit.point);
+                    assert!(dist < 2e-6, "{name} ({x}, {y}): {dist} off a surface");
+                }
+            }
             // The pipe itself stays where it rests on the base seabed.
             let plain = scene_spec(&ScenarioConfig::pipeline_a(), seed);
             assert_eq!(plain.pipe.as_ref().unwrap().start, pipe.start);
@@ -412,15 +422,8 @@ fn pipeline_a_is_defect_free_and_tiny_keeps_its_two_smooth_defects() {
     assert!(!text.contains("rim_m") && !text.contains("wall_m") && !text.contains("relief"));
     let back: SceneSpec = serde_json::from_str(&text).unwrap();
     assert_eq!(back, spec);
-    for name in [
-        "pipeline-a-defects",
-        "pipeline-b-defects",
-        "leakage-a",
-        "attachment-a",
-        "seabed-states-a",
-        "seabed-states-b",
-    ] {
-        assert!(uwsld::sim::scenario_names().contains(&name), "{name}");
+    for name in DEFECT_SCENARIOS.iter().chain(&SEABED_SCENARIOS) {
+        assert!(uwsld::sim::scenario_names().contains(name), "{name}");
     }
 }
 
@@ -436,22 +439,13 @@ fn time_for_sheet_through(p: &Plan, r: &Renderer, target: &Point3<f64>) -> f64 {
     t
 }
 
-/// Intensity-weighted stripe row in one column around its peak (background removed linearly).
+/// Stripe row in one column: the brightest row refined by a parabola through it and its
+/// neighbours.
 fn stripe_row(img: &[f32], w: usize, h: usize, col: usize) -> f64 {
-    let column: Vec<f64> = (0..h).map(|y| img[y * w + col] as f64).collect();
-    let peak = (4..h - 4)
-        .max_by(|&a, &b| column[a].total_cmp(&column[b]))
-        .unwrap();
-    let (lo, hi) = (peak - 4, peak + 4);
-    let (b0, b1) = (column[lo], column[hi]);
-    let (mut sw, mut swy) = (0.0, 0.0);
-    for (y, c) in column.iter().enumerate().take(hi + 1).skip(lo) {
-        let bg = b0 + (b1 - b0) * (y - lo) as f64 / (hi - lo) as f64;
-        let v = (c - bg).max(0.0);
-        sw += v;
-        swy += v * y as f64;
-    }
-    swy / sw
+    let at = |y: usize| img[y * w + col] as f64;
+    let peak = (1..h - 1).max_by(|&a, &b| at(a).total_cmp(&at(b))).unwrap();
+    let (a, b, c) = (at(peak - 1), at(peak), at(peak + 1));
+    peak as f64 + 0.5 * (a - c) / (a - 2.0 * b + c)
 }
 
 /// One 320×240 frame of pipeline-a-defects with the stripe over the attachment A4 and over
