@@ -405,6 +405,17 @@ fn seabed_states_follow_the_sand_under_each_section() {
 }
 
 #[test]
+fn the_plain_pipes_lie_exposed_5_mm_deep() {
+    for name in ["leakage-a", "attachment-a"] {
+        let (_, scene) = scene_of(name);
+        let segments = truth::segment_truths(&scene);
+        assert_eq!(segments.len(), 1);
+        assert_eq!(segments[0].state, "exposed", "{name}");
+        assert!((segments[0].embedment_mm - 5.0).abs() < 1e-6, "{name}");
+    }
+}
+
+#[test]
 fn pipeline_a_is_defect_free_and_tiny_keeps_its_two_smooth_defects() {
     let (spec, _) = scene_of("pipeline-a");
     assert!(spec.defects.is_empty());

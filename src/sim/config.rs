@@ -914,13 +914,19 @@ impl ScenarioConfig {
         c
     }
 
-    /// One plain pipe `length_m` long of OD 110 mm (no flanges), resting on its ends.
+    /// One plain pipe `length_m` long of OD 110 mm (no flanges), lying 5 mm deep in the sand
+    /// (exposed, mid-class: resting on its ends alone it would hover 1–2.5 mm above the sand
+    /// between them, next to the −3 mm suspended threshold).
     fn plain_pipe(name: &str, length_m: f64) -> Self {
         let mut c = Self::pipeline_a();
         c.name = name.into();
         c.scene.pipe_diameter_m = 0.110;
         c.scene.sections = 1;
         c.scene.section_length_m = length_m;
+        c.scene.relief = Some(ReliefConfig {
+            section_embedment_m: vec![0.005],
+            ..ReliefConfig::default()
+        });
         c
     }
 
