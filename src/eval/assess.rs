@@ -260,6 +260,7 @@ mod tests {
                     start_m: 0.0,
                     length_m: 0.3,
                     radius_m: 0.025,
+                    wall_m: None,
                 }],
             }),
             block: None,
@@ -270,6 +271,7 @@ mod tests {
                 grid_m: 0.01,
                 x_range: [-0.1, 0.4],
                 y_range: [-0.2, 0.2],
+                relief: None,
             },
             texture_seed: 1,
         })
