@@ -76,6 +76,7 @@ fn depression(id: &str, axial: f64, clock: f64, l: f64, w: f64, a: f64) -> Defec
         width_m: w,
         amplitude_m: a,
         profile_exponent: 2.0,
+        rim_m: None,
     }
 }
 fn attachment(id: &str, axial: f64, clock: f64, l: f64, w: f64, a: f64) -> DefectSpec {
@@ -116,6 +117,7 @@ impl Scan {
                     start_m: start,
                     length_m: len,
                     radius_m: r,
+                    wall_m: None,
                 };
                 start += len;
                 s
@@ -138,6 +140,7 @@ impl Scan {
                 grid_m: 0.01,
                 x_range: [-0.5 * length - 0.1, 0.5 * length + 0.1],
                 y_range: [-0.2, 0.2],
+                relief: None,
             },
             texture_seed: 3,
         };
@@ -291,6 +294,7 @@ fn truth_of(scene: &Scene, d: &DefectSpec, nominal: f64) -> Truth {
         kind: match d.kind {
             scene::DefectKind::Depression => DefectKind::Depression,
             scene::DefectKind::Attachment => DefectKind::Attachment,
+            scene::DefectKind::Leakage => DefectKind::Leakage,
         },
         axial_mm: 1e3 * 0.5 * (xl + xr),
         clock_deg: (0.5 * (tl + tr)).to_degrees().rem_euclid(360.0),
