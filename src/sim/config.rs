@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::block::TierSpec;
+use super::curved::{BendPiece, BendSpec, CurvedConfig};
 use super::scene::{DefectKind, DefectSpec};
 
 /// Everything that defines one simulated run.
@@ -165,6 +166,9 @@ pub struct SceneConfig {
     pub seabed_grid_m: f64,
     /// The stepped block instead of the pipe (`None`: the pipe).
     pub block: Option<BlockConfig>,
+    /// A curved pipe (its own sections; `None`: the straight pipe of equal sections above).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub curved: Option<CurvedConfig>,
 }
 
 /// The stepped calibration block (paper table 9). Its frame: u along the direction of travel,
@@ -378,6 +382,8 @@ pub const SCENARIOS: &[&str] = &[
     "block-translation",
     "block-translation-rotation",
     "block-translation-rotation-variable",
+    "curved-a",
+    "curved-b",
 ];
 
 /// block-rotation's sweep, sheet angles (degrees): from the stripe 10 mm beyond the block's far
@@ -482,6 +488,7 @@ impl ScenarioConfig {
                 seabed_octaves: vec![[0.12, 1.6e-3], [0.05, 0.8e-3], [0.02, 0.35e-3]],
                 seabed_grid_m: 0.004,
                 block: None,
+                curved: None,
             },
             imu: ImuConfig {
                 rate_hz: 200.0,
@@ -746,6 +753,64 @@ impl ScenarioConfig {
         c
     }
 
+    // ---- curved pipes (src/sim/curved.rs) ----
+
+    /// Paper table 11's Curved A: sections of 200 and 280 mm along the centreline joined by
+    /// pipeline A's flange, on one horizontal bend of radius 1.0 m (the centreline sags 30 mm
+    /// from its chord).
+    pub fn curved_a() -> Self {
+        Self::curved(
+            "curved-a",
+            vec![0.200, 0.280],
+            vec![BendPiece {
+                length_m: 0.490,
+                curvature_per_m: 1.0,
+            }],
+        )
+    }
+
+    /// Paper table 11's Curved B: sections of 243 and 335 mm, an S: the first section and half
+    /// the flange bend left, the rest right, both at radius 0.8 m.
+    pub fn curved_b() -> Self {
+        Self::curved(
+            "curved-b",
+            vec![0.243, 0.335],
+            vec![
+                BendPiece {
+                    length_m: 0.248,
+                    curvature_per_m: 1.25,
+                },
+                BendPiece {
+                    length_m: 0.340,
+                    curvature_per_m: -1.25,
+                },
+            ],
+        )
+    }
+
+    /// Pipeline A's camera, sensors and 3 mm/s, no defects, the curved pipe resting on its
+    /// flange. The track runs parallel to the chord, moved sideways to the middle of the
+    /// centreline's deviation from the chord (plus pipeline A's 4 mm), so the pipe stays within
+    /// ±15 mm (curved-a) of the track: the in-water view spans ±0.31 · range across track,
+    /// ±100 mm at the pipe top.
+    fn curved(name: &str, section_lengths_m: Vec<f64>, pieces: Vec<BendPiece>) -> Self {
+        let mut c = Self::pipeline_a();
+        c.name = name.into();
+        c.scene.defects = Vec::new();
+        let curved = CurvedConfig {
+            section_lengths_m,
+            bend: BendSpec { pieces },
+        };
+        let [lo, hi] = curved.chord_offsets_m(
+            0.5 * c.scene.pipe_diameter_m,
+            0.5 * c.scene.flange_diameter_m,
+            c.scene.flange_length_m,
+        );
+        c.motion.lateral_offset_m += 0.5 * (lo + hi);
+        c.scene.curved = Some(curved);
+        c
+    }
+
     pub fn by_name(name: &str) -> Option<Self> {
         match name {
             "pipeline-a" => Some(Self::pipeline_a()),
@@ -762,6 +827,8 @@ impl ScenarioConfig {
                 Some(Self::block_translation_rotation_variable())
             }
             "laser-rotation-calib" => Some(Self::laser_rotation_calib()),
+            "curved-a" => Some(Self::curved_a()),
+            "curved-b" => Some(Self::curved_b()),
             _ => None,
         }
     }

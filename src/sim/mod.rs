@@ -22,6 +22,7 @@
 pub mod block;
 pub mod board;
 pub mod config;
+pub mod curved;
 pub mod motion;
 pub mod noise;
 pub mod optics;
@@ -185,6 +186,9 @@ pub fn scene_spec(cfg: &ScenarioConfig, seed: u64) -> SceneSpec {
     if let Some(b) = &sc.block {
         return block_scene_spec(b, seabed, texture_seed);
     }
+    if let Some(c) = &sc.curved {
+        return curved::scene_spec(sc, c, seabed, texture_seed);
+    }
     let (rp, rf) = (0.5 * sc.pipe_diameter_m, 0.5 * sc.flange_diameter_m);
     let mut segments = Vec::new();
     let mut x = 0.0;
@@ -210,6 +214,7 @@ pub fn scene_spec(cfg: &ScenarioConfig, seed: u64) -> SceneSpec {
         start: [0.0, 0.0, 0.0],
         direction: [1.0, 0.0, 0.0],
         segments,
+        bend: None,
     };
     let mut spec = SceneSpec {
         pipe: Some(pipe.clone()),
@@ -361,7 +366,7 @@ pub fn plan(opts: &SimOptions) -> Result<Plan> {
     }
     let object_x = match scene.block() {
         Some(b) => b.x_range(),
-        None => [0.0, scene.pipe_length()],
+        None => scene.pipe_axial_extent(),
     };
     let stationary = m.speed_m_s == 0.0;
     let x_start = if stationary {
@@ -792,6 +797,7 @@ fn build_truth(
             },
             segments,
             section_states,
+            centreline_length_mm: pipe.bend.is_some().then(|| plan.scene.pipe_length() * 1e3),
         }
     });
     let defects = spec

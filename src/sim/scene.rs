@@ -7,6 +7,7 @@ use nalgebra::{Matrix3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::block::{BlockHit, BlockSpec};
+use super::curved::{BendSpec, CurvedPipe};
 use super::noise;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -59,6 +60,10 @@ pub struct PipeSpec {
     pub direction: [f64; 3],
     /// Contiguous, in order along the axis. The ends are closed by flat caps.
     pub segments: Vec<SegmentSpec>,
+    /// A curved pipe's centreline ([`super::curved`]): segments are then measured along it and
+    /// `direction` is the chord. Absent (and no field) for a straight pipe.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bend: Option<BendSpec>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -361,6 +366,8 @@ pub struct Scene {
     defects: Vec<Defect>,
     seabed: Seabed,
     tex: noise::NoiseTable,
+    /// A curved pipe replaces the straight pieces in every surface query.
+    curved: Option<CurvedPipe>,
 }
 
 /// Ray hit on the pipe in pipe-local coordinates.
@@ -380,6 +387,7 @@ impl Scene {
             start: [0.0; 3],
             direction: [1.0, 0.0, 0.0],
             segments: Vec::new(),
+            bend: None,
         };
         let pipe = spec.pipe.as_ref().unwrap_or(&no_pipe);
         let dir = Vector3::from(pipe.direction);
@@ -488,6 +496,7 @@ impl Scene {
             defects,
             seabed: Seabed::new(&spec.seabed),
             tex: noise::NoiseTable::new(spec.texture_seed),
+            curved: pipe.bend.as_ref().map(|b| CurvedPipe::new(pipe, b)),
         }
     }
 
@@ -773,7 +782,10 @@ impl Scene {
         let lo = self.to_local(origin);
         let ld = self.rot.transpose() * dir;
         let mut t_lim = t_max;
-        if let Some(h) = self.intersect_pipe_local(&lo, &ld, t_max) {
+        if let Some(c) = &self.curved {
+            best = c.intersect(origin, dir, t_max);
+            t_lim = best.map_or(t_max, |h| h.t);
+        } else if let Some(h) = self.intersect_pipe_local(&lo, &ld, t_max) {
             t_lim = h.t;
             let theta = Self::clock_angle(h.p.y, h.p.z);
             best = Some(Hit {
@@ -865,6 +877,9 @@ impl Scene {
             return false;
         }
         let d = v / len;
+        if let Some(c) = &self.curved {
+            return c.intersect(&(from + d * 2e-7), &d, len).is_some();
+        }
         let lo = self.to_local(&(from + d * 2e-7));
         let ld = self.rot.transpose() * d;
         self.intersect_pipe_local(&lo, &ld, len).is_some()
@@ -876,13 +891,19 @@ impl Scene {
         if material != material::SAND {
             return 1.0;
         }
-        let l = self.to_local(p);
+        let (x, dist) = match &self.curved {
+            Some(c) => c.axial_and_distance(p),
+            None => {
+                let l = self.to_local(p);
+                (l.x, (l.y * l.y + l.z * l.z).sqrt())
+            }
+        };
         let r = self.pieces.first().map(|p| p.radius).unwrap_or(0.0);
-        let dist = (l.y * l.y + l.z * l.z).sqrt().max(1e-9);
-        let along = if l.x < 0.0 {
-            (-l.x / (2.0 * r)).min(1.0)
-        } else if l.x > self.length {
-            ((l.x - self.length) / (2.0 * r)).min(1.0)
+        let dist = dist.max(1e-9);
+        let along = if x < 0.0 {
+            (-x / (2.0 * r)).min(1.0)
+        } else if x > self.length {
+            ((x - self.length) / (2.0 * r)).min(1.0)
         } else {
             0.0
         };
@@ -951,6 +972,9 @@ impl Scene {
     /// Unsigned distance (m) from a point to the pipe surface alone: exact on the surface of
     /// revolution (sections, flanges, faces, caps), first-order near defects.
     pub fn pipe_surface_distance(&self, p_sim: Point3<f64>) -> f64 {
+        if let Some(c) = &self.curved {
+            return c.surface_distance(&p_sim);
+        }
         let l = self.to_local(&p_sim);
         let rho = l.y.hypot(l.z);
         let theta = Self::clock_angle(l.y, l.z);
@@ -992,7 +1016,31 @@ impl Scene {
         self.seabed.distance(&p_sim)
     }
 
+    /// Pipe length along its axis (a curved pipe's: along its centreline), m.
     pub fn pipe_length(&self) -> f64 {
         self.length
+    }
+
+    // ---- curved pipes (src/sim/curved.rs) ----
+
+    /// The curved pipe, if the pipe bends.
+    pub fn curved(&self) -> Option<&CurvedPipe> {
+        self.curved.as_ref()
+    }
+
+    /// The point on the pipe axis (a curved pipe's centreline) `s` metres from the pipe start.
+    pub fn axis_point(&self, s: f64) -> Point3<f64> {
+        match &self.curved {
+            Some(c) => c.axis_point(s),
+            None => self.from_local(&Vector3::new(s, 0.0, 0.0)),
+        }
+    }
+
+    /// Range of pipe-local x (along the axis, or a curved pipe's chord) the pipe covers, m.
+    pub fn pipe_axial_extent(&self) -> [f64; 2] {
+        match &self.curved {
+            Some(c) => c.chord_extent(&self.origin, &self.rot.column(0).into_owned()),
+            None => [0.0, self.length],
+        }
     }
 }

@@ -156,6 +156,10 @@ pub struct PipeTruth {
     pub segments: Vec<SegmentTruth>,
     /// Per section: "suspended" (resting on its flanges, clear of the sand) or "normal".
     pub section_states: Vec<String>,
+    /// A curved pipe's length along its centreline (= `length_mm`; segments are measured
+    /// along it too, and `axis` is the chord, start → end). Absent for a straight pipe.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub centreline_length_mm: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
