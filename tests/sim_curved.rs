@@ -205,7 +205,10 @@ fn curved_b_is_an_s_of_the_table_11_lengths() {
     let n = 5880;
     let len: f64 = (0..n)
         .map(|i| {
-            let (a, b) = (0.588 * i as f64 / n as f64, 0.588 * (i + 1) as f64 / n as f64);
+            let (a, b) = (
+                0.588 * i as f64 / n as f64,
+                0.588 * (i + 1) as f64 / n as f64,
+            );
             (p.scene.axis_point(b) - p.scene.axis_point(a)).norm()
         })
         .sum();
@@ -243,7 +246,10 @@ fn the_track_keeps_the_whole_curved_pipe_in_view() {
         let x0 = p.traj.position(p.t_first).x;
         let x1 = p.traj.position(p.t_end).x;
         let [lo, hi] = p.scene.pipe_axial_extent();
-        assert!(x0 < lo && x1 > hi, "{name}: track {x0}..{x1}, pipe {lo}..{hi}");
+        assert!(
+            x0 < lo && x1 > hi,
+            "{name}: track {x0}..{x1}, pipe {lo}..{hi}"
+        );
         // It deviates clearly from its chord (what makes it curved).
         let mid = p.scene.axis_point(0.5 * p.scene.pipe_length());
         assert!(mid.y.abs() > 0.005, "{name}: {}", mid.y);

@@ -6,6 +6,7 @@
 //! robust cylinder → per-point axial coordinate and radius → profile → segments with edges
 //! refined from the points themselves (not from bin centres).
 pub mod block;
+pub mod centreline;
 mod cylinder;
 pub mod frame;
 mod seabed;
@@ -17,6 +18,7 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 
 pub use block::{measure_block, BlockConfig, BlockMeasurement, Dimension};
+pub use centreline::{fit_centreline, CentrelineConfig, CentrelineModel};
 pub use frame::{PipeFrame, StraightFrame};
 pub use seabed::SeabedModel;
 

@@ -90,35 +90,87 @@ pub(crate) fn segment_pipe(
     cfg: &PipeFitConfig,
     warnings: &mut Vec<String>,
 ) -> Result<Segmentation> {
-    let radius = cyl.radius * 1e3;
-    let sigma = cyl.sigma * 1e3;
-    let (rmin, rmax) = (cfg.shell_min_factor * radius, cfg.shell_max_factor * radius);
-    // A downward-looking scanner cannot see the pipe's underside: points far round from the
-    // top are sand beside or under the pipe, however close to the axis they are.
     let up = nalgebra::Vector3::z() - cyl.direction * cyl.direction.z;
     let up = up.try_normalize(1e-6);
-    let min_cos = cfg.max_clock_deg.to_radians().cos();
-    let top_cos = cfg.profile_top_clock_deg.to_radians().cos();
     let frames = cand_frames.filter(|f| f.len() == cand.len());
-    let mut tr: Vec<(f64, f64, u32, bool)> = cand
+    let coords: Vec<ShellCoord> = cand
         .par_iter()
         .enumerate()
-        .filter_map(|(i, p)| {
+        .map(|(i, p)| {
             let w = p - cyl.point;
             let t = w.dot(&cyl.direction);
             let q = w - cyl.direction * t;
-            let r = q.norm() * 1e3;
-            let cos_clock = up.map_or(1.0, |u| q.dot(&u) / q.norm().max(f64::MIN_POSITIVE));
-            let seen = cos_clock >= min_cos;
-            let frame = frames.map_or(0, |f| f[i]);
-            (seen && r >= rmin && r <= rmax).then_some((t * 1e3, r, frame, cos_clock >= top_cos))
+            ShellCoord {
+                axial_mm: t * 1e3,
+                radius_mm: q.norm() * 1e3,
+                frame: frames.map_or(0, |f| f[i]),
+                cos_clock: up.map_or(1.0, |u| q.dot(&u) / q.norm().max(f64::MIN_POSITIVE)),
+            }
+        })
+        .collect();
+    let step = (all.len() / 200_000).max(1);
+    let mut scan_axial_mm: Vec<f64> = all
+        .iter()
+        .step_by(step)
+        .map(|p| (p - cyl.point).dot(&cyl.direction) * 1e3)
+        .collect();
+    segment_coords(
+        coords,
+        frames.is_some(),
+        cyl.radius * 1e3,
+        cyl.sigma * 1e3,
+        &mut scan_axial_mm,
+        cfg,
+        warnings,
+    )
+}
+
+/// A pipe candidate point in pipe-local coordinates: along the axis (or a curved pipe's
+/// centreline), distance from it, its camera frame (0 without), and the cosine of its clock
+/// angle (1 on top).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ShellCoord {
+    pub axial_mm: f64,
+    pub radius_mm: f64,
+    pub frame: u32,
+    pub cos_clock: f64,
+}
+
+/// [`segment_pipe`] on points already in pipe-local coordinates (any axis, straight or
+/// curved): section radius and robust sigma from the surface fit, and the axial positions of a
+/// sample of the whole cloud (the scanned strip's extent; reordered). Axial positions in the
+/// result are relative to the coordinates' origin.
+pub(crate) fn segment_coords(
+    coords: Vec<ShellCoord>,
+    has_frames: bool,
+    radius: f64,
+    sigma: f64,
+    scan_axial_mm: &mut [f64],
+    cfg: &PipeFitConfig,
+    warnings: &mut Vec<String>,
+) -> Result<Segmentation> {
+    let (rmin, rmax) = (cfg.shell_min_factor * radius, cfg.shell_max_factor * radius);
+    // A downward-looking scanner cannot see the pipe's underside: points far round from the
+    // top are sand beside or under the pipe, however close to the axis they are.
+    let min_cos = cfg.max_clock_deg.to_radians().cos();
+    let top_cos = cfg.profile_top_clock_deg.to_radians().cos();
+    let mut tr: Vec<(f64, f64, u32, bool)> = coords
+        .into_par_iter()
+        .filter_map(|c| {
+            let r = c.radius_mm;
+            (c.cos_clock >= min_cos && r >= rmin && r <= rmax).then_some((
+                c.axial_mm,
+                r,
+                c.frame,
+                c.cos_clock >= top_cos,
+            ))
         })
         .collect();
     tr.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
     let shell = Shell {
         t: tr.iter().map(|x| x.0).collect(),
         r: tr.iter().map(|x| x.1).collect(),
-        frame: if frames.is_some() {
+        frame: if has_frames {
             tr.iter().map(|x| x.2).collect()
         } else {
             Vec::new()
@@ -385,13 +437,10 @@ pub(crate) fn segment_pipe(
     }
 
     // Does the pipe reach the edge of the scanned strip? Then it may continue beyond it.
-    let step = (all.len() / 200_000).max(1);
-    let mut ts: Vec<f64> = all
-        .iter()
-        .step_by(step)
-        .map(|p| (p - cyl.point).dot(&cyl.direction) * 1e3)
-        .collect();
-    let (scan_lo, scan_hi) = (quantile_mut(&mut ts, 0.0005), quantile_mut(&mut ts, 0.9995));
+    let (scan_lo, scan_hi) = (
+        quantile_mut(scan_axial_mm, 0.0005),
+        quantile_mut(scan_axial_mm, 0.9995),
+    );
     if start - scan_lo < 2.0 * w {
         warnings.push(
             "the pipe start lies at the edge of the scan: the pipe may continue before it".into(),

@@ -24,7 +24,9 @@ use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::config::SceneConfig;
-use super::scene::{material, Hit, PipeSpec, Scene, SceneSpec, SeabedSpec, SegmentKind, SegmentSpec};
+use super::scene::{
+    material, Hit, PipeSpec, Scene, SceneSpec, SeabedSpec, SegmentKind, SegmentSpec,
+};
 
 /// One piece of a bent centreline: `length_m` of circular arc with signed curvature
 /// (1/m; positive turns left, toward the start heading's +y side; 0 = straight).
@@ -51,7 +53,12 @@ pub struct CurvedConfig {
 
 impl CurvedConfig {
     /// The segments, sections and flanges alternating along the centreline from s = 0.
-    pub fn segments(&self, section_radius_m: f64, flange_radius_m: f64, flange_length_m: f64) -> Vec<SegmentSpec> {
+    pub fn segments(
+        &self,
+        section_radius_m: f64,
+        flange_radius_m: f64,
+        flange_length_m: f64,
+    ) -> Vec<SegmentSpec> {
         let mut out = Vec::new();
         let mut s = 0.0;
         for (i, &len) in self.section_lengths_m.iter().enumerate() {
@@ -76,7 +83,12 @@ impl CurvedConfig {
     }
 
     /// Lowest and highest lateral offset of the centreline from its chord (left positive), m.
-    pub fn chord_offsets_m(&self, section_radius_m: f64, flange_radius_m: f64, flange_length_m: f64) -> [f64; 2] {
+    pub fn chord_offsets_m(
+        &self,
+        section_radius_m: f64,
+        flange_radius_m: f64,
+        flange_length_m: f64,
+    ) -> [f64; 2] {
         let pipe = PipeSpec {
             start: [0.0; 3],
             direction: [1.0, 0.0, 0.0],
@@ -87,14 +99,21 @@ impl CurvedConfig {
         let n = 200;
         (0..=n)
             .map(|i| c.axis_point(c.length() * i as f64 / n as f64).y)
-            .fold([f64::INFINITY, f64::NEG_INFINITY], |a, y| [a[0].min(y), a[1].max(y)])
+            .fold([f64::INFINITY, f64::NEG_INFINITY], |a, y| {
+                [a[0].min(y), a[1].max(y)]
+            })
     }
 }
 
 /// A curved scenario's scene: the pipe's start at the sim origin with its chord along +x,
 /// resting on whichever supports (its flanges, or its ends without one) stand highest on the
 /// sand under the centreline. Defects are not modelled on a curved pipe.
-pub fn scene_spec(sc: &SceneConfig, curved: &CurvedConfig, seabed: SeabedSpec, texture_seed: u64) -> SceneSpec {
+pub fn scene_spec(
+    sc: &SceneConfig,
+    curved: &CurvedConfig,
+    seabed: SeabedSpec,
+    texture_seed: u64,
+) -> SceneSpec {
     let (rp, rf) = (0.5 * sc.pipe_diameter_m, 0.5 * sc.flange_diameter_m);
     let mut pipe = PipeSpec {
         start: [0.0; 3],
@@ -338,7 +357,11 @@ impl CurvedPipe {
         } else {
             0.0
         };
-        let chain = build_chain(&pieces, [pipe.start[0], pipe.start[1]], dir_angle - chord_angle);
+        let chain = build_chain(
+            &pieces,
+            [pipe.start[0], pipe.start[1]],
+            dir_angle - chord_angle,
+        );
         CurvedPipe {
             z0: pipe.start[2],
             chain,
@@ -536,9 +559,7 @@ impl CurvedPipe {
         }
         let c = self.coords(&(o + d * t));
         let on_feature = match feature {
-            Feature::Side(i) => {
-                c.s >= self.tops[i].s0 - 1e-9 && c.s <= self.tops[i].s1 + 1e-9
-            }
+            Feature::Side(i) => c.s >= self.tops[i].s0 - 1e-9 && c.s <= self.tops[i].s1 + 1e-9,
             Feature::Face(j) => {
                 c.rho >= self.faces[j].r_in - 1e-9 && c.rho <= self.faces[j].r_out + 1e-9
             }
@@ -555,7 +576,9 @@ impl CurvedPipe {
         let c = self.coords(&point);
         let (mut normal, material) = match feature {
             Feature::Side(i) => (
-                (point - c.foot).try_normalize(1e-15).unwrap_or_else(Vector3::z),
+                (point - c.foot)
+                    .try_normalize(1e-15)
+                    .unwrap_or_else(Vector3::z),
                 self.tops[i].material,
             ),
             Feature::Face(_) => (

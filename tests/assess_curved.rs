@@ -1,0 +1,219 @@
+//! The curved-pipe centreline fit (issue 6, paper table 11) on clouds sampled from the
+//! simulator's exact surfaces: curved-a (one 1 m bend) and curved-b (an S of 0.8 m bends)
+//! scanned by a laser-sheet-like fan of rays along the chord with 0.08 mm noise; lengths along
+//! the centreline against the scene's truth, and a straight pipe left to the straight fit.
+use nalgebra::{Point3, Vector3};
+use rayon::prelude::*;
+use uwsld::assess::{
+    fit_centreline, fit_pipe_profiles, CentrelineConfig, PipeFitConfig, PipeFrame, SegmentKind,
+};
+use uwsld::sim::{plan, Plan, Scene, SimOptions};
+
+fn plan_of(scenario: &str) -> Plan {
+    plan(&SimOptions::named(scenario, 5)).unwrap()
+}
+
+/// Deterministic standard normals (SplitMix64 + Box–Muller), so the test needs no RNG crate.
+fn gauss(seed: u64, i: u64) -> f64 {
+    let mix = |mut z: u64| {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    };
+    let a = mix(seed ^ mix(2 * i));
+    let b = mix(seed ^ mix(2 * i + 1));
+    let u1 = ((a >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+    let u2 = (b >> 11) as f64 / (1u64 << 53) as f64;
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// A scanner moving along sim x at (y, 0.375 m): each profile is a fan of rays in the
+/// vertical plane x = const, `spacing` apart; every hit (pipe or sand) plus N(0, σ²) per axis.
+fn scan(
+    scene: &Scene,
+    y: f64,
+    x_range: [f64; 2],
+    spacing: f64,
+    sigma: f64,
+) -> (Vec<Point3<f64>>, Vec<u32>) {
+    let n = ((x_range[1] - x_range[0]) / spacing).ceil() as u32;
+    let rays = 300;
+    let per: Vec<Vec<(Point3<f64>, u32)>> = (0..n)
+        .into_par_iter()
+        .map(|k| {
+            let o = Point3::new(x_range[0] + k as f64 * spacing, y, 0.375);
+            (0..rays)
+                .filter_map(|j| {
+                    let a = -0.3 + 0.6 * j as f64 / (rays - 1) as f64;
+                    let d = Vector3::new(0.0, a.sin(), -a.cos());
+                    let hit = scene.intersect(&o, &d, 2.0)?;
+                    let id = (k as u64) * rays as u64 + j as u64;
+                    let e =
+                        Vector3::new(gauss(1, 3 * id), gauss(1, 3 * id + 1), gauss(1, 3 * id + 2));
+                    Some((hit.point + e * sigma, k))
+                })
+                .collect()
+        })
+        .collect();
+    per.into_iter().flatten().unzip()
+}
+
+struct Measured {
+    length_mm: f64,
+    segments: Vec<(SegmentKind, f64)>,
+    straight_length_mm: f64,
+    max_dev_mm: f64,
+}
+
+fn measure(p: &Plan) -> (Measured, uwsld::assess::CentrelineModel) {
+    let [lo, hi] = p.scene.pipe_axial_extent();
+    let y = p.traj.position(p.t_first).y;
+    let (pts, frames) = scan(&p.scene, y, [lo - 0.03, hi + 0.03], 0.4e-3, 0.08e-3);
+    let straight = fit_pipe_profiles(&pts, &frames, &PipeFitConfig::default()).unwrap();
+    let model = fit_centreline(&pts, Some(&frames), &straight, &CentrelineConfig::default())
+        .unwrap()
+        .expect("the pipe is curved");
+    let per_profile = CentrelineConfig {
+        profile_ends: true,
+        ..CentrelineConfig::default()
+    };
+    if let Ok(Some(m)) = fit_centreline(&pts, Some(&frames), &straight, &per_profile) {
+        let lengths: Vec<f64> = m.segments.iter().map(|g| g.length_mm).collect();
+        eprintln!(
+            "{}: with per-profile ends {:.3} mm, segments {lengths:?}",
+            p.cfg.name, m.length_mm
+        );
+    }
+    (
+        Measured {
+            length_mm: model.length_mm,
+            segments: model
+                .segments
+                .iter()
+                .map(|g| (g.kind, g.length_mm))
+                .collect(),
+            straight_length_mm: straight.length_mm,
+            max_dev_mm: model.max_deviation_from_chord_mm,
+        },
+        model,
+    )
+}
+
+fn check_lengths(name: &str, m: &Measured, truth: &[f64]) {
+    let total: f64 = truth.iter().sum();
+    let err = m.length_mm - total;
+    eprintln!(
+        "{name}: centreline length {:.3} mm (truth {total:.3}, error {err:+.3} mm = {:+.3} %); \
+         straight fit {:.3} mm ({:+.3} %); segments {:?}; chord deviation {:.2} mm",
+        m.length_mm,
+        100.0 * err / total,
+        m.straight_length_mm,
+        100.0 * (m.straight_length_mm - total) / total,
+        m.segments,
+        m.max_dev_mm
+    );
+    assert!(
+        err.abs() <= 1e-3 * total,
+        "{name}: length error {err:+.3} mm"
+    );
+    assert_eq!(m.segments.len(), truth.len(), "{name}: {:?}", m.segments);
+    for ((kind, got), (i, want)) in m.segments.iter().zip(truth.iter().enumerate()) {
+        let expect_kind = if i % 2 == 0 {
+            SegmentKind::Section
+        } else {
+            SegmentKind::Flange
+        };
+        assert_eq!(*kind, expect_kind);
+        assert!(
+            (got - want).abs() <= 0.5,
+            "{name}: segment {i} {got:.3} mm vs {want} mm"
+        );
+    }
+}
+
+#[test]
+fn curved_a_lengths_along_the_centreline() {
+    let p = plan_of("curved-a");
+    let (m, model) = measure(&p);
+    check_lengths("curved-a", &m, &[200.0, 10.0, 280.0]);
+    // Sagitta of a 490 mm arc of radius 1 m: R(1 − cos(L/2R)) = 29.8 mm.
+    assert!((m.max_dev_mm - 29.8).abs() < 0.5, "{}", m.max_dev_mm);
+    assert!(
+        (model.diameter_mm - 50.0).abs() < 0.1,
+        "{}",
+        model.diameter_mm
+    );
+    assert!(
+        (model.min_bend_radius_m - 1.0).abs() < 0.05,
+        "{}",
+        model.min_bend_radius_m
+    );
+
+    // The frame maps true surface points to their tube coordinates.
+    let c = p.scene.curved().unwrap();
+    let mut worst = (0.0f64, 0.0f64, 0.0f64);
+    for i in 0..20 {
+        let s = 0.01 + 0.47 * i as f64 / 19.0;
+        if (0.195..0.215).contains(&s) {
+            continue;
+        }
+        for clock_deg in [-60.0f64, -20.0, 0.0, 30.0, 70.0] {
+            let h = c.heading(s);
+            let left = Vector3::new(-h.sin(), h.cos(), 0.0);
+            let th = clock_deg.to_radians();
+            let q = c.axis_point(s) + (Vector3::z() * th.cos() - left * th.sin()) * 0.025;
+            let (axial, clock, r) = model.to_pipe(&q).expect("on the pipe");
+            worst.0 = worst.0.max((axial - s * 1e3).abs());
+            let dc = (clock - clock_deg + 180.0).rem_euclid(360.0) - 180.0;
+            worst.1 = worst.1.max(dc.abs());
+            worst.2 = worst.2.max((r - 25.0).abs());
+        }
+    }
+    eprintln!(
+        "curved-a frame: worst axial {:.3} mm, clock {:.3}°, radius {:.3} mm",
+        worst.0, worst.1, worst.2
+    );
+    assert!(worst.0 < 0.3 && worst.1 < 0.5 && worst.2 < 0.1, "{worst:?}");
+}
+
+#[test]
+fn curved_b_lengths_along_the_centreline() {
+    let p = plan_of("curved-b");
+    let (m, _) = measure(&p);
+    check_lengths("curved-b", &m, &[243.0, 10.0, 335.0]);
+}
+
+#[test]
+fn a_straight_pipe_is_left_to_the_straight_fit() {
+    let p = plan_of("pipeline-a");
+    let [lo, hi] = p.scene.pipe_axial_extent();
+    let y = p.traj.position(p.t_first).y;
+    let (pts, frames) = scan(&p.scene, y, [lo - 0.03, hi + 0.03], 0.8e-3, 0.08e-3);
+    let straight = fit_pipe_profiles(&pts, &frames, &PipeFitConfig::default()).unwrap();
+    let got = fit_centreline(&pts, Some(&frames), &straight, &CentrelineConfig::default()).unwrap();
+    assert!(
+        got.is_none(),
+        "a straight pipe taken as curved: {:?}",
+        got.map(|m| m.max_deviation_from_chord_mm)
+    );
+}
+
+#[test]
+fn bad_inputs_are_errors_not_panics() {
+    let p = plan_of("curved-a");
+    let [lo, hi] = p.scene.pipe_axial_extent();
+    let y = p.traj.position(p.t_first).y;
+    let (pts, frames) = scan(&p.scene, y, [lo - 0.03, hi + 0.03], 1e-3, 0.08e-3);
+    let straight = fit_pipe_profiles(&pts, &frames, &PipeFitConfig::default()).unwrap();
+    let cfg = CentrelineConfig::default();
+    assert!(fit_centreline(&pts, Some(&frames[1..]), &straight, &cfg).is_err());
+    let bad = CentrelineConfig {
+        slice_mm: f64::NAN,
+        ..CentrelineConfig::default()
+    };
+    assert!(fit_centreline(&pts, None, &straight, &bad).is_err());
+    // A handful of points: no slice holds enough for a circle.
+    let few: Vec<Point3<f64>> = pts.iter().step_by(2000).copied().collect();
+    assert!(fit_centreline(&few, None, &straight, &cfg).is_err());
+}
