@@ -137,8 +137,8 @@ fn curved_a_lengths_along_the_centreline() {
     let p = plan_of("curved-a");
     let (m, model) = measure(&p);
     check_lengths("curved-a", &m, &[200.0, 10.0, 280.0]);
-    // Sagitta of a 490 mm arc of radius 1 m: R(1 − cos(L/2R)) = 29.8 mm.
-    assert!((m.max_dev_mm - 29.8).abs() < 0.5, "{}", m.max_dev_mm);
+    // Sagitta of a 490 mm arc of radius 1 m: R(1 − cos(L/2R)) = 29.86 mm.
+    assert!((m.max_dev_mm - 29.86).abs() < 0.3, "{}", m.max_dev_mm);
     assert!(
         (model.diameter_mm - 50.0).abs() < 0.1,
         "{}",

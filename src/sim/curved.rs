@@ -290,10 +290,7 @@ impl CurvedPipe {
                 s0: g.start_m,
                 s1: g.start_m + g.length_m,
                 r: g.radius_m,
-                material: match g.kind {
-                    SegmentKind::Section => material::SECTION,
-                    SegmentKind::Flange => material::FLANGE,
-                },
+                material: g.kind.material(),
             })
             .collect();
         let length = tops.last().map_or(0.0, |t| t.s1);

@@ -43,6 +43,16 @@ pub enum SegmentKind {
     Flange,
 }
 
+impl SegmentKind {
+    /// The material (and renderer primitive id) of the segment's outer surface.
+    pub fn material(self) -> u8 {
+        match self {
+            SegmentKind::Section => material::SECTION,
+            SegmentKind::Flange => material::FLANGE,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SegmentSpec {
     pub kind: SegmentKind,
@@ -411,10 +421,7 @@ impl Scene {
                 x0: s.start_m,
                 x1: s.start_m + s.length_m,
                 radius: s.radius_m,
-                material: match s.kind {
-                    SegmentKind::Section => material::SECTION,
-                    SegmentKind::Flange => material::FLANGE,
-                },
+                material: s.kind.material(),
                 defects: Vec::new(),
                 r_lo: s.radius_m,
                 r_hi: s.radius_m,
