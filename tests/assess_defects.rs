@@ -131,6 +131,7 @@ impl Scan {
                 start: [-0.5 * length * yaw.cos(), -0.5 * length * yaw.sin(), z_axis],
                 direction: [yaw.cos(), yaw.sin(), 0.0],
                 segments,
+                bend: None,
             }),
             block: None,
             defects: self.defects.clone(),

@@ -6,6 +6,7 @@
 //! robust cylinder → per-point axial coordinate and radius → profile → segments with edges
 //! refined from the points themselves (not from bin centres).
 pub mod block;
+pub mod centreline;
 mod cylinder;
 pub mod defect;
 pub mod frame;
@@ -20,6 +21,7 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 
 pub use block::{measure_block, BlockConfig, BlockMeasurement, Dimension};
+pub use centreline::{fit_centreline, CentrelineConfig, CentrelineModel};
 pub use defect::{
     find_defects, Defect, DefectConfig, DefectFindings, DefectKind, DefectUncertainty,
 };

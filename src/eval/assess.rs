@@ -255,6 +255,7 @@ mod tests {
             pipe: Some(PipeSpec {
                 start: [0.0, 0.0, 0.1],
                 direction: [1.0, 0.0, 0.0],
+                bend: None,
                 segments: vec![SegmentSpec {
                     kind: SegmentKind::Section,
                     start_m: 0.0,

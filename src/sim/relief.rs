@@ -151,7 +151,7 @@ fn central_samples(x0: f64, x1: f64) -> impl Iterator<Item = f64> {
 pub fn mean_seabed_under_axis(scene: &super::Scene, x0: f64, x1: f64) -> f64 {
     let sum: f64 = central_samples(x0, x1)
         .map(|x| {
-            let p = scene.from_local(&nalgebra::Vector3::new(x, 0.0, 0.0));
+            let p = scene.axis_point(x);
             scene.seabed_height(p.x, p.y).0
         })
         .sum();

@@ -1,6 +1,6 @@
 //! `truth.json` (`"format": "uwsld-truth/1"`): what the simulated log really shows. Field names
 //! match report.json wherever both hold the same quantity (`pipe.diameter_mm`, `length_mm`, …).
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -169,6 +169,10 @@ pub struct PipeTruth {
     /// Axis in the sim world; `point` is the pipe start.
     pub axis: AxisTruth,
     pub segments: Vec<SegmentTruth>,
+    /// A curved pipe's length along its centreline (= `length_mm`; segments are measured
+    /// along it too, and `axis` is the chord, start → end). Absent for a straight pipe.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub centreline_length_mm: Option<f64>,
 }
 
 /// One defect as report.json names it (the session-6 contract): dimensions at half the peak
@@ -254,7 +258,7 @@ pub fn segment_truths(scene: &Scene) -> Vec<SegmentTruth> {
         .segments
         .iter()
         .map(|s| {
-            let mid = scene.from_local(&Vector3::new(s.start_m + 0.5 * s.length_m, 0.0, 0.0));
+            let mid = scene.axis_point(s.start_m + 0.5 * s.length_m);
             let bottom = mid.z - s.radius_m;
             let sand = relief::mean_seabed_under_axis(scene, s.start_m, s.start_m + s.length_m);
             let embedment_mm = mm(sand - bottom);
