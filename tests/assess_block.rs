@@ -218,3 +218,163 @@ fn a_cloud_without_three_tiers_is_refused_with_a_reason() {
     let e = measure_block(&points, &frames[1..], &BlockConfig::default()).unwrap_err();
     assert!(matches!(e, uwsld::Error::Usage(_)), "{e}");
 }
+
+/// A scan of the simulator's exact block (`sim::block::BlockSpec`, square to the track as in
+/// the block scenarios) by a Gaussian
+/// light sheet seen by a pinhole camera, imaged column by column as a stripe extractor sees it:
+/// along each image column the camera's rays meet the true surface (block or floor), each
+/// weighted by the sheet's Gaussian irradiance at that point (distance from the sheet's central
+/// plane, σ = `sigma_mm`), Lambert's cosine and the laser's shadow; the stripe's centroid row is
+/// triangulated on the central plane, as the pipeline does. Near a tier top's front or back edge
+/// the column sees the top and the face or level beyond it within one stripe, so the straddling
+/// profiles come out pulled and lifted or lowered by the geometry itself, not by a model of it.
+///
+/// The head moves 0.3 mm per frame along sim x, 0.5 m above the floor, the camera 0.1 m ahead
+/// of the laser; the sheet (across the track) leans by `lean(frame)` radians about the track's
+/// normal, so a sweeping lean paints interleaved passes over each top.
+fn sheet_scan(frames: u32, lean: impl Fn(u32) -> f64, sigma_mm: f64, seed: u64) -> Scan {
+    use uwsld::sim::block::{BlockSpec, TierSpec};
+    let block = BlockSpec {
+        origin: [0.02, 0.01],
+        yaw_rad: 0.0,
+        tiers: TIERS
+            .iter()
+            .map(|(u, h)| TierSpec {
+                u: [u[0] * 1e-3, u[1] * 1e-3],
+                v: [-0.03, 0.03],
+                top_m: h * 1e-3,
+            })
+            .collect(),
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let gauss = move |rng: &mut ChaCha8Rng| {
+        let (a, b): (f64, f64) = (rng.random_range(1e-12..1.0), rng.random_range(0.0..1.0));
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    };
+    let sigma = sigma_mm * 1e-3;
+    let (head_z, baseline, pixel) = (0.5, 0.1, 1.0 / 768.0);
+    // The world frame the cloud is reported in: the floor tilted 0.3°, the track (and block)
+    // heading 4°, shifted.
+    let world = Rotation3::from_axis_angle(&Vector3::x_axis(), 0.3f64.to_radians())
+        * Rotation3::from_axis_angle(&Vector3::z_axis(), 4f64.to_radians());
+    let shift = Vector3::new(-0.07, 0.012, -0.30);
+    let surface = |from: &Point3<f64>, dir: &Vector3<f64>| {
+        block
+            .intersect(from, dir, 1e-9, 10.0)
+            .map(|h| (h.point, h.normal))
+            .or_else(|| (dir.z < 0.0).then(|| (from + dir * (-from.z / dir.z), Vector3::z())))
+    };
+    let (mut points, mut out_frames) = (Vec::new(), Vec::new());
+    for f in 0..frames {
+        let head_x = -0.16 + 0.3e-3 * f as f64;
+        let laser = Point3::new(head_x, 0.0, head_z);
+        let camera = Point3::new(head_x + baseline, 0.0, head_z);
+        let theta = lean(f);
+        let n = Vector3::new(theta.cos(), 0.0, theta.sin());
+        // One image column per 1 mm across the track at the floor.
+        for col in -75..=75 {
+            let b = col as f64 * 1e-3 / head_z;
+            // Rows where the central plane meets each level, ± 4 px around each.
+            let mut rows: Vec<f64> = Vec::new();
+            for (tier, level) in [0.0, 0.025, 0.05, 0.075].into_iter().enumerate() {
+                let t = head_z - level;
+                let a0 = (head_x - camera.x) / t + theta.tan();
+                // Levels whose top the plane meets far off its footprint cannot hold the stripe.
+                let at = block.to_block(&Point3::new(camera.x + a0 * t, b * t, level));
+                let near_top = tier == 0
+                    || block.tiers.get(tier - 1).is_some_and(|s| {
+                        at.x > s.u[0] - 0.008 && at.x < s.u[1] + 0.008 && at.y.abs() < 0.038
+                    });
+                if near_top {
+                    rows.extend((-40..=40).map(|k| a0 + k as f64 * 0.1 * pixel));
+                }
+            }
+            rows.sort_by(f64::total_cmp);
+            rows.dedup_by(|x, y| (*x - *y).abs() < 0.05 * pixel);
+            let weights: Vec<f64> = rows
+                .iter()
+                .map(|&a| {
+                    let dir = Vector3::new(a, b, -1.0).normalize();
+                    let Some((x, normal)) = surface(&camera, &dir) else {
+                        return 0.0;
+                    };
+                    let s = n.dot(&(x - laser));
+                    let to_laser = (laser - x).normalize();
+                    let lit = !block.blocks(&(x + normal * 1e-7), &laser);
+                    let cosine = normal.dot(&to_laser).max(0.0);
+                    if lit {
+                        (-0.5 * (s / sigma).powi(2)).exp() * cosine
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            // The extractor takes the brightest row and the stripe around it (± 4 px).
+            let Some(peak) = (0..rows.len()).max_by(|&i, &j| weights[i].total_cmp(&weights[j]))
+            else {
+                continue;
+            };
+            if weights[peak] < 0.3 {
+                continue;
+            }
+            let near = |i: &usize| (rows[*i] - rows[peak]).abs() <= 4.0 * pixel;
+            let (sw, swa) = (0..rows.len())
+                .filter(near)
+                .fold((0.0, 0.0), |(sw, swa), i| {
+                    (sw + weights[i], swa + weights[i] * rows[i])
+                });
+            let a = swa / sw + 0.05 * pixel * gauss(&mut rng);
+            let dir = Vector3::new(a, b, -1.0).normalize();
+            let t = n.dot(&(laser - camera)) / n.dot(&dir);
+            let p = camera + dir * t;
+            points.push(Point3::from(world * p.coords + shift));
+            out_frames.push(f);
+        }
+    }
+    Scan {
+        points,
+        frames: out_frames,
+    }
+}
+
+#[test]
+fn a_sweeping_gaussian_sheet_over_the_exact_block_measures_every_length() {
+    // Translation-rotation: the head creeps 0.3 mm per frame while the sheet sweeps ±13° in
+    // 300 frames each way (≈ 0.8–1 mm between a pass's profiles at the tops), so each top is
+    // crossed by interleaved passes whose profiles straddle its edges wherever they fall.
+    let half = 300.0;
+    let lean = |f: u32| {
+        let phase = (f as f64 / half).rem_euclid(2.0);
+        let tri = if phase < 1.0 { phase } else { 2.0 - phase };
+        (-13.0 + 26.0 * tri).to_radians()
+    };
+    let s = sheet_scan(1500, lean, 0.45, 4);
+    let m = measure_block(&s.points, &s.frames, &BlockConfig::default()).expect("measure");
+    assert!((m.yaw_deg - 4.0).abs() < 0.05, "yaw {}", m.yaw_deg);
+    // Lengths only: the 1 mm column spacing leaves the widths ±0.5 mm, the heights are
+    // checked by the other tests. Measured: Y1 −0.263, Y2 −0.266, Y3 −0.219 mm (± 0.27–0.31);
+    // every length within 3 of its stated sigmas, and Y3 within the 1 %.
+    for d in m.dimensions.iter().filter(|d| d.name.starts_with('Y')) {
+        let err = d.measured_mm - truth(&d.name);
+        eprintln!(
+            "{} {:.3} ± {:.3} mm (error {err:+.3})",
+            d.name, d.measured_mm, d.uncertainty_mm
+        );
+        assert!(
+            d.uncertainty_mm < 0.35,
+            "{}: ± {:.3}",
+            d.name,
+            d.uncertainty_mm
+        );
+        assert!(
+            err.abs() <= 3.0 * d.uncertainty_mm,
+            "{}: {err:+.3} mm",
+            d.name
+        );
+        assert!(
+            err.abs() <= 0.01 * truth(&d.name),
+            "{}: {err:+.3} mm",
+            d.name
+        );
+    }
+}

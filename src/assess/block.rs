@@ -604,18 +604,22 @@ fn line_slope(xy: &[(f64, f64)]) -> Option<f64> {
     (sxx > 1.0).then(|| sxy / sxx)
 }
 
-/// Length of a top within an across-track strip: the first and last profile on it, each moved
-/// out by half the local profile spacing. Returns (length, uncertainty), mm.
+/// Length of a top within an across-track strip, from where the light sheet crosses its front
+/// and back edges. Returns (length, uncertainty), mm.
 ///
-/// A profile whose sheet straddles the top's front or back edge lights the top and the face
-/// below (or the step above) in one blurred stripe, so its centre is pulled toward the top's
-/// interior, in position along the block (0.1–0.25 mm on the simulated block) and in height
-/// (up to ~1 mm, falling off over the sheet's thickness: 2–5 profiles at 0.3 mm spacing).
-/// Those profiles are found by their height: from each end inward, the profiles whose mean
-/// height is off the top's level by more than [`PULLED_SIGMAS`] of the profiles' scatter.
-/// The end profile's position is then taken from the profiles inside them: the line through
-/// their positions against their frame index (the sheet moves smoothly from frame to frame),
-/// evaluated at the end profile's frame.
+/// Each frame's sheet meets the top along one profile; between frames the sheet moves smoothly
+/// (the platform's travel, the servo's sweep), so within one pass of the sheet over the top its
+/// centre's position along the block is a smooth function of the frame index. A top's edge lies
+/// between the centre of the last frame of a pass whose sheet lands on the top and the centre of
+/// the next frame, whose sheet has left it. Both centres come from the line of position against
+/// frame through the clean profiles just inside the end, never from the end profiles' own
+/// points: a sheet straddling the edge lights the top and the face beside it in one blurred
+/// stripe, which pulls its centroid inward (0.1–0.25 mm on the simulated block) and lifts or
+/// lowers it by up to a few mm (the nearest profile often falls out of the top's level band;
+/// that frame then counts as off the top, which is where most of its sheet is). Every pass that
+/// crosses an edge gives such an interval; the edge lies in all of them, so the estimate is the
+/// middle of their intersection and its uncertainty the intersection's width / √12. Passes of a
+/// sweep interleave, so the intersection is much narrower than one pass's profile spacing.
 fn strip_length(top: &[Local], strip: [f64; 2], cfg: &BlockConfig) -> Option<(f64, f64)> {
     let mut profiles: Vec<Profile> =
         by_profile(top.iter().filter(|p| p.v >= strip[0] && p.v <= strip[1]))
@@ -635,32 +639,74 @@ fn strip_length(top: &[Local], strip: [f64; 2], cfg: &BlockConfig) -> Option<(f6
     if profiles.len() < 4 * k {
         return None;
     }
+    // The level and the profiles' scatter about it, from the middle half along the block
+    // (clear of both ends).
     profiles.sort_by(|a, b| a.u.total_cmp(&b.u));
     let n = profiles.len();
-    // The level and the profiles' scatter about it, from the middle half (clear of both ends).
     let middle: Vec<f64> = profiles[n / 4..3 * n / 4].iter().map(|p| p.h).collect();
     let (level, scatter) = median_sigma(&middle);
     let pulled = |p: &Profile| (p.h - level).abs() > PULLED_SIGMAS * scatter.max(0.01);
-    let spacing = |s: &[Profile]| {
-        let mut g: Vec<f64> = s.windows(2).map(|w| w[1].u - w[0].u).collect();
+    let (u_min, u_max) = (profiles[0].u, profiles[n - 1].u);
+    let on_top: std::collections::BTreeSet<u32> = profiles.iter().map(|p| p.frame).collect();
+    profiles.sort_by_key(|p| p.frame);
+
+    // Edge intervals: [lo, hi] of the front (index 0) and back (index 1) edge.
+    let mut bounds = [[f64::NEG_INFINITY, f64::INFINITY]; 2];
+    let mut crossings = [0usize; 2];
+    for pass in passes(&profiles) {
+        for from_start in [true, false] {
+            let seq: Vec<Profile> = if from_start {
+                pass.to_vec()
+            } else {
+                pass.iter().rev().copied().collect()
+            };
+            let end = seq[0].frame;
+            let Some(outer) = (if from_start {
+                end.checked_sub(1)
+            } else {
+                end.checked_add(1)
+            }) else {
+                continue;
+            };
+            // The next frame still on the top: the sweep turned there, no edge was crossed.
+            if on_top.contains(&outer) {
+                continue;
+            }
+            let Some(centre) = centre_line(&seq, k, &pulled) else {
+                continue;
+            };
+            let (c_on, c_off) = (centre(end as f64), centre(outer as f64));
+            // The sheet must leave past every profile seen on the top, or the pass ended at a
+            // gap in the data inside it.
+            if c_off > c_on && c_off > u_max {
+                bounds[1] = [bounds[1][0].max(c_on), bounds[1][1].min(c_off)];
+                crossings[1] += 1;
+            } else if c_off < c_on && c_off < u_min {
+                bounds[0] = [bounds[0][0].max(c_off), bounds[0][1].min(c_on)];
+                crossings[0] += 1;
+            }
+        }
+    }
+    // Without a crossing seen whole (a pass too short to fit, frames missing at the end), the
+    // extreme profile moved out by half the profile spacing stands in for the middle of the gap.
+    let spacing = {
+        let mut by_u = profiles.clone();
+        by_u.sort_by(|a, b| a.u.total_cmp(&b.u));
+        let mut g: Vec<f64> = by_u.windows(2).map(|w| w[1].u - w[0].u).collect();
         median(&mut g)
     };
-    let mut rev = profiles.clone();
-    rev.reverse();
-    let mut ends = [(0.0, 0.0); 2];
-    for (e, seq) in [&profiles, &rev].into_iter().enumerate() {
-        // Up to a quarter of the profiles may be pulled; beyond that the top is not flat.
-        let skip = seq[1..n / 4]
-            .iter()
-            .position(|p| !pulled(p))
-            .map_or(1, |i| i + 1);
-        let inner = &seq[skip..skip + k];
-        ends[e] = (end_position(&seq[0], inner), spacing(inner).abs());
+    if crossings[0] == 0 {
+        bounds[0] = [u_min - spacing, u_min];
     }
-    let ((front, s_front), (back, s_back)) = (ends[0], ends[1]);
-    let len = (back + 0.5 * s_back) - (front - 0.5 * s_front);
-    // Each edge lies uniformly within its gap: σ = gap / √12.
-    let unc = (s_front.powi(2) + s_back.powi(2)).sqrt() / 12f64.sqrt();
+    if crossings[1] == 0 {
+        bounds[1] = [u_max, u_max + spacing];
+    }
+    let mid = |b: [f64; 2]| 0.5 * (b[0] + b[1]);
+    let len = mid(bounds[1]) - mid(bounds[0]);
+    // Each edge lies uniformly within its interval: σ = width / √12. Crossed bounds (the passes
+    // disagree by a misjudged straddling frame) are as uncertain as their disagreement.
+    let width = |b: [f64; 2]| (b[1] - b[0]).abs();
+    let unc = width(bounds[0]).hypot(width(bounds[1])) / 12f64.sqrt();
     Some((len, unc))
 }
 
@@ -680,33 +726,63 @@ struct Profile {
 /// by 10–80 sigmas.
 const PULLED_SIGMAS: f64 = 4.0;
 
-/// The position of `end` (the extreme profile) from the profiles `inner` just inside it: the
-/// least-squares line of position against frame through them, at `end`'s frame. Falls back to
-/// the measured position when they do not lie on a line in frame order (frames from different
-/// passes of a sweep, a turn of the sweep) or the line would move the end by more than a
-/// profile spacing.
-fn end_position(end: &Profile, inner: &[Profile]) -> f64 {
-    let measured = end.u;
-    let fu: Vec<(f64, f64)> = inner.iter().map(|p| (p.frame as f64, p.u)).collect();
-    let Some(slope) = line_slope(&fu) else {
-        return measured;
-    };
-    let mf = fu.iter().map(|p| p.0).sum::<f64>() / fu.len() as f64;
-    let mu = fu.iter().map(|p| p.1).sum::<f64>() / fu.len() as f64;
-    let max_residual = fu
-        .iter()
-        .map(|p| (p.1 - (mu + slope * (p.0 - mf))).abs())
-        .fold(0.0, f64::max);
-    let step = (fu[fu.len() - 1].1 - fu[0].1).abs() / (fu.len() - 1) as f64;
-    let predicted = mu + slope * (end.frame as f64 - mf);
-    // The profiles must follow their frames (consecutive frames of one pass) and the end's
-    // frame continue their sequence.
-    let frame_step = (fu[fu.len() - 1].0 - fu[0].0) / (fu.len() - 1) as f64;
-    let frames_follow =
-        frame_step.abs() <= 1.5 && ((end.frame as f64 - fu[0].0) * frame_step.signum()) < 0.0;
-    if max_residual < 0.25 * step && (predicted - measured).abs() < step && frames_follow {
-        predicted
-    } else {
-        measured
+/// Passes of the sheet over a top: runs of profiles (in frame order) in consecutive frames, at
+/// most one frame missing between neighbours, moving one way along the block.
+fn passes(by_frame: &[Profile]) -> Vec<&[Profile]> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..=by_frame.len() {
+        let breaks = i == by_frame.len() || {
+            let (a, b) = (&by_frame[i - 1], &by_frame[i]);
+            let turned = i - start >= 2 && {
+                let before = by_frame[i - 1].u - by_frame[i - 2].u;
+                (b.u - a.u) * before < 0.0
+            };
+            b.frame - a.frame > 2 || turned
+        };
+        if breaks {
+            out.push(&by_frame[start..i]);
+            start = i;
+        }
     }
+    out
+}
+
+/// The sheet centre's position along the block against frame index, near one end of a pass:
+/// the least-squares line through `k` clean profiles next to the end (`seq` runs from the end
+/// inward). Profiles at the end that are off the level (`pulled`) or off the line of the ones
+/// inside them (a straddling sheet's centroid pulled inward) are passed over, up to a quarter
+/// of the pass or `k`, whichever is fewer. None when no run of `k` profiles lies on a line
+/// within a quarter of their spacing, or they skip frames.
+fn centre_line(
+    seq: &[Profile],
+    k: usize,
+    pulled: &dyn Fn(&Profile) -> bool,
+) -> Option<impl Fn(f64) -> f64> {
+    let max_skip = (seq.len() / 4).min(k);
+    let first_clean = seq.iter().position(|p| !pulled(p))?;
+    for skip in first_clean..=max_skip {
+        let window = seq.get(skip..skip + k)?;
+        if window
+            .windows(2)
+            .any(|w| w[0].frame.abs_diff(w[1].frame) > 2)
+        {
+            continue;
+        }
+        let fu: Vec<(f64, f64)> = window.iter().map(|p| (p.frame as f64, p.u)).collect();
+        let Some(slope) = line_slope(&fu) else {
+            continue;
+        };
+        let mf = fu.iter().map(|p| p.0).sum::<f64>() / fu.len() as f64;
+        let mu = fu.iter().map(|p| p.1).sum::<f64>() / fu.len() as f64;
+        let step = (fu[fu.len() - 1].1 - fu[0].1).abs() / (fu.len() - 1) as f64;
+        let max_residual = fu
+            .iter()
+            .map(|p| (p.1 - (mu + slope * (p.0 - mf))).abs())
+            .fold(0.0, f64::max);
+        if max_residual < 0.25 * step {
+            return Some(move |frame: f64| mu + slope * (frame - mf));
+        }
+    }
+    None
 }
