@@ -190,7 +190,7 @@ fn profiles_pulled_inward_at_a_tops_ends_do_not_shorten_the_lengths() {
             let shift = db.measured_mm - da.measured_mm;
             eprintln!("{} shift {shift:+.3} mm", da.name);
             // Taking the pulled end profiles where they were measured shortened Y1 by 0.48 mm
-            // here; the line through the profiles inside them leaves 0.05–0.09 mm.
+            // here; the sheet-centre line through the profiles inside them leaves 0.05–0.10 mm.
             assert!(
                 shift.abs() < 0.15,
                 "{}: {:.3} mm with the pull, {:.3} without",

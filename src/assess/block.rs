@@ -5,9 +5,11 @@
 //! profiles (one per camera frame) run across the block. Stages: floor plane (robust) → tier
 //! tops as the three levels the heights above it pile up at → the block's heading from the tops'
 //! footprint, refined by the tops' long edges → widths from each profile's ends on a top,
-//! lengths from the first and last profile on a top, heights from the levels. Edges are taken
-//! half a sample beyond the last sample on a top (the true edge lies anywhere in the gap to the
-//! next sample), which removes the half-spacing bias of extreme samples.
+//! lengths from where the sheet's passes cross a top's front and back edges, heights from the
+//! levels. A width's edges are taken half a sample beyond the last sample on a top (the true
+//! edge lies anywhere in the gap to the next sample), which removes the half-spacing bias of
+//! extreme samples; a length's edges lie between the sheet centres of the last frame on the
+//! top and the next, intersected over the passes (see `strip_length`).
 use crate::error::{Error, Result};
 use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
