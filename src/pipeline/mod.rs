@@ -1,9 +1,9 @@
 //! The stage sequence of `reconstruct`: log → frames → stripe → triangulation → world frame via
 //! motion → pipe model → output files. Each stage is called through its module's public API.
 use crate::assess::{
-    assess_states, find_defects, fit_pipe_profiles, measure_block, unroll, BlockConfig, Defect,
-    DefectConfig, PipeFitConfig, PipeFrame, PipeModel, StateAssessment, StateConfig, StraightFrame,
-    UnrollConfig, UnrolledSurface,
+    assess_states, find_defects, fit_centreline, fit_pipe_profiles, measure_block, unroll,
+    BlockConfig, CentrelineConfig, CentrelineModel, Defect, DefectConfig, PipeFitConfig, PipeFrame,
+    PipeModel, StateAssessment, StateConfig, StraightFrame, UnrollConfig, UnrolledSurface,
 };
 use crate::calib::CalibrationFile;
 use crate::camera::CameraModel;
@@ -102,6 +102,9 @@ pub struct ReconstructConfig {
     pub pipe: PipeFitConfig,
     /// Seabed relation per segment (`assess::state`).
     pub states: StateConfig,
+    /// A bent pipe's centreline (`assess::centreline`); its per-profile pipe ends are switched
+    /// on when the sheet sweeps (the profiles are then unevenly spaced).
+    pub centreline: CentrelineConfig,
     /// The pipe surface unrolled onto (axial, clock) (`assess::unroll`).
     pub unroll: UnrollConfig,
     /// Defect segmentation and measurement (`assess::defect`).
@@ -137,6 +140,7 @@ impl Default for ReconstructConfig {
             stripe: StripeConfig::default(),
             pipe: PipeFitConfig::default(),
             states: StateConfig::default(),
+            centreline: CentrelineConfig::default(),
             unroll: UnrollConfig::default(),
             defects: DefectConfig::default(),
             outliers: OutlierConfig::default(),
@@ -418,9 +422,45 @@ pub fn reconstruct(
             }
         },
     };
-    let states: Option<StateAssessment> = pipe.as_ref().and_then(|m| {
-        let frame = StraightFrame::new(m);
-        match assess_states(&world, &frame, &m.segments, m.diameter_mm, &cfg.states) {
+    let centreline: Option<CentrelineModel> = pipe.as_ref().and_then(|m| {
+        let ccfg = CentrelineConfig {
+            profile_ends: cfg.centreline.profile_ends || sheet.is_servo(),
+            ..cfg.centreline.clone()
+        };
+        match fit_centreline(&world, Some(&frames), m, &ccfg) {
+            Ok(c) => {
+                if let Some(c) = &c {
+                    warnings.extend(c.warnings.iter().cloned());
+                }
+                c
+            }
+            Err(e) => {
+                warnings.push(format!(
+                    "centreline not fitted (the pipe is taken as straight): {e}"
+                ));
+                None
+            }
+        }
+    });
+    let straight_frame = pipe.as_ref().map(StraightFrame::new);
+    // One frame for every surface stage: the centreline when the pipe bends, else the axis.
+    let frame: Option<&dyn PipeFrame> = match (&centreline, &straight_frame) {
+        (Some(c), _) => Some(c),
+        (None, Some(f)) => Some(f),
+        _ => None,
+    };
+    let segments = centreline
+        .as_ref()
+        .map(|c| c.segments.as_slice())
+        .or(pipe.as_ref().map(|m| m.segments.as_slice()));
+    let states: Option<StateAssessment> = pipe.as_ref().zip(frame).and_then(|(m, frame)| {
+        match assess_states(
+            &world,
+            frame,
+            segments.unwrap_or_default(),
+            m.diameter_mm,
+            &cfg.states,
+        ) {
             Ok(a) => {
                 warnings.extend(a.warnings.iter().cloned());
                 Some(a)
@@ -431,10 +471,8 @@ pub fn reconstruct(
             }
         }
     });
-    let surface = pipe.as_ref().map(|m| {
-        let frame = StraightFrame::new(m);
-        assess_surface(&world, &frame, states.as_ref(), cfg, &mut warnings)
-    });
+    let surface =
+        frame.map(|frame| assess_surface(&world, frame, states.as_ref(), cfg, &mut warnings));
     let fit_s = t_fit.elapsed().as_secs_f64();
 
     progress(Progress::Stage("writing outputs"));
@@ -510,6 +548,9 @@ pub fn reconstruct(
         },
         pipe: pipe.as_ref().map(|m| {
             let mut r = report::PipeReport::from_model(m);
+            if let Some(c) = &centreline {
+                r.set_centreline(c);
+            }
             if let Some(a) = &states {
                 r.set_states(a);
             }
@@ -548,7 +589,9 @@ pub fn reconstruct(
     };
     report.save(&report_path)?;
     let html_path = cfg.out_dir.join("report.html");
-    let profile = pipe.as_ref().map(|m| pipe_profile(m, states.as_ref()));
+    let profile = pipe
+        .as_ref()
+        .map(|m| pipe_profile(m, segments.unwrap_or_default(), states.as_ref()));
     let mut html = report::HtmlInput::new(&report, &trajectory);
     html.profile = match &profile {
         Some(p) => report::Supplied::Data(p),
@@ -708,7 +751,11 @@ fn defect_outline(d: &Defect) -> report::DefectOutline {
 /// the axis, all as heights in the world frame. The seabed is the one read beside the pipe for
 /// its states where there is one (it follows the sand along the pipe), else the smooth seabed
 /// surface of the pipe fit.
-fn pipe_profile(pipe: &PipeModel, states: Option<&StateAssessment>) -> report::ProfileSeries {
+fn pipe_profile(
+    pipe: &PipeModel,
+    segments: &[crate::assess::Segment],
+    states: Option<&StateAssessment>,
+) -> report::ProfileSeries {
     let radius_mm = 0.5 * pipe.diameter_mm;
     let axis_z_mm =
         |axial_mm: f64| (pipe.axis.point + pipe.axis.direction * (axial_mm * 1e-3)).z * 1e3;
@@ -743,7 +790,7 @@ fn pipe_profile(pipe: &PipeModel, states: Option<&StateAssessment>) -> report::P
         out.seabed_mm.push(seabed);
     }
     if let Some(a) = states {
-        for (g, st) in pipe.segments.iter().zip(&a.segments) {
+        for (g, st) in segments.iter().zip(&a.segments) {
             if let Some(state) = st.state {
                 out.states
                     .push((g.start_mm, g.end_mm, state.as_str().to_string()));

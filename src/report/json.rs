@@ -338,9 +338,40 @@ pub struct PipeReport {
     pub free_spans: Vec<SpanReport>,
     pub fit_rmse_mm: f64,
     pub points: u64,
+    /// A bent pipe: its centreline's shape. Absent for a straight pipe; then `axis` is the
+    /// pipe's axis, else the chord from the centreline's start to its end, and `length_mm`
+    /// and the segments are measured along the centreline.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub centreline: Option<CentrelineReport>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct CentrelineReport {
+    pub chord_length_mm: f64,
+    pub max_deviation_from_chord_mm: f64,
+    pub min_bend_radius_m: f64,
 }
 
 impl PipeReport {
+    /// A bent pipe's length, segments and chord from its centreline fit (the straight fit's
+    /// numbers it replaces are those of a cylinder that does not fit).
+    pub fn set_centreline(&mut self, c: &crate::assess::CentrelineModel) {
+        self.diameter_mm = c.diameter_mm;
+        self.length_mm = c.length_mm;
+        self.segments = segment_reports(&c.segments);
+        let d = c.end - c.start;
+        self.axis = Axis {
+            point: c.start.into(),
+            direction: d.try_normalize(1e-12).unwrap_or(d).into(),
+        };
+        self.fit_rmse_mm = c.sigma_mm;
+        self.centreline = Some(CentrelineReport {
+            chord_length_mm: c.chord_length_mm,
+            max_deviation_from_chord_mm: c.max_deviation_from_chord_mm,
+            min_bend_radius_m: c.min_bend_radius_m,
+        });
+    }
+
     /// Adds the seabed relation ([`crate::assess::assess_states`], one state per segment of
     /// the model this report came from).
     pub fn set_states(&mut self, states: &crate::assess::StateAssessment) {
@@ -371,31 +402,35 @@ impl PipeReport {
                 direction: m.axis.direction.into(),
             },
             length_mm: m.length_mm,
-            segments: m
-                .segments
-                .iter()
-                .map(|s| SegmentReport {
-                    kind: match s.kind {
-                        SegmentKind::Section => "section",
-                        SegmentKind::Flange => "flange",
-                    }
-                    .to_string(),
-                    start_mm: s.start_mm,
-                    end_mm: s.end_mm,
-                    length_mm: s.length_mm,
-                    diameter_mm: s.diameter_mm,
-                    state: None,
-                    embedment_mm: None,
-                    embedment_sigma_mm: None,
-                    gap_mm: None,
-                    span_length_mm: None,
-                })
-                .collect(),
+            segments: segment_reports(&m.segments),
             free_spans: Vec::new(),
+            centreline: None,
             fit_rmse_mm: m.rmse_mm,
             points: m.pipe_points as u64,
         }
     }
+}
+
+fn segment_reports(segments: &[crate::assess::Segment]) -> Vec<SegmentReport> {
+    segments
+        .iter()
+        .map(|s| SegmentReport {
+            kind: match s.kind {
+                SegmentKind::Section => "section",
+                SegmentKind::Flange => "flange",
+            }
+            .to_string(),
+            start_mm: s.start_mm,
+            end_mm: s.end_mm,
+            length_mm: s.length_mm,
+            diameter_mm: s.diameter_mm,
+            state: None,
+            embedment_mm: None,
+            embedment_sigma_mm: None,
+            gap_mm: None,
+            span_length_mm: None,
+        })
+        .collect()
 }
 
 #[derive(Debug, Clone, Serialize)]
