@@ -9,10 +9,9 @@
 //! the simulator's truth_calib.json instead (a diagnostic: it separates calibration error from
 //! imaging and measurement error).
 use std::path::PathBuf;
-use uwsld::calib::run::{calibrate, write_calibration, CalibrateConfig};
-use uwsld::eval::evaluate;
-use uwsld::pipeline::{reconstruct, Mode, ReconstructConfig};
-use uwsld::sim::{simulate, SimOptions, Truth};
+use uwsld::eval::scenario::{run_scenario, ScenarioOptions};
+use uwsld::pipeline::{Mode, ReconstructConfig};
+use uwsld::sim::SimOptions;
 
 struct Args {
     width: Option<u32>,
@@ -77,47 +76,35 @@ fn run_one(
     mode: Mode,
     known_speed: bool,
 ) -> Result<(String, Vec<uwsld::eval::LengthError>), Box<dyn std::error::Error>> {
-    let dir = a.out.join(scenario);
-    let opts = SimOptions {
-        width: a.width,
-        height: a.height,
-        fps: a.fps,
-        ..SimOptions::named(scenario, a.seed)
+    let o = ScenarioOptions {
+        sim: SimOptions {
+            width: a.width,
+            height: a.height,
+            fps: a.fps,
+            ..SimOptions::named(scenario, a.seed)
+        },
+        dir: a.out.join(scenario),
+        reuse: a.reuse,
+        true_calib: a.true_calib,
     };
-    let reuse = a.reuse && dir.join("log.mcap").exists() && dir.join("calib.json").exists();
-    if !reuse {
-        eprintln!("{scenario}: simulating into {}", dir.display());
-        simulate(&opts, &dir, &mut |_, _| {})?;
-        let calib = calibrate(&dir.join("calib"), &CalibrateConfig::default(), &mut |_| {})?;
-        write_calibration(&calib.calibration, &dir.join("calib.json"))?;
-    }
-    let truth = Truth::load(&dir.join("truth.json"))?;
-    let cfg = ReconstructConfig {
-        calib: Some(dir.join(if a.true_calib {
-            "truth_calib.json"
-        } else {
-            "calib.json"
-        })),
-        out_dir: dir.join("rec"),
+    eprintln!("{scenario}: {} mode", mode.name());
+    let run = run_scenario(&o, |truth, cfg| ReconstructConfig {
         mode,
         speed_m_s: if known_speed {
             truth.motion.speed_m_s.filter(|v| *v > 0.0)
         } else {
             None
         },
-        ..ReconstructConfig::default()
-    };
-    eprintln!("{scenario}: reconstructing ({} mode)", mode.name());
-    let out = reconstruct(&dir.join("log.mcap"), &cfg, &mut |_| {})?;
-    for w in &out.report.warnings {
+        ..cfg
+    })?;
+    for w in &run.outcome.report.warnings {
         eprintln!("  warning: {w}");
     }
-    let e = evaluate(&dir.join("rec"), &dir.join("truth.json"))?;
     let label = format!(
         "{} ({}, {})",
-        out.report.mode,
+        run.outcome.report.mode,
         scenario,
-        if cfg.speed_m_s.is_some() {
+        if known_speed {
             "μ = 0, known speed"
         } else if mode == Mode::Rotation {
             "stationary"
@@ -125,7 +112,7 @@ fn run_one(
             "μ = 1, fused"
         }
     );
-    Ok((label, e.dimensions))
+    Ok((label, run.evaluation.dimensions))
 }
 
 fn table(rows: &[(String, Vec<uwsld::eval::LengthError>)]) -> String {

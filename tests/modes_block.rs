@@ -173,3 +173,27 @@ fn frames_beyond_the_calibrated_servo_range_are_dropped_and_counted() {
         out.report.warnings
     );
 }
+
+/// Issue 6's "cloud with no pipe": the block scene scanned as a pipe. The report must say no
+/// pipe was found, invent no defects, and the page must say why it has no height map.
+#[test]
+fn a_cloud_without_a_pipe_reports_no_pipe_and_no_defects() {
+    let dir = shared().path();
+    let cfg = ReconstructConfig {
+        target: uwsld::pipeline::Target::Pipe,
+        ..config(dir, dir.join("calib.json"), "as-pipe", Mode::Auto)
+    };
+    let out = reconstruct(&dir.join("log.mcap"), &cfg, &mut |_| {}).expect("reconstruct");
+    let r = &out.report;
+    assert!(r.pipe.is_none(), "a pipe was invented: {:?}", r.pipe);
+    assert!(r.defects.is_empty(), "{:?}", r.defects);
+    assert!(
+        r.warnings
+            .iter()
+            .any(|w| w.starts_with("pipe model not fitted: no pipe found")),
+        "{:?}",
+        r.warnings
+    );
+    let page = std::fs::read_to_string(&out.html_path).unwrap();
+    assert!(page.contains("no pipe was fitted to this cloud"));
+}
