@@ -10,6 +10,7 @@
 //! edge lies anywhere in the gap to the next sample), which removes the half-spacing bias of
 //! extreme samples; a length's edges lie between the sheet centres of the last frame on the
 //! top and the next, intersected over the passes (see `strip_length`).
+use super::median;
 use crate::error::{Error, Result};
 use nalgebra::{Matrix3, Point3, SymmetricEigen, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
@@ -308,19 +309,6 @@ fn mean(v: &[f64]) -> f64 {
 fn std_dev(v: &[f64]) -> f64 {
     let m = mean(v);
     (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len().max(2) - 1) as f64).sqrt()
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 /// Median and MAD-based sigma.

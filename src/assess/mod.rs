@@ -541,6 +541,21 @@ fn check_config(cfg: &PipeFitConfig) -> Result<()> {
     Ok(())
 }
 
+/// Median of a scratch slice (sorted in place; the mean of the two middle values for an even
+/// count). Empty → NaN.
+pub(crate) fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
 /// Median of a scratch slice (reordered). NaN-free input assumed; empty → NaN.
 pub(crate) fn median_mut(v: &mut [f64]) -> f64 {
     quantile_mut(v, 0.5)

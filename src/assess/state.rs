@@ -17,7 +17,7 @@ use nalgebra::Point3;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::{PipeFrame, Segment, SegmentKind};
+use super::{median, PipeFrame, Segment, SegmentKind};
 use crate::error::{Error, Result};
 
 /// Every tunable of [`assess_states`], with its default.
@@ -412,16 +412,6 @@ fn free_spans(profile: &[SeabedBin], length_mm: f64, cfg: &StateConfig) -> Vec<F
         });
     }
     spans
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
 }
 
 #[cfg(test)]

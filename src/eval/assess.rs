@@ -6,33 +6,19 @@
 //! `length_mm`, `width_mm`, `depth_mm` / `height_mm`, `state`, `gap_mm`, `span_length_mm`), so
 //! either side may carry more fields than this reads.
 use nalgebra::{Isometry3, Point3, Vector3};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
+
+use crate::report::SegmentReport;
+use crate::sim::truth::{DefectTruth, SegmentTruth};
 
 use crate::sim::scene::Scene;
 
-/// A defect as both documents write it.
-#[derive(Debug, Clone, Deserialize)]
-pub(crate) struct DefectEntry {
-    #[serde(default)]
-    pub id: String,
-    pub kind: String,
-    /// Truth files written before the report's names were shared used the long names.
-    #[serde(alias = "axial_position_mm")]
-    pub axial_mm: f64,
-    #[serde(alias = "clock_position_deg")]
-    pub clock_deg: f64,
-    pub length_mm: f64,
-    pub width_mm: f64,
-    #[serde(default)]
-    pub depth_mm: Option<f64>,
-    #[serde(default)]
-    pub height_mm: Option<f64>,
-}
+/// A defect as both documents write it (report.json `defects[]` carries more fields, which
+/// are not read here).
+pub(crate) type DefectEntry = DefectTruth;
 
-impl DefectEntry {
-    fn size_mm(&self) -> Option<f64> {
-        self.depth_mm.or(self.height_mm)
-    }
+fn size_mm(d: &DefectEntry) -> Option<f64> {
+    d.depth_mm.or(d.height_mm)
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -162,8 +148,8 @@ pub(crate) fn compare_defects(
         truth_used[ti] = true;
         measured_used[mi] = true;
         let (t, m) = (&truth[ti], &measured[mi]);
-        let size_truth = t.size_mm();
-        let size_error = match (size_truth, m.size_mm()) {
+        let size_truth = size_mm(t);
+        let size_error = match (size_truth, size_mm(m)) {
             (Some(st), Some(sm)) => Some(sm - st),
             _ => None,
         };
@@ -204,39 +190,25 @@ pub(crate) fn compare_defects(
     }
 }
 
-/// A segment's state fields as both documents write them.
-#[derive(Debug, Clone, Deserialize)]
-pub(crate) struct SegmentStateEntry {
-    pub kind: String,
-    #[serde(default)]
-    pub state: Option<String>,
-    #[serde(default)]
-    pub embedment_mm: Option<f64>,
-    #[serde(default)]
-    pub gap_mm: Option<f64>,
-    #[serde(default)]
-    pub span_length_mm: Option<f64>,
-}
-
 /// Segment by segment (the caller has checked both sides have the same segments). Truth
 /// segments without a state are skipped.
 pub(crate) fn compare_states(
-    truth: &[SegmentStateEntry],
-    measured: &[SegmentStateEntry],
+    truth: &[SegmentTruth],
+    measured: &[SegmentReport],
 ) -> Vec<StateComparison> {
     let diff = |m: Option<f64>, t: Option<f64>| m.zip(t).map(|(m, t)| m - t);
     truth
         .iter()
         .zip(measured)
         .enumerate()
-        .filter(|(_, (t, _))| t.state.is_some())
+        .filter(|(_, (t, _))| !t.state.is_empty())
         .map(|(i, (t, m))| StateComparison {
             segment: i + 1,
             kind: t.kind.clone(),
-            truth_state: t.state.clone(),
+            truth_state: Some(t.state.clone()),
             measured_state: m.state.clone(),
-            correct: t.state == m.state,
-            embedment_error_mm: diff(m.embedment_mm, t.embedment_mm),
+            correct: m.state.as_deref() == Some(t.state.as_str()),
+            embedment_error_mm: diff(m.embedment_mm, Some(t.embedment_mm)),
             gap_truth_mm: t.gap_mm,
             gap_error_mm: diff(m.gap_mm, t.gap_mm),
             span_length_truth_mm: t.span_length_mm,
@@ -288,6 +260,7 @@ mod tests {
             width_mm: 15.0,
             depth_mm: depth,
             height_mm: None,
+            depth_pct_od: None,
         }
     }
 

@@ -195,13 +195,6 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
             )
         }
     };
-    let truth_doc: serde_json::Value = std::fs::read_to_string(truth_path)
-        .map_err(|e| Error::io(truth_path, e))
-        .and_then(|t| {
-            serde_json::from_str(&t)
-                .map_err(|e| Error::input(truth_path, format!("not valid JSON: {e}")))
-        })?;
-    let truth_defects: Vec<assess::DefectEntry> = entries(&truth_doc, "/defects", truth_path)?;
     let measured_defects: Vec<assess::DefectEntry> = entries(&report, "/defects", &report_path)?;
     let report_axis = pipe.as_ref().map(|p| assess::ReportAxis {
         point: Point3::from(p.axis.point),
@@ -213,21 +206,18 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
     }
     let section_radius_mm = truth.pipe.as_ref().map_or(25.0, |t| 0.5 * t.diameter_mm);
     let defects = assess::compare_defects(
-        &truth_defects,
+        &truth.defects,
         &measured_defects,
         report_axis.as_ref(),
         &scene,
         &t_sim_world,
         section_radius_mm,
     );
-    let truth_states: Vec<assess::SegmentStateEntry> =
-        entries(&truth_doc, "/pipe/segments", truth_path)?;
-    let measured_states: Vec<assess::SegmentStateEntry> =
-        entries(&report, "/pipe/segments", &report_path)?;
-    let states = if truth_states.len() == measured_states.len() {
-        assess::compare_states(&truth_states, &measured_states)
-    } else {
-        Vec::new()
+    let states = match (&pipe, &truth.pipe) {
+        (Some(p), Some(t)) if p.segments.len() == t.segments.len() => {
+            assess::compare_states(&t.segments, &p.segments)
+        }
+        _ => Vec::new(),
     };
     Ok(Evaluation {
         surface_all: stats(all),
