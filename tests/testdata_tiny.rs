@@ -81,6 +81,19 @@ fn committed_log_reconstructs_within_its_resolution() {
     for f in ["cloud.ply", "report.json", "trajectory.csv"] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    // Issue 6's "very sparse cloud": 4 mm between profiles is far too sparse to place defect
+    // edges, so the two true defects are not measured, and the report says why instead of
+    // inventing or guessing them.
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["defects"].as_array().map(Vec::len), Some(0));
+    assert!(
+        report["warnings"].as_array().unwrap().iter().any(|w| w
+            .as_str()
+            .is_some_and(|w| w.starts_with("defects not measured: cloud too sparse"))),
+        "{}",
+        report["warnings"]
+    );
 
     let out_true = dir.path().join("out_true_calib");
     let (code, _, err) = reconstruct_with(
