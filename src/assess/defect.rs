@@ -82,6 +82,13 @@ pub struct DefectConfig {
     pub edge_band_fraction: f64,
     /// Margin around a region's cells within which its points are gathered. Default 3 mm.
     pub window_margin_mm: f64,
+    /// No-data gaps up to twice this wide between cells beyond the threshold are bridged, so
+    /// the cells on both sides are one region. A dent's or growth's steep rim hides from the
+    /// camera or lies in the laser's shadow, leaving gaps ~1 mm wide along it (1–2 mm on
+    /// simulated pipeline A's flat-bottomed defects with their 1.2 mm rims), and a tall growth
+    /// hides patches of its own top; without the bridge a defect falls apart into its
+    /// fragments. Default 1.5 mm (gaps up to 3 mm), below the spacing of distinct defects.
+    pub bridge_gap_mm: f64,
 }
 
 impl Default for DefectConfig {
@@ -102,6 +109,7 @@ impl Default for DefectConfig {
             strip_half_mm: 0.4,
             edge_band_fraction: 0.2,
             window_margin_mm: 3.0,
+            bridge_gap_mm: 1.5,
         }
     }
 }
@@ -271,23 +279,67 @@ pub fn find_defects(
     let ctx = Ctx {
         surface,
         grid: &grid,
-        exterior: &exterior,
         pts: &pts,
         cfg,
         noise,
     };
 
-    // Openings.
+    // Regions: cells beyond the threshold of either sign, joined through the no-data gaps a
+    // defect's own rim leaves (see `bridge_gap_mm`). A dent's rim is often seen lifted (the
+    // sheet straddles the edge) and a growth's foot shadowed, so one defect shows cells of
+    // both signs; its kind is the sign that carries most of its displaced volume.
+    let sigma_cell = |i: usize| 1.2533 * noise / (surface.count[i].max(1) as f64).sqrt();
+    let thr = |i: usize| (cfg.threshold_sigmas * sigma_cell(i)).max(cfg.threshold_floor_mm);
+    let seed = |i: usize| (cfg.seed_sigmas * sigma_cell(i)).max(cfg.seed_floor_mm);
+    let flagged: Vec<bool> = (0..n_cells)
+        .map(|i| seen(i) && surface.deviation_mm[i].abs() > thr(i))
+        .collect();
+    let bridge_steps = (cfg.bridge_gap_mm / surface.axial_step_mm.min(arc_step)).round() as usize;
+    let bridged = grid.bridge(&flagged, &open, bridge_steps);
+    let blobs: Vec<Vec<usize>> = grid.components(|i| flagged[i] || bridged[i], true);
+    let mut blob_of = vec![usize::MAX; n_cells];
+    for (b, cells) in blobs.iter().enumerate() {
+        for &i in cells {
+            blob_of[i] = b;
+        }
+    }
+    // Cells a dent's or growth's surface was seen on (not an opening's bore: points far inside
+    // the wall).
+    let leak_depth = |i: usize| cfg.leak_depth_fraction * surface.nominal_radius_mm[i % cols];
+    let surface_area: Vec<f64> = blobs
+        .iter()
+        .map(|cells| {
+            cells
+                .iter()
+                .filter(|&&i| flagged[i] && surface.deviation_mm[i].abs() < leak_depth(i))
+                .count() as f64
+                * cell_area
+        })
+        .collect();
+
+    // Openings: enclosed gaps in the data. A gap is a defect's shadow, not an opening, when
+    // the region it lies in shows more displaced surface than the gap's area: an opening
+    // shows no surface over its area (its bore is a thin ring), while a dent or growth is
+    // seen over most of its area with only its steep rim hidden.
     let enclosed: Vec<bool> = (0..n_cells).map(|i| open[i] && !exterior[i]).collect();
     let mut holes: Vec<Vec<usize>> = grid
         .components(|i| enclosed[i], false)
         .into_iter()
         .filter(|h| ctx.hole_is_opening(h))
+        .filter(|h| {
+            let area = h.len() as f64 * cell_area;
+            let shown = h
+                .iter()
+                .filter(|&&i| blob_of[i] != usize::MAX)
+                .map(|&i| surface_area[blob_of[i]])
+                .fold(0.0, f64::max);
+            shown < area
+        })
         .collect();
     holes.sort_by_key(|h| h[0]);
     let near_hole: HashSet<usize> = holes
         .iter()
-        .flat_map(|h| grid.dilate(h, 2))
+        .flat_map(|h| grid.dilate(h, 2 + bridge_steps))
         .collect::<HashSet<usize>>();
 
     let mut defects: Vec<Defect> = Vec::new();
@@ -298,29 +350,37 @@ pub fn find_defects(
     }
 
     // Bumps and dents.
-    let sigma_cell = |i: usize| 1.2533 * noise / (surface.count[i].max(1) as f64).sqrt();
-    let thr = |i: usize| (cfg.threshold_sigmas * sigma_cell(i)).max(cfg.threshold_floor_mm);
-    let seed = |i: usize| (cfg.seed_sigmas * sigma_cell(i)).max(cfg.seed_floor_mm);
-    for sign in [1.0, -1.0] {
-        let flagged = |i: usize| seen(i) && sign * surface.deviation_mm[i] > thr(i);
-        for comp in grid.components(flagged, true) {
-            let area = comp.len() as f64 * cell_area;
-            if area < cfg.min_area_mm2 {
-                continue;
-            }
-            if !comp
-                .iter()
-                .any(|&i| sign * surface.deviation_mm[i] > seed(i))
-            {
-                continue;
-            }
-            if sign < 0.0 && comp.iter().any(|i| near_hole.contains(i)) {
-                // The bore of an opening, already reported as the opening.
-                continue;
-            }
-            if let Some(d) = ctx.measure_bump(&comp, sign) {
-                defects.push(d);
-            }
+    for blob in &blobs {
+        let cells: Vec<usize> = blob.iter().copied().filter(|&i| flagged[i]).collect();
+        let area = cells.len() as f64 * cell_area;
+        if area < cfg.min_area_mm2 {
+            continue;
+        }
+        if !cells
+            .iter()
+            .any(|&i| surface.deviation_mm[i].abs() > seed(i))
+        {
+            continue;
+        }
+        let volume: f64 = cells.iter().map(|&i| surface.deviation_mm[i]).sum();
+        let sign = if volume >= 0.0 { 1.0 } else { -1.0 };
+        if sign < 0.0 && cells.iter().any(|i| near_hole.contains(i)) {
+            // The bore of an opening, already reported as the opening.
+            continue;
+        }
+        let dominant: Vec<usize> = cells
+            .iter()
+            .copied()
+            .filter(|&i| sign * surface.deviation_mm[i] > 0.0)
+            .collect();
+        if !dominant
+            .iter()
+            .any(|&i| sign * surface.deviation_mm[i] > seed(i))
+        {
+            continue;
+        }
+        if let Some(d) = ctx.measure_bump(&cells, sign) {
+            defects.push(d);
         }
     }
     defects.sort_by(|a, b| a.axial_mm.total_cmp(&b.axial_mm));
@@ -392,12 +452,34 @@ impl Grid<'_> {
         }
         out
     }
-    /// Whether a cell borders what is not searchable surface.
-    fn on_edge(&self, i: usize, exterior: &[bool]) -> bool {
+    /// Whether a cell borders the true border of the seen surface: the seen arc's clock
+    /// limits, a flange or pipe-end margin, the grid's ends. A gap in the data inside the seen
+    /// arc (a rim's shadow, a dropped column) is not a border: the surface beyond it was seen.
+    fn on_edge(&self, i: usize) -> bool {
         self.neighbours(i, true).iter().any(|n| match n {
             None => true,
-            Some(j) => !self.searchable(*j) || exterior[*j],
+            Some(j) => !self.searchable(*j),
         })
+    }
+    /// No-data cells reached from a `flagged` cell within `steps` moves through no-data cells
+    /// (`open`) only: a morphological closing restricted to the gaps, which joins cells on both
+    /// sides of a gap up to 2 · steps wide but does not let regions spread over seen surface.
+    fn bridge(&self, flagged: &[bool], open: &[bool], steps: usize) -> Vec<bool> {
+        let mut reached = vec![false; flagged.len()];
+        let mut front: Vec<usize> = (0..flagged.len()).filter(|&i| flagged[i]).collect();
+        for _ in 0..steps {
+            let mut next = Vec::new();
+            for &i in &front {
+                for j in self.neighbours(i, true).into_iter().flatten() {
+                    if open[j] && !reached[j] {
+                        reached[j] = true;
+                        next.push(j);
+                    }
+                }
+            }
+            front = next;
+        }
+        reached
     }
     /// Open cells connected to anything outside the searchable area.
     fn exterior(&self, open: &[bool]) -> Vec<bool> {
@@ -471,7 +553,6 @@ impl Grid<'_> {
 struct Ctx<'a> {
     surface: &'a UnrolledSurface,
     grid: &'a Grid<'a>,
-    exterior: &'a [bool],
     /// Sorted by axial position.
     pts: &'a [PipePoint],
     cfg: &'a DefectConfig,
@@ -566,7 +647,7 @@ impl Ctx<'_> {
     }
 
     fn touches_edge(&self, cells: &[usize]) -> bool {
-        cells.iter().any(|&i| self.grid.on_edge(i, self.exterior))
+        cells.iter().any(|&i| self.grid.on_edge(i))
     }
 
     fn outline(&self, s0: f64, c0: f64, radius: f64, bb: [f64; 4]) -> ([f64; 2], [f64; 2]) {
@@ -904,7 +985,7 @@ fn half_max_edge(
         found: false,
     };
     if rough.len() < 3 {
-        return not_found;
+        return hidden_crossing(&side, dir, half, outermost).unwrap_or(not_found);
     }
     rough.sort_unstable_by(f64::total_cmp);
     let q = |f: f64| rough[((rough.len() - 1) as f64 * f).round() as usize];
@@ -937,7 +1018,7 @@ fn half_max_edge(
         }
     }
     if !fitted {
-        return not_found;
+        return hidden_crossing(&side, dir, half, outermost).unwrap_or(not_found);
     }
     // Data must continue beyond the crossing for it to be the defect's edge and not where the
     // seen surface ends.
@@ -949,6 +1030,26 @@ fn half_max_edge(
         sigma,
         found: beyond,
     }
+}
+
+/// A crossing of half maximum that no point shows: a steep rim hidden from the camera or in
+/// the laser's shadow leaves a gap between the last point above half maximum (`outermost`)
+/// and the first below it beyond. The crossing lies somewhere in the gap; its middle is the
+/// best estimate (exact for a rim symmetric about its centre, like the cosine rim), with the
+/// uniform distribution's sigma. `None` when no point below half maximum lies beyond (the seen
+/// surface ends there).
+fn hidden_crossing(side: &[(f64, f64)], dir: f64, half: f64, outermost: f64) -> Option<Edge> {
+    let next = side
+        .iter()
+        .filter(|(c, v)| dir * (c - outermost) > 0.0 && *v < half)
+        .map(|(c, _)| *c)
+        .min_by(|a, b| (dir * (a - outermost)).total_cmp(&(dir * (b - outermost))))?;
+    let gap = (next - outermost).abs();
+    Some(Edge {
+        pos: 0.5 * (outermost + next),
+        sigma: gap / 12f64.sqrt(),
+        found: true,
+    })
 }
 
 /// Least squares v = α + β (c − c₀): (α, β, residual variance, Σ(c − c̄)², n).
@@ -1031,6 +1132,7 @@ fn check_config(cfg: &DefectConfig) -> Result<()> {
         ("min_hole_area_mm2", cfg.min_hole_area_mm2),
         ("min_hole_extent_mm", cfg.min_hole_extent_mm),
         ("window_margin_mm", cfg.window_margin_mm),
+        ("bridge_gap_mm", cfg.bridge_gap_mm),
     ];
     for (name, v) in non_negative {
         if !(v.is_finite() && v >= 0.0) {

@@ -140,6 +140,12 @@ pub(crate) struct ShellCoord {
 /// curved): section radius and robust sigma from the surface fit, and the axial positions of a
 /// sample of the whole cloud (the scanned strip's extent; reordered). Axial positions in the
 /// result are relative to the coordinates' origin.
+/// The flange test's quantile of a profile bin's radii: the bin is flange when even this low
+/// share of its points lies beyond the flange excess, i.e. the step is seen all round the seen
+/// arc. 0.1 leaves room for the straddled face points of a bin at a flange's edge and a few
+/// strays, while a growth covering even 80 % of the seen arc stays a section.
+const FLANGE_FULL_ARC_QUANTILE: f64 = 0.1;
+
 pub(crate) fn segment_coords(
     coords: Vec<ShellCoord>,
     has_frames: bool,
@@ -198,13 +204,16 @@ pub(crate) fn segment_coords(
     let bw = cfg.profile_bin_mm;
     let lo = ((q_lo - pad) / bw).floor() * bw;
     let nb = (((q_hi + pad - lo) / bw).ceil() as usize).clamp(1, 4_000_000);
-    let bins: Vec<(usize, f64)> = (0..nb)
+    // Per bin: point count, median radius, and the radius that all but the lowest
+    // FLANGE_FULL_ARC_QUANTILE of the points exceed (the flange test below).
+    let bins: Vec<(usize, f64, f64)> = (0..nb)
         .into_par_iter()
         .map(|i| {
             let rg = shell.range(lo + i as f64 * bw, lo + (i + 1) as f64 * bw);
             let count = rg.len();
             let mut rs = shell.r[rg].to_vec();
-            (count, median_mut(&mut rs))
+            let low = quantile_mut(&mut rs, FLANGE_FULL_ARC_QUANTILE);
+            (count, median_mut(&mut rs), low)
         })
         .collect();
     let bin_lo = |i: usize| lo + i as f64 * bw;
@@ -233,11 +242,14 @@ pub(crate) fn segment_coords(
         .unwrap_or(first);
     let (coarse_start, coarse_end) = (bin_lo(first), bin_lo(last + 1));
 
-    // Flange runs: bins whose median radius clearly exceeds the section radius. Up to two
-    // sparse bins may interrupt a run (a flange's shadow thins the bins beside it).
+    // Flange runs: bins where (nearly) the whole seen arc clearly exceeds the section radius.
+    // A flange is a full-circumference step; a growth on the section covers only part of the
+    // arc (an 80°-wide, 5 mm attachment moved the median of its bins past the threshold), so
+    // the test is on a low quantile of the bin's radii, not the median. Up to two sparse bins
+    // may interrupt a run (a flange's shadow thins the bins beside it).
     let min_count = (0.1 * med_count).max(3.0);
     let is_flange =
-        |i: usize| bins[i].0 as f64 >= min_count && bins[i].1 > radius + cfg.flange_min_excess_mm;
+        |i: usize| bins[i].0 as f64 >= min_count && bins[i].2 > radius + cfg.flange_min_excess_mm;
     let mut runs: Vec<(usize, usize)> = Vec::new();
     let mut i = first;
     while i <= last {

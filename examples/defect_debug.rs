@@ -1,0 +1,117 @@
+//! Looks at the unrolled surface of a reconstructed cloud around given positions and runs the
+//! defect search on it, to see why a defect is fragmented or missed.
+//!
+//! `cargo run --release --example defect_debug -- CLOUD.ply [AXIAL_MM CLOCK_DEG]...`
+//!
+//! Per position: the grid of cell deviations (one character per cell: `.` no data, `-`/`+`
+//! within ±0.25 mm, digits 1–9 the inward displacement in 0.5 mm steps, letters a–i outward)
+//! with the region labels, then every defect found.
+use std::path::PathBuf;
+
+use nalgebra::Point3;
+use uwsld::assess::{
+    find_defects, fit_pipe_profiles, unroll, DefectConfig, PipeFitConfig, StraightFrame,
+    UnrollConfig,
+};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some(cloud) = args.first() else {
+        return Err("usage: defect_debug CLOUD.ply [AXIAL_MM CLOCK_DEG]...".into());
+    };
+    let raw = uwsld::report::read_ply(&PathBuf::from(cloud))?;
+    let points: Vec<Point3<f64>> = raw
+        .iter()
+        .map(|c| Point3::new(c.p[0] as f64, c.p[1] as f64, c.p[2] as f64))
+        .collect();
+    let frames: Vec<u32> = raw.iter().map(|c| c.frame).collect();
+    let model = fit_pipe_profiles(&points, &frames, &PipeFitConfig::default())?;
+    for s in &model.segments {
+        println!(
+            "segment {:?} {:.2}–{:.2} mm, diameter {:.2}",
+            s.kind, s.start_mm, s.end_mm, s.diameter_mm
+        );
+    }
+    let frame = StraightFrame::new(&model);
+    let surface = unroll(&points, &frame, &UnrollConfig::default())?;
+    println!(
+        "grid {} × {}, cells {:.3} mm × {:.3}°, noise {:.3} mm",
+        surface.cols(),
+        surface.rows(),
+        surface.axial_step_mm,
+        surface.clock_step_deg,
+        surface.noise_mm
+    );
+    let positions: Vec<f64> = args[1..].iter().filter_map(|a| a.parse().ok()).collect();
+    for pair in positions.chunks(2) {
+        let [axial, clock] = pair else { continue };
+        println!("\n=== around {axial} mm, {clock}° (rows = clock, top row smallest)");
+        let half_rows =
+            (25.0 / (surface.clock_step_deg.to_radians() * surface.section_radius_mm)) as isize;
+        let half_cols = (22.0 / surface.axial_step_mm) as isize;
+        let Some(c0) = surface.col_of(*axial) else {
+            continue;
+        };
+        let r0 = surface.row_of(*clock) as isize;
+        for dr in -half_rows..=half_rows {
+            let r = (r0 + dr).rem_euclid(surface.rows() as isize) as usize;
+            let mut line = format!("{:6.1}° ", surface.clock_deg[r]);
+            for dc in -half_cols..=half_cols {
+                let c = c0 as isize + dc;
+                if c < 0 || c >= surface.cols() as isize {
+                    line.push(' ');
+                    continue;
+                }
+                let c = c as usize;
+                let i = r * surface.cols() + c;
+                let d = surface.deviation_mm[i];
+                let ch = if surface.excluded[c] {
+                    '|'
+                } else if !d.is_finite() {
+                    '.'
+                } else if d.abs() <= 0.25 {
+                    if d < 0.0 {
+                        '-'
+                    } else {
+                        '+'
+                    }
+                } else {
+                    let k = ((d.abs() / 0.5).ceil() as u8).min(9);
+                    if d < 0.0 {
+                        (b'0' + k) as char
+                    } else {
+                        (b'a' + k - 1) as char
+                    }
+                };
+                line.push(ch);
+            }
+            println!("{line}");
+        }
+    }
+    let found = find_defects(&points, &frame, &surface, &DefectConfig::default())?;
+    println!(
+        "\n{} defects; refused: {:?}",
+        found.defects.len(),
+        found.refused
+    );
+    for d in &found.defects {
+        println!(
+            "{} {:?} at {:.2} mm {:.1}°: {:.2} × {:.2} mm, depth {:?} height {:?}, cut_off {}, \
+             outline {:.1}–{:.1} mm {:.0}–{:.0}°",
+            d.id,
+            d.kind,
+            d.axial_mm,
+            d.clock_deg,
+            d.length_mm,
+            d.width_mm,
+            d.depth_mm.map(|v| (v * 1000.0).round() / 1000.0),
+            d.height_mm.map(|v| (v * 1000.0).round() / 1000.0),
+            d.cut_off,
+            d.outline_axial_mm[0],
+            d.outline_axial_mm[1],
+            d.outline_clock_deg[0],
+            d.outline_clock_deg[1]
+        );
+    }
+    Ok(())
+}
