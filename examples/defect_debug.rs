@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 use nalgebra::Point3;
 use uwsld::assess::{
-    find_defects, fit_pipe_profiles, unroll, DefectConfig, PipeFitConfig, StraightFrame,
+    find_defects, fit_pipe_profiles, unroll, DefectConfig, PipeFitConfig, PipeFrame, StraightFrame,
     UnrollConfig,
 };
 
@@ -86,6 +86,33 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 line.push(ch);
             }
             println!("{line}");
+        }
+        // The points on the lines through the position, along the axis and around the pipe.
+        let r = surface.section_radius_mm;
+        let mut along = Vec::new();
+        let mut across = Vec::new();
+        for p in &points {
+            let Some((s, c, rad)) = frame.to_pipe(p) else {
+                continue;
+            };
+            let dev = rad - frame.nominal_radius_mm(s);
+            let y = (c - clock + 540.0).rem_euclid(360.0) - 180.0;
+            let y = y.to_radians() * r;
+            if dev.abs() > 0.5 * r {
+                continue;
+            }
+            if y.abs() <= 0.4 && (s - axial).abs() <= 20.0 {
+                along.push((s - axial, dev));
+            }
+            if (s - axial).abs() <= 0.4 && y.abs() <= 25.0 {
+                across.push((y, dev));
+            }
+        }
+        for (name, mut v) in [("along the axis", along), ("around the pipe", across)] {
+            v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            println!("points {name} (offset mm, deviation mm):");
+            let text: Vec<String> = v.iter().map(|(x, d)| format!("{x:.2}:{d:.2}")).collect();
+            println!("{}", text.join(" "));
         }
     }
     let found = find_defects(&points, &frame, &surface, &DefectConfig::default())?;

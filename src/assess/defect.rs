@@ -737,11 +737,15 @@ impl Ctx<'_> {
                 .filter(|p| (p.x - xc).abs() <= cfg.strip_half_mm)
                 .map(|p| (p.y, p.v))
                 .collect();
+            let rim = Rim {
+                raised: sign > 0.0,
+                noise: self.noise,
+            };
             edges = [
-                half_max_edge(&along, xc, -1.0, half, peak, cfg),
-                half_max_edge(&along, xc, 1.0, half, peak, cfg),
-                half_max_edge(&across, yc, -1.0, half, peak, cfg),
-                half_max_edge(&across, yc, 1.0, half, peak, cfg),
+                half_max_edge(&along, xc, -1.0, half, peak, &rim, cfg),
+                half_max_edge(&along, xc, 1.0, half, peak, &rim, cfg),
+                half_max_edge(&across, yc, -1.0, half, peak, &rim, cfg),
+                half_max_edge(&across, yc, 1.0, half, peak, &rim, cfg),
             ];
             xc = 0.5 * (edges[0].pos + edges[1].pos);
             yc = 0.5 * (edges[2].pos + edges[3].pos);
@@ -960,6 +964,7 @@ fn half_max_edge(
     dir: f64,
     half: f64,
     peak: f64,
+    rim: &Rim,
     cfg: &DefectConfig,
 ) -> Edge {
     let side: Vec<(f64, f64)> = samples
@@ -985,7 +990,7 @@ fn half_max_edge(
         found: false,
     };
     if rough.len() < 3 {
-        return hidden_crossing(&side, dir, half, outermost).unwrap_or(not_found);
+        return hidden_crossing(&side, dir, half, peak, outermost, rim).unwrap_or(not_found);
     }
     rough.sort_unstable_by(f64::total_cmp);
     let q = |f: f64| rough[((rough.len() - 1) as f64 * f).round() as usize];
@@ -1018,7 +1023,7 @@ fn half_max_edge(
         }
     }
     if !fitted {
-        return hidden_crossing(&side, dir, half, outermost).unwrap_or(not_found);
+        return hidden_crossing(&side, dir, half, peak, outermost, rim).unwrap_or(not_found);
     }
     // Data must continue beyond the crossing for it to be the defect's edge and not where the
     // seen surface ends.
@@ -1032,21 +1037,57 @@ fn half_max_edge(
     }
 }
 
+/// Which side of a defect's rim stands higher, and the per-point noise: what tells a point on
+/// a hidden rim's wall from one on its plateaus.
+struct Rim {
+    /// The defect side is the higher one (an attachment); for a depression the surrounding
+    /// surface is.
+    raised: bool,
+    noise: f64,
+}
+
 /// A crossing of half maximum that no point shows: a steep rim hidden from the camera or in
 /// the laser's shadow leaves a gap between the last point above half maximum (`outermost`)
-/// and the first below it beyond. The crossing lies somewhere in the gap; its middle is the
-/// best estimate (exact for a rim symmetric about its centre, like the cosine rim), with the
-/// uniform distribution's sigma. `None` when no point below half maximum lies beyond (the seen
-/// surface ends there).
-fn hidden_crossing(side: &[(f64, f64)], dir: f64, half: f64, outermost: f64) -> Option<Edge> {
-    let next = side
+/// and the first below it beyond. The crossing lies somewhere in the gap; with nothing seen
+/// there its middle is taken, with the uniform distribution's sigma (exact when the gap is
+/// the rim itself and the rim is symmetric, like the cosine rim; short by half the hidden
+/// floor or foot when the rim's shadow reaches beyond the rim). When the higher side's
+/// bracketing point lies on the wall itself (its value clearly between the plateau and half
+/// maximum: the sheet straddled the edge), the wall was seen there and the crossing is
+/// interpolated between the two bracketing points. `None` when no point below half maximum
+/// lies beyond (the seen surface ends there).
+fn hidden_crossing(
+    side: &[(f64, f64)],
+    dir: f64,
+    half: f64,
+    peak: f64,
+    outermost: f64,
+    rim: &Rim,
+) -> Option<Edge> {
+    let inner = side
+        .iter()
+        .filter(|(c, v)| *c == outermost && *v >= half)
+        .map(|(_, v)| *v)
+        .next()?;
+    let (next, next_v) = side
         .iter()
         .filter(|(c, v)| dir * (c - outermost) > 0.0 && *v < half)
-        .map(|(c, _)| *c)
-        .min_by(|a, b| (dir * (a - outermost)).total_cmp(&(dir * (b - outermost))))?;
+        .min_by(|a, b| (dir * (a.0 - outermost)).total_cmp(&(dir * (b.0 - outermost))))
+        .copied()?;
     let gap = (next - outermost).abs();
+    let clear = 3.0 * rim.noise;
+    let higher_on_wall = if rim.raised {
+        inner < peak - clear
+    } else {
+        next_v > clear
+    };
+    let pos = if higher_on_wall && inner > next_v {
+        outermost + (inner - half) / (inner - next_v) * (next - outermost)
+    } else {
+        0.5 * (outermost + next)
+    };
     Some(Edge {
-        pos: 0.5 * (outermost + next),
+        pos,
         sigma: gap / 12f64.sqrt(),
         found: true,
     })
