@@ -769,3 +769,90 @@ fn assert_all_within_targets(scene: &Scene, specs: &[DefectSpec], run: &Run) {
     }
     assert_eq!(f.defects.len(), specs.len(), "{:#?}", f.defects);
 }
+
+#[test]
+fn defects_whose_steep_rims_are_hidden_stay_whole() {
+    // Real scans lose a steep rim to the laser's shadow or the camera's line of sight: the
+    // cloud then has a ring without data around a dent's floor and a growth's top. The ring
+    // once passed for an enclosed opening (and suppressed the dent) and cut the regions into
+    // fragments flagged as cut off. Here every point on the walls (true displacement between
+    // 10 % and 90 % of the peak, from the scene's own surface) is removed.
+    let mut s = Scan::base(vec![section(0.14, R50)]);
+    let dent = DefectSpec::flat(
+        "H1",
+        scene::DefectKind::Depression,
+        0.045,
+        10.0,
+        0.023,
+        0.021,
+        3.0e-3,
+        1.2e-3,
+    );
+    let growth = DefectSpec::flat(
+        "H2",
+        scene::DefectKind::Attachment,
+        0.100,
+        -5.0,
+        0.030,
+        0.025,
+        5.0e-3,
+        1.2e-3,
+    );
+    s.defects = vec![dent, growth];
+    s.seed = 5;
+    let scene = s.scene();
+    // (axial centre, reach, peak) of each defect, m.
+    let walls: Vec<(f64, f64, f64)> = s
+        .defects
+        .iter()
+        .map(|d| {
+            let peak = truth_of(&scene, d, R50).peak_mm.abs() * 1e-3;
+            (d.axial_m, d.length_m, peak)
+        })
+        .collect();
+    let points: Vec<Point3<f64>> = s
+        .cloud(&scene)
+        .into_iter()
+        .filter(|p| {
+            let l = scene.to_local(p);
+            let theta = Scene::clock_angle(l.y, l.z);
+            let dev = (scene.pipe_radius(l.x, theta) - R50).abs();
+            !walls
+                .iter()
+                .any(|&(x, reach, a)| (l.x - x).abs() < reach && dev > 0.1 * a && dev < 0.9 * a)
+        })
+        .collect();
+    let run = assess(&points);
+    let f = &run.findings;
+    assert!(f.refused.is_none(), "{:?}", f.refused);
+    let kinds: Vec<DefectKind> = f.defects.iter().map(|d| d.kind).collect();
+    assert_eq!(
+        kinds,
+        vec![DefectKind::Depression, DefectKind::Attachment],
+        "{:#?}",
+        f.defects
+    );
+    let offset = start_offset_mm(&scene, &run.model);
+    let dent = truth_of(&scene, &s.defects[0], R50);
+    let d = matching(&f.defects, &dent).expect("H1 found");
+    let (dl, dw, rel) = report(&dent, d, offset);
+    assert!(!d.cut_off, "{d:#?}");
+    assert!(dl.abs() <= 0.3 && dw.abs() <= 0.3, "H1: {dl:.3} × {dw:.3}");
+    assert!(rel.abs() <= 0.05, "H1: {:.2} %", 100.0 * rel);
+    // The growth's far foot also lies in its own shadow (rays from above, 5 mm tall at ~30°
+    // round the pipe): the surface beyond is hidden further than the measuring window, so it
+    // is reported cut off there with the seen width; the axial extent and the height are
+    // whole.
+    let growth = truth_of(&scene, &s.defects[1], R50);
+    let g = matching(&f.defects, &growth).expect("H2 found");
+    let (gl, gw, grel) = report(&growth, g, offset);
+    assert!(gl.abs() <= 0.3, "H2 length {gl:.3}");
+    assert!(grel.abs() <= 0.05, "H2: {:.2} %", 100.0 * grel);
+    eprintln!(
+        "H1 ΔL {dl:+.3} ΔW {dw:+.3} Δdepth {:+.2} %; H2 ΔL {gl:+.3} ΔW {gw:+.3} Δheight {:+.2} % \
+         cut_off {}",
+        100.0 * rel,
+        100.0 * grel,
+        g.cut_off
+    );
+}
