@@ -395,39 +395,29 @@ pub fn reconstruct(
         .map(|c| Point3::new(c.p[0] as f64, c.p[1] as f64, c.p[2] as f64))
         .collect();
     let frames: Vec<u32> = cloud.iter().map(|c| c.frame).collect();
-    let mut pipe_error: Option<Error> = None;
-    // Auto: a pipe first. A seabed stepped round a partly buried or suspended pipe has flat
-    // levels a block measurement also accepts, while a block's cloud holds no cylinder.
-    let pipe: Option<PipeModel> = match cfg.target {
-        Target::Block => None,
-        Target::Auto | Target::Pipe => match fit_pipe_profiles(&world, &frames, &cfg.pipe) {
+    let block = match cfg.target {
+        Target::Pipe => None,
+        Target::Auto | Target::Block => match measure_block(&world, &frames, &cfg.block) {
+            Ok(b) => {
+                warnings.extend(b.warnings.iter().cloned());
+                Some(b)
+            }
+            Err(e) if cfg.target == Target::Block => {
+                warnings.push(format!("block not measured: {e}"));
+                None
+            }
+            Err(_) => None,
+        },
+    };
+    let pipe: Option<PipeModel> = match (cfg.target, &block) {
+        (Target::Block, _) | (Target::Auto, Some(_)) => None,
+        _ => match fit_pipe_profiles(&world, &frames, &cfg.pipe) {
             Ok(m) => {
                 warnings.extend(m.warnings.iter().cloned());
                 Some(m)
             }
             Err(e) => {
-                if cfg.target == Target::Pipe {
-                    warnings.push(format!("pipe model not fitted: {e}"));
-                }
-                pipe_error = Some(e);
-                None
-            }
-        },
-    };
-    let block = match (cfg.target, &pipe) {
-        (Target::Pipe, _) | (Target::Auto, Some(_)) => None,
-        _ => match measure_block(&world, &frames, &cfg.block) {
-            Ok(b) => {
-                warnings.extend(b.warnings.iter().cloned());
-                Some(b)
-            }
-            Err(e) => {
-                if cfg.target == Target::Block {
-                    warnings.push(format!("block not measured: {e}"));
-                } else if let Some(pe) = &pipe_error {
-                    warnings.push(format!("pipe model not fitted: {pe}"));
-                    warnings.push(format!("not a calibration block either: {e}"));
-                }
+                warnings.push(format!("pipe model not fitted: {e}"));
                 None
             }
         },
