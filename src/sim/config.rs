@@ -672,6 +672,10 @@ impl ScenarioConfig {
         c.name = "pipeline-a-variable".into();
         c.motion.speed_fluctuation.enabled = true;
         c.motion.sway_deg = [0.1, 0.1, 0.1];
+        // The pose-fusion study's scene as it was measured (issue 4): pipeline A with the
+        // two smooth defects it carried before pipeline-a itself became the defect-free
+        // false-alarm check.
+        c.scene.defects = tiny_defects();
         c
     }
 
