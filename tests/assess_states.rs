@@ -66,20 +66,25 @@ fn thirds() -> Vec<Segment> {
         .collect()
 }
 
-#[test]
-fn buried_normal_and_suspended_thirds_get_their_states_and_gap() {
-    let e = [40.0, 15.0, -20.0];
-    let pts = cloud(e);
-    let model = fit_pipe(&pts, &PipeFitConfig::default()).expect("pipe fit");
+/// The pipe fitted to the cloud and the states of its thirds.
+fn assess(pts: &[Point3<f64>]) -> uwsld::assess::StateAssessment {
+    let model = fit_pipe(pts, &PipeFitConfig::default()).expect("pipe fit");
     let frame = StraightFrame::new(&model);
-    let a = assess_states(
-        &pts,
+    assess_states(
+        pts,
         &frame,
         &thirds(),
         model.diameter_mm,
         &StateConfig::default(),
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn buried_normal_and_suspended_thirds_get_their_states_and_gap() {
+    let e = [40.0, 15.0, -20.0];
+    let pts = cloud(e);
+    let a = assess(&pts);
     let states: Vec<_> = a.segments.iter().map(|s| s.state).collect();
     for (k, s) in a.segments.iter().enumerate() {
         println!(
@@ -138,16 +143,7 @@ fn buried_normal_and_suspended_thirds_get_their_states_and_gap() {
 fn an_exposed_pipe_resting_on_the_sand_is_exposed() {
     let e = [0.5, 0.5, 0.5];
     let pts = cloud(e);
-    let model = fit_pipe(&pts, &PipeFitConfig::default()).expect("pipe fit");
-    let frame = StraightFrame::new(&model);
-    let a = assess_states(
-        &pts,
-        &frame,
-        &thirds(),
-        model.diameter_mm,
-        &StateConfig::default(),
-    )
-    .unwrap();
+    let a = assess(&pts);
     for s in &a.segments {
         assert_eq!(s.state, Some(SeabedState::Exposed), "{s:?}");
         assert!((s.embedment_mm.unwrap() - 0.5).abs() < 1.0, "{s:?}");
@@ -163,16 +159,7 @@ fn without_sand_beside_it_a_segment_has_no_state_and_a_warning() {
         .into_iter()
         .filter(|p| p.y.abs() < R)
         .collect();
-    let model = fit_pipe(&pts, &PipeFitConfig::default()).expect("pipe fit");
-    let frame = StraightFrame::new(&model);
-    let a = assess_states(
-        &pts,
-        &frame,
-        &thirds(),
-        model.diameter_mm,
-        &StateConfig::default(),
-    )
-    .unwrap();
+    let a = assess(&pts);
     assert!(a.segments.iter().all(|s| s.state.is_none()));
     assert_eq!(a.warnings.len(), 3, "{:?}", a.warnings);
 }
