@@ -116,7 +116,11 @@ fn variable_speed_is_analytic_bounded_and_fluctuating() {
 #[test]
 fn variable_speed_run_covers_the_uniform_track() {
     for seed in [1, 4] {
-        let uni = plan_of("pipeline-a", seed);
+        let mut uniform =
+            uwsld::sim::scenario_config(&SimOptions::named("pipeline-a-variable", seed))
+                .expect("scenario");
+        uniform.motion.speed_fluctuation.enabled = false;
+        let uni = uwsld::sim::plan_for(uniform, seed).expect("plan");
         let var = plan_of("pipeline-a-variable", seed);
         let v0 = uni.cfg.motion.speed_m_s;
         let fps = uni.cfg.camera.fps;

@@ -422,9 +422,14 @@ pub fn mounting_drawing(cfg: &ScenarioConfig) -> Extrinsics {
 }
 
 pub fn plan(opts: &SimOptions) -> Result<Plan> {
+    plan_for(scenario_config(opts)?, opts.seed)
+}
+
+/// [`plan`] for a scenario configuration given in full (a named scenario altered, e.g. to
+/// compare two motions over one scene).
+pub fn plan_for(cfg: ScenarioConfig, seed: u64) -> Result<Plan> {
     use rand::RngExt;
-    let cfg = scenario_config(opts)?;
-    let spec = scene_spec(&cfg, opts.seed);
+    let spec = scene_spec(&cfg, seed);
     let scene = Scene::new(&spec);
     let cam = camera_model(&cfg);
     let m = &cfg.motion;
@@ -471,7 +476,7 @@ pub fn plan(opts: &SimOptions) -> Result<Plan> {
     let speed_profile = m
         .speed_fluctuation
         .enabled
-        .then(|| speed_profile(&m.speed_fluctuation, opts.seed));
+        .then(|| speed_profile(&m.speed_fluctuation, seed));
     // The stripe crosses the scene between the first exposure and the time the track's
     // progress has covered it at the start speed (progress is t itself at constant speed).
     let progress = |t: f64| match &speed_profile {
@@ -507,7 +512,7 @@ pub fn plan(opts: &SimOptions) -> Result<Plan> {
     };
     let frames = (duration * cfg.camera.fps).ceil() as usize + 1;
     let t_end = t_first + (frames - 1) as f64 / cfg.camera.fps + 0.2;
-    let mut rng = noise::rng_for(opts.seed, noise::stream::MOTION, 0);
+    let mut rng = noise::rng_for(seed, noise::stream::MOTION, 0);
     let mut phase = || rng.random::<f64>() * std::f64::consts::TAU;
     let traj = motion::Trajectory {
         start: [
@@ -527,7 +532,7 @@ pub fn plan(opts: &SimOptions) -> Result<Plan> {
     };
     Ok(Plan {
         t_base_dvl: t_base_dvl(&cfg),
-        seed: opts.seed,
+        seed,
         cfg,
         spec,
         scene,
