@@ -65,15 +65,6 @@ struct MeasuredDimension {
     measured_mm: f64,
 }
 
-/// report.json `dimensions[]`; absent or null: empty.
-fn measured_dimensions(doc: &serde_json::Value, path: &Path) -> Result<Vec<MeasuredDimension>> {
-    match doc.get("dimensions") {
-        None | Some(serde_json::Value::Null) => Ok(Vec::new()),
-        Some(v) => serde_json::from_value(v.clone())
-            .map_err(|e| Error::input(path, format!("field `dimensions`: {e}"))),
-    }
-}
-
 /// Each measured dimension against the true one of the same name; names on one side only are
 /// warned about.
 fn compare_dimensions(
@@ -132,7 +123,7 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
             "field `format`: not a uwsld-report/1 file",
         ));
     }
-    let measured = measured_dimensions(&report, &report_path)?;
+    let measured: Vec<MeasuredDimension> = entries(&report, "/dimensions", &report_path)?;
     let pipe: Option<PipeReport> = match report.get("pipe") {
         Some(v) if !v.is_null() => Some(
             serde_json::from_value(v.clone())
