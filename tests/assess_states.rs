@@ -2,7 +2,8 @@
 //! the pipe is set, so the embedment, the state, the gap and the span are known exactly.
 use nalgebra::Point3;
 use uwsld::assess::{
-    assess_states, fit_pipe, PipeFitConfig, SeabedState, Segment, StateConfig, StraightFrame,
+    assess_states, fit_pipe_profiles, PipeFitConfig, SeabedState, Segment, StateConfig,
+    StraightFrame,
 };
 
 const R: f64 = 0.030; // OD 60 mm
@@ -10,10 +11,9 @@ const AXIS_Z: f64 = 0.10;
 const LEN: f64 = 0.48;
 
 /// Sand level (world z, m) under the axis at axial x: the pipe bottom plus the embedment of
-/// that third, with 20 mm blends between thirds.
-fn sand_z(x: f64, e_mm: [f64; 3]) -> f64 {
+/// that third, with blends `blend` m long between thirds.
+fn sand_z(x: f64, e_mm: [f64; 3], blend: f64) -> f64 {
     let third = LEN / 3.0;
-    let blend = 0.02;
     let mut e = e_mm[0];
     for k in 1..3 {
         let edge = k as f64 * third;
@@ -25,8 +25,13 @@ fn sand_z(x: f64, e_mm: [f64; 3]) -> f64 {
 }
 
 /// A scanner-like cloud: profiles every 0.5 mm along x, points every 0.5 mm across y, each on
-/// the first surface seen from above (pipe top or sand), with a 0.2 mm deterministic jitter.
+/// the first surface seen from above (pipe top or sand), with a 0.2 mm deterministic jitter;
+/// 20 mm blends between the thirds' sand levels.
 fn cloud(e_mm: [f64; 3]) -> Vec<Point3<f64>> {
+    cloud_blended(e_mm, 0.02)
+}
+
+fn cloud_blended(e_mm: [f64; 3], blend: f64) -> Vec<Point3<f64>> {
     let mut pts = Vec::new();
     let mut k: u64 = 1;
     let mut jitter = || {
@@ -40,7 +45,7 @@ fn cloud(e_mm: [f64; 3]) -> Vec<Point3<f64>> {
         let x = i as f64 * 0.5e-3;
         for j in 0..=600 {
             let y = -0.15 + j as f64 * 0.5e-3;
-            let sand = sand_z(x, e_mm);
+            let sand = sand_z(x, e_mm, blend);
             let top = if y.abs() < R {
                 AXIS_Z + (R * R - y * y).sqrt()
             } else {
@@ -66,9 +71,15 @@ fn thirds() -> Vec<Segment> {
         .collect()
 }
 
+/// The pipe fitted to the cloud, each point's profile (camera frame) known.
+fn fit(pts: &[Point3<f64>]) -> uwsld::assess::PipeModel {
+    let frames: Vec<u32> = pts.iter().map(|p| (p.x / 0.5e-3).round() as u32).collect();
+    fit_pipe_profiles(pts, &frames, &PipeFitConfig::default()).expect("pipe fit")
+}
+
 /// The pipe fitted to the cloud and the states of its thirds.
 fn assess(pts: &[Point3<f64>]) -> uwsld::assess::StateAssessment {
-    let model = fit_pipe(pts, &PipeFitConfig::default()).expect("pipe fit");
+    let model = fit(pts);
     let frame = StraightFrame::new(&model);
     assess_states(
         pts,
@@ -80,12 +91,8 @@ fn assess(pts: &[Point3<f64>]) -> uwsld::assess::StateAssessment {
     .unwrap()
 }
 
-#[test]
-fn buried_normal_and_suspended_thirds_get_their_states_and_gap() {
-    let e = [40.0, 15.0, -20.0];
-    let pts = cloud(e);
-    let a = assess(&pts);
-    let states: Vec<_> = a.segments.iter().map(|s| s.state).collect();
+/// Each third has its state and its embedment within 1 mm of the sand set under it.
+fn assert_thirds(a: &uwsld::assess::StateAssessment, e: [f64; 3], states: [SeabedState; 3]) {
     for (k, s) in a.segments.iter().enumerate() {
         println!(
             "third {}: {:?} embedment {:.3} mm (truth {}) ± {:?}, gap {:?}, span {:?}",
@@ -98,14 +105,8 @@ fn buried_normal_and_suspended_thirds_get_their_states_and_gap() {
             s.span_length_mm
         );
     }
-    assert_eq!(
-        states,
-        vec![
-            Some(SeabedState::Buried),
-            Some(SeabedState::Normal),
-            Some(SeabedState::Suspended)
-        ]
-    );
+    let got: Vec<_> = a.segments.iter().map(|s| s.state).collect();
+    assert_eq!(got, states.map(Some).to_vec());
     for (k, s) in a.segments.iter().enumerate() {
         let err = s.embedment_mm.unwrap() - e[k];
         assert!(
@@ -114,6 +115,22 @@ fn buried_normal_and_suspended_thirds_get_their_states_and_gap() {
             k + 1
         );
     }
+}
+
+#[test]
+fn buried_normal_and_suspended_thirds_get_their_states_and_gap() {
+    let e = [40.0, 15.0, -20.0];
+    let pts = cloud(e);
+    let a = assess(&pts);
+    assert_thirds(
+        &a,
+        e,
+        [
+            SeabedState::Buried,
+            SeabedState::Normal,
+            SeabedState::Suspended,
+        ],
+    );
     let gap = a.segments[2].gap_mm.unwrap();
     assert!((gap - 20.0).abs() < 1.0, "gap {gap}");
     // The span runs from where the blend crosses −3 mm to the pipe's end.
@@ -137,6 +154,42 @@ fn buried_normal_and_suspended_thirds_get_their_states_and_gap() {
         a.spans
     );
     assert!((span - truth).abs() < 2.0, "span {span} vs {truth}");
+}
+
+/// seabed-states-b's layout: the sand steps by 56 mm from a buried stretch to a free span and
+/// back up by 36 mm, within 2 mm each. A smooth seabed surface through such terraces sloped
+/// across them and let whole stretches of sand pose as the pipe (a 1.9 m "pipe" on the
+/// simulated scan); the terraced seabed keeps the sand out.
+#[test]
+fn a_pipe_on_sand_terraces_keeps_its_diameter_and_states() {
+    let e = [40.0, -16.0, 20.0];
+    let pts = cloud_blended(e, 0.002);
+    let model = fit(&pts);
+    println!(
+        "diameter {:.3} mm, axis z {:.4} m, rmse {:.3} mm, terraces {}",
+        model.diameter_mm,
+        model.axis.point.z,
+        model.rmse_mm,
+        model.seabed.terraces.is_some()
+    );
+    assert!(
+        (model.diameter_mm - 2e3 * R).abs() < 0.2,
+        "diameter {}",
+        model.diameter_mm
+    );
+    assert!((model.axis.point.z - AXIS_Z).abs() < 0.2e-3);
+    let a = assess(&pts);
+    assert_thirds(
+        &a,
+        e,
+        [
+            SeabedState::Buried,
+            SeabedState::Suspended,
+            SeabedState::Normal,
+        ],
+    );
+    let gap = a.segments[1].gap_mm.unwrap();
+    assert!((gap - 16.0).abs() < 1.0, "gap {gap}");
 }
 
 #[test]

@@ -44,6 +44,14 @@ pub struct CentrelineConfig {
     /// A slice's circle counts for the centreline when its radius is within this fraction of
     /// the section radius. Default 0.1 (a flange is 60 % larger on pipeline A).
     pub radius_tolerance: f64,
+    /// Share of the slice positions along the straight fit's length whose circles must count
+    /// (within `radius_tolerance`) for the centreline to be trusted. Default 0.5: a bent pipe
+    /// in view gives nearly all (curved-a 97 of 98); where most of the shell is hidden (a
+    /// stretch buried to its cap) the circles through a few millimetres of arc are guesses,
+    /// and a centreline through them bends at radii of centimetres (seabed-states-b: 8
+    /// slices, a 60 mm bend radius and a 209 mm "diameter"). Below it the fit is an error and
+    /// the pipe is taken as straight.
+    pub min_slice_coverage: f64,
     /// Knot spacing of the smoothing spline, mm. Default 40: a 0.5 m bend differs from a cubic
     /// over 40 mm by < 1 µm, and an S's change of curvature is smoothed over ~40 mm, which
     /// moves the centreline by ~0.1 mm and its length by < 1e-5 relative.
@@ -76,6 +84,7 @@ impl Default for CentrelineConfig {
             slice_step_mm: 5.0,
             min_slice_points: 30,
             radius_tolerance: 0.1,
+            min_slice_coverage: 0.5,
             knot_mm: 40.0,
             passes: 2,
             profile_ends: false,
@@ -182,7 +191,6 @@ pub fn fit_centreline(
         .iter()
         .filter(|s| (s.r - radius).abs() <= cfg.radius_tolerance * radius)
         .count();
-
     // Feet of the pipe points on the centreline.
     let feet: Vec<Option<Foot>> = {
         use rayon::prelude::*;
@@ -192,6 +200,16 @@ pub fn fit_centreline(
     let deviation = curve.max_chord_deviation(x_lo, x_hi);
     if deviation * 1e3 < cfg.min_chord_deviation_mm {
         return Ok(None);
+    }
+    let positions = (straight.length_mm / cfg.slice_step_mm).max(1.0);
+    if (used as f64) < cfg.min_slice_coverage * positions {
+        return Err(Error::input(
+            "point cloud",
+            format!(
+                "only {used} of {positions:.0} slices along the pipe fit a circle of the section radius ({:.1} mm): too little of the shell is seen for a centreline",
+                radius * 1e3
+            ),
+        ));
     }
 
     let mut coords = Vec::with_capacity(pts.len());
@@ -270,6 +288,7 @@ fn check_config(cfg: &CentrelineConfig) -> Result<()> {
         ("slice_mm", cfg.slice_mm),
         ("slice_step_mm", cfg.slice_step_mm),
         ("radius_tolerance", cfg.radius_tolerance),
+        ("min_slice_coverage", cfg.min_slice_coverage),
         ("knot_mm", cfg.knot_mm),
         ("tukey_c", cfg.tukey_c),
         ("min_scale_mm", cfg.min_scale_mm),

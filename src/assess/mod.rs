@@ -40,6 +40,16 @@ pub struct PipeFitConfig {
     /// Height quantile of a cell's points that stands for the seabed in that cell. Default 0.1:
     /// cells half covered by the pipe still report sand, and 1–2 % low outliers cannot pull it.
     pub seabed_quantile: f64,
+    /// The smooth seabed surface is corrected by a level per slice this thick across the
+    /// cloud's long direction, when some slice's sand stands more than the clearance off it
+    /// (sand terraces where a pipe is buried along one stretch and spans free along the
+    /// next; a quadratic follows neither). Default 5 mm: a step's mixed slice leaves a strip
+    /// at most this wide of upper-terrace sand among the pipe candidates.
+    pub seabed_slice_mm: f64,
+    /// Quantile of a slice's residuals about the smooth surface taken as its level. Default
+    /// 0.25: the pipe covers at most about a third of the seen width (OD 110 mm in a 0.3 m
+    /// swath), so the lower quarter is sand.
+    pub seabed_slice_quantile: f64,
     /// A point belongs to the pipe candidates when it is this far above the seabed surface.
     /// Default 8 mm: above sand relief of a few mm, far below the lowest visible pipe point
     /// (≈ 0.66 R above the pipe bottom for a ±70° visible arc).
@@ -141,6 +151,8 @@ impl Default for PipeFitConfig {
         Self {
             seabed_cell_mm: 20.0,
             seabed_quantile: 0.1,
+            seabed_slice_mm: 5.0,
+            seabed_slice_quantile: 0.25,
             pipe_clearance_mm: 8.0,
             clearance_seabed_sigmas: 4.0,
             min_pipe_points: 200,
@@ -299,7 +311,7 @@ fn fit(points: &[Point3<f64>], frames: Option<&[u32]>, cfg: &PipeFitConfig) -> R
         return Err(no_pipe(n, 0, cfg.pipe_clearance_mm, ""));
     }
 
-    let seabed = seabed::fit_seabed(&pts, cfg, &mut warnings);
+    let seabed = seabed::fit_seabed(&pts, pts_frames.as_deref(), cfg, &mut warnings);
     let clearance_mm = cfg
         .pipe_clearance_mm
         .max(cfg.clearance_seabed_sigmas * seabed.sigma_mm);
@@ -483,6 +495,7 @@ fn no_pipe(n: usize, above: usize, clearance_mm: f64, tail: &str) -> Error {
 fn check_config(cfg: &PipeFitConfig) -> Result<()> {
     let positive = [
         ("seabed_cell_mm", cfg.seabed_cell_mm),
+        ("seabed_slice_mm", cfg.seabed_slice_mm),
         ("profile_bin_mm", cfg.profile_bin_mm),
         ("tukey_c", cfg.tukey_c),
         ("inlier_sigmas", cfg.inlier_sigmas),
@@ -521,11 +534,15 @@ fn check_config(cfg: &PipeFitConfig) -> Result<()> {
             )));
         }
     }
-    if !(cfg.seabed_quantile >= 0.0 && cfg.seabed_quantile <= 1.0) {
-        return Err(Error::Usage(format!(
-            "pipe fit: seabed_quantile must be in [0, 1], got {}",
-            cfg.seabed_quantile
-        )));
+    for (name, q) in [
+        ("seabed_quantile", cfg.seabed_quantile),
+        ("seabed_slice_quantile", cfg.seabed_slice_quantile),
+    ] {
+        if !(0.0..=1.0).contains(&q) {
+            return Err(Error::Usage(format!(
+                "pipe fit: {name} must be in [0, 1], got {q}"
+            )));
+        }
     }
     if cfg.coarse_points < 100 {
         return Err(Error::Usage(format!(

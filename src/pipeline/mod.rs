@@ -53,7 +53,8 @@ impl Mode {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Target {
-    /// The block when the cloud is one (floor and three flat tier tops), else the pipe.
+    /// The pipe when a cylinder fits the cloud closely (`auto_pipe_rmse_of_radius`), else the
+    /// block when the cloud is one (floor and three flat tier tops), else the pipe.
     Auto,
     Pipe,
     Block,
@@ -97,6 +98,14 @@ pub struct ReconstructConfig {
     pub platform_moving_m: f64,
     /// Pipe or block measurement (default Auto).
     pub target: Target,
+    /// `--target auto` takes the pipe without trying the block when the cylinder's inlier RMS
+    /// residual is at most this share of its radius. Default 0.1: a pipe's residual is the
+    /// scanner's noise (0.07–0.1 mm on 25–55 mm radii in the simulated scans) and a bent
+    /// pipe's straight fit stays within 0.05 R (curved-a: 2.7 mm on 66 mm), while a stepped
+    /// block "fits" a cylinder only with residuals near a third of its radius (8.6–9.6 mm on
+    /// 25–26 mm). Sand terraces beside a pipe look like a block's tiers to the block test, so
+    /// the pipe has to be asked first.
+    pub auto_pipe_rmse_of_radius: f64,
     pub block: BlockConfig,
     pub stripe: StripeConfig,
     pub pipe: PipeFitConfig,
@@ -136,6 +145,7 @@ impl Default for ReconstructConfig {
             servo_moving_rad: 1f64.to_radians(),
             platform_moving_m: 0.02,
             target: Target::Auto,
+            auto_pipe_rmse_of_radius: 0.1,
             block: BlockConfig::default(),
             stripe: StripeConfig::default(),
             pipe: PipeFitConfig::default(),
@@ -395,8 +405,15 @@ pub fn reconstruct(
         .map(|c| Point3::new(c.p[0] as f64, c.p[1] as f64, c.p[2] as f64))
         .collect();
     let frames: Vec<u32> = cloud.iter().map(|c| c.frame).collect();
+    let pipe_fit = match cfg.target {
+        Target::Block => None,
+        Target::Auto | Target::Pipe => Some(fit_pipe_profiles(&world, &frames, &cfg.pipe)),
+    };
+    let pipe_fits_closely = matches!(&pipe_fit, Some(Ok(m))
+        if m.rmse_mm <= cfg.auto_pipe_rmse_of_radius * 0.5 * m.diameter_mm);
     let block = match cfg.target {
         Target::Pipe => None,
+        Target::Auto if pipe_fits_closely => None,
         Target::Auto | Target::Block => match measure_block(&world, &frames, &cfg.block) {
             Ok(b) => {
                 warnings.extend(b.warnings.iter().cloned());
@@ -409,18 +426,16 @@ pub fn reconstruct(
             Err(_) => None,
         },
     };
-    let pipe: Option<PipeModel> = match (cfg.target, &block) {
-        (Target::Block, _) | (Target::Auto, Some(_)) => None,
-        _ => match fit_pipe_profiles(&world, &frames, &cfg.pipe) {
-            Ok(m) => {
-                warnings.extend(m.warnings.iter().cloned());
-                Some(m)
-            }
-            Err(e) => {
-                warnings.push(format!("pipe model not fitted: {e}"));
-                None
-            }
-        },
+    let pipe: Option<PipeModel> = match (cfg.target, &block, pipe_fit) {
+        (Target::Block, _, _) | (Target::Auto, Some(_), _) | (_, _, None) => None,
+        (_, _, Some(Ok(m))) => {
+            warnings.extend(m.warnings.iter().cloned());
+            Some(m)
+        }
+        (_, _, Some(Err(e))) => {
+            warnings.push(format!("pipe model not fitted: {e}"));
+            None
+        }
     };
     let centreline: Option<CentrelineModel> = pipe.as_ref().and_then(|m| {
         let ccfg = CentrelineConfig {
