@@ -1,7 +1,11 @@
 //! Looks at the unrolled surface of a reconstructed cloud around given positions and runs the
 //! defect search on it, to see why a defect is fragmented or missed.
 //!
-//! `cargo run --release --example defect_debug -- CLOUD.ply [AXIAL_MM CLOCK_DEG]...`
+//! `cargo run --release --example defect_debug -- CLOUD.ply [--truth TRUTH.json] [AXIAL_MM CLOCK_DEG]...`
+//!
+//! With `--truth`, each true defect is matched to the nearest found one (centre within half
+//! its length + 5 mm along the axis and half its width + 5 mm around) and the errors printed;
+//! unmatched found ones are false alarms.
 //!
 //! Per position: the grid of cell deviations (one character per cell: `.` no data, `-`/`+`
 //! within ±0.25 mm, digits 1–9 the inward displacement in 0.5 mm steps, letters a–i outward)
@@ -15,7 +19,17 @@ use uwsld::assess::{
 };
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    let truth = match args.iter().position(|a| a == "--truth") {
+        Some(k) if k + 1 < args.len() => {
+            let path = args.remove(k + 1);
+            args.remove(k);
+            Some(serde_json::from_str::<serde_json::Value>(
+                &std::fs::read_to_string(path)?,
+            )?)
+        }
+        _ => None,
+    };
     let Some(cloud) = args.first() else {
         return Err("usage: defect_debug CLOUD.ply [AXIAL_MM CLOCK_DEG]...".into());
     };
@@ -87,6 +101,34 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             println!("{line}");
         }
+        // The largest cell deviations in the window (an outlier cell can pass for the peak).
+        let mut top: Vec<(f64, f64, f64, u32)> = Vec::new();
+        for dr in -half_rows..=half_rows {
+            let r = (r0 + dr).rem_euclid(surface.rows() as isize) as usize;
+            for dc in -half_cols..=half_cols {
+                let c = c0 as isize + dc;
+                if c < 0 || c >= surface.cols() as isize {
+                    continue;
+                }
+                let i = r * surface.cols() + c as usize;
+                let d = surface.deviation_mm[i];
+                if d.is_finite() {
+                    top.push((
+                        d.abs(),
+                        surface.axial_mm[c as usize],
+                        surface.clock_deg[r],
+                        surface.count[i],
+                    ));
+                }
+            }
+        }
+        top.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let text: Vec<String> = top
+            .iter()
+            .take(12)
+            .map(|(d, s, c, n)| format!("{d:.2}@{s:.1},{c:.1}°(n{n})"))
+            .collect();
+        println!("largest |cell| deviations: {}", text.join(" "));
         // The points on the lines through the position, along the axis and around the pipe.
         let r = surface.section_radius_mm;
         let mut along = Vec::new();
@@ -140,5 +182,79 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             d.outline_clock_deg[1]
         );
     }
+    if let Some(truth) = truth {
+        compare_with_truth(&found.defects, &truth, &frame);
+    }
     Ok(())
+}
+
+/// Errors of the found defects against the truth's (axial from the fitted pipe start, which
+/// the evaluation corrects through the world frame; lengths, widths and peaks are unaffected).
+fn compare_with_truth(
+    found: &[uwsld::assess::Defect],
+    truth: &serde_json::Value,
+    frame: &StraightFrame,
+) {
+    let radius = frame.nominal_radius_mm(0.5 * frame.length_mm());
+    let mut used = vec![false; found.len()];
+    let empty = Vec::new();
+    let defects = truth["defects"].as_array().unwrap_or(&empty);
+    println!("\nagainst the truth:");
+    for t in defects {
+        let get = |k: &str| t[k].as_f64();
+        let (Some(ta), Some(tc), Some(tl), Some(tw)) = (
+            get("axial_mm"),
+            get("clock_deg"),
+            get("length_mm"),
+            get("width_mm"),
+        ) else {
+            continue;
+        };
+        let tc = tc.rem_euclid(360.0);
+        let arc = |d: f64| ((d - tc + 540.0).rem_euclid(360.0) - 180.0).to_radians() * radius;
+        let best = found
+            .iter()
+            .enumerate()
+            .filter(|(k, d)| {
+                !used[*k]
+                    && (d.axial_mm - ta).abs() <= 0.5 * tl + 5.0
+                    && arc(d.clock_deg).abs() <= 0.5 * tw + 5.0
+            })
+            .min_by(|a, b| {
+                (a.1.axial_mm - ta)
+                    .abs()
+                    .total_cmp(&(b.1.axial_mm - ta).abs())
+            });
+        let id = t["id"].as_str().unwrap_or("?");
+        let kind = t["kind"].as_str().unwrap_or("?");
+        let Some((k, d)) = best else {
+            println!("{id} {kind}: MISSED");
+            continue;
+        };
+        used[k] = true;
+        let peak_t = get("depth_mm").or(get("height_mm"));
+        let peak_m = d.depth_mm.or(d.height_mm);
+        let peak = match (peak_t, peak_m) {
+            (Some(t), Some(m)) => format!("{:+.2} %", 100.0 * (m / t - 1.0)),
+            _ => "-".into(),
+        };
+        println!(
+            "{id} {kind} as {} {:?}: Δaxial {:+.3}, Δclock-arc {:+.3}, ΔL {:+.3}, ΔW {:+.3}, Δpeak {peak}{}",
+            d.id,
+            d.kind,
+            d.axial_mm - ta,
+            arc(d.clock_deg),
+            d.length_mm - tl,
+            d.width_mm - tw,
+            if d.cut_off { " (cut_off)" } else { "" }
+        );
+    }
+    for (k, d) in found.iter().enumerate() {
+        if !used[k] {
+            println!(
+                "FALSE ALARM {} {:?} at {:.1} mm {:.1}°: {:.2} × {:.2}",
+                d.id, d.kind, d.axial_mm, d.clock_deg, d.length_mm, d.width_mm
+            );
+        }
+    }
 }

@@ -337,17 +337,24 @@ pub fn find_defects(
         })
         .collect();
     holes.sort_by_key(|h| h[0]);
-    let near_hole: HashSet<usize> = holes
+    // The cells say a gap is large enough; the points say how large the hole is. A gap in
+    // thin data (the flank near the seen arc's limit, where profiles land a cell apart) spans
+    // cells but, counted from the points around it, is smaller than an opening can be
+    // (attachment-a: a 0.47 × 0.32 mm "opening" at 51°).
+    let mut defects: Vec<Defect> = Vec::new();
+    let mut openings: Vec<&Vec<usize>> = Vec::new();
+    for h in &holes {
+        if let Some(d) = ctx.measure_opening(h) {
+            if d.length_mm >= cfg.min_hole_extent_mm && d.width_mm >= cfg.min_hole_extent_mm {
+                defects.push(d);
+                openings.push(h);
+            }
+        }
+    }
+    let near_hole: HashSet<usize> = openings
         .iter()
         .flat_map(|h| grid.dilate(h, 2 + bridge_steps))
         .collect::<HashSet<usize>>();
-
-    let mut defects: Vec<Defect> = Vec::new();
-    for h in &holes {
-        if let Some(d) = ctx.measure_opening(h) {
-            defects.push(d);
-        }
-    }
 
     // Bumps and dents.
     for blob in &blobs {
@@ -366,6 +373,14 @@ pub fn find_defects(
         let sign = if volume >= 0.0 { 1.0 } else { -1.0 };
         if sign < 0.0 && cells.iter().any(|i| near_hole.contains(i)) {
             // The bore of an opening, already reported as the opening.
+            continue;
+        }
+        let beside_hole = cells.iter().filter(|i| near_hole.contains(i)).count();
+        if sign > 0.0 && 2 * beside_hole >= cells.len() {
+            // What is seen at an opening's edge: its cut face and the bore beyond, which the
+            // scanner places above the surface where the sheet falls into the hole (leakage-a:
+            // a 22 mm "growth" 3 mm wide along the opening's back edge). A growth standing
+            // beside an opening lies mostly outside its rim's neighbourhood.
             continue;
         }
         let dominant: Vec<usize> = cells
@@ -655,13 +670,60 @@ impl Ctx<'_> {
         ([s0 + bb[0], s0 + bb[1]], [deg(bb[2]), deg(bb[3])])
     }
 
+    /// The region's highest cell whose neighbourhood agrees: the median of its 3 × 3
+    /// neighbourhood (the region's cells with data) is the largest. A few cells of strays
+    /// above a steep edge (attachment-a: 6.5 mm beside a 4 mm growth's back edge) would
+    /// otherwise take the peak fit and centre the extents' strips on themselves. The cell
+    /// returned is the highest within that neighbourhood; the highest cell overall when no
+    /// cell has enough neighbours.
+    fn peak_cell(&self, cells: &[usize], sign: f64) -> Option<usize> {
+        let s = self.surface;
+        let member: HashSet<usize> = cells.iter().copied().collect();
+        let value = |i: usize| sign * s.deviation_mm[i];
+        let mut best: Option<(f64, usize)> = None;
+        for &i in cells {
+            let mut around: Vec<f64> = self
+                .grid
+                .neighbours(i, true)
+                .into_iter()
+                .flatten()
+                .filter(|j| member.contains(j))
+                .map(value)
+                .filter(|v| v.is_finite())
+                .collect();
+            around.push(value(i));
+            if around.len() < 5 {
+                continue;
+            }
+            let m = median_mut(&mut around);
+            if best.map_or(true, |(b, _)| m > b) {
+                best = Some((m, i));
+            }
+        }
+        let highest = |from: &mut dyn Iterator<Item = usize>| {
+            from.filter(|&i| value(i).is_finite())
+                .max_by(|&a, &b| value(a).total_cmp(&value(b)))
+        };
+        match best {
+            Some((_, i)) => {
+                let mut near = self
+                    .grid
+                    .neighbours(i, true)
+                    .into_iter()
+                    .flatten()
+                    .filter(|j| member.contains(j))
+                    .chain(std::iter::once(i));
+                highest(&mut near)
+            }
+            None => highest(&mut cells.iter().copied()),
+        }
+    }
+
     /// A depression or attachment region (`sign` +1 outward, −1 inward).
     fn measure_bump(&self, cells: &[usize], sign: f64) -> Option<Defect> {
         let s = self.surface;
         let cfg = self.cfg;
-        let peak_cell = *cells
-            .iter()
-            .max_by(|&&a, &&b| (sign * s.deviation_mm[a]).total_cmp(&(sign * s.deviation_mm[b])))?;
+        let peak_cell = self.peak_cell(cells, sign)?;
         let p0 = sign * s.deviation_mm[peak_cell];
         let (s0, c0, radius, bb) = self.frame_of(cells, peak_cell);
         let local = self.gather(s0, c0, radius, bb, cfg.window_margin_mm, sign);
