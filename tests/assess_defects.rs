@@ -856,3 +856,115 @@ fn defects_whose_steep_rims_are_hidden_stay_whole() {
         g.cut_off
     );
 }
+
+/// Points placed on the pipe's local grid (axial × clock, 0.2 mm × 0.25 mm of arc) over the
+/// given ranges, at the radius `radius(axial m, clock deg)` (m), in the world frame: what a
+/// reconstruction puts where the true surface is not (strays above a steep edge).
+fn strays(
+    scene: &Scene,
+    axial_m: [f64; 2],
+    clock_deg: [f64; 2],
+    radius: impl Fn(f64, f64) -> f64,
+) -> Vec<Point3<f64>> {
+    let mut out = Vec::new();
+    let mut x = axial_m[0];
+    while x <= axial_m[1] {
+        let mut c = clock_deg[0];
+        while c <= clock_deg[1] {
+            let r = radius(x, c);
+            let t = c.to_radians();
+            out.push(scene.from_local(&Vector3::new(x, -r * t.sin(), r * t.cos())));
+            c += (0.25e-3 / r).to_degrees();
+        }
+        x += 0.2e-3;
+    }
+    out
+}
+
+#[test]
+fn what_is_seen_at_an_openings_edge_stays_part_of_the_opening() {
+    // leakage-a (OD 110, an opening 20 × 16 mm at 5°): the reconstruction placed the cut face
+    // and the bore seen at the opening's back edge up to 27 mm above the surface, falling to
+    // the surface over the last 3 mm of the opening and 0.7 mm beyond; it read as a 22.6 mm
+    // "attachment" there. The same streak is added to a cast cloud over the opening's central
+    // 70 % of arc.
+    let r = 0.055;
+    let mut s = Scan::base(vec![section(0.16, r)]);
+    s.across_step_m = 0.3e-3;
+    let hole = Hole {
+        axial_m: 0.070,
+        clock_deg: 5.0,
+        length_m: 0.020,
+        width_m: 0.016,
+        wall_m: 0.006,
+    };
+    s.holes = vec![hole.clone()];
+    let scene = s.scene();
+    let mut points = s.cloud(&scene);
+    let back = hole.axial_m + 0.5 * hole.length_m;
+    let half_arc_deg = (0.35 * hole.width_m / r).to_degrees();
+    points.extend(strays(
+        &scene,
+        [back - 3.0e-3, back + 0.7e-3],
+        [hole.clock_deg - half_arc_deg, hole.clock_deg + half_arc_deg],
+        |x, _| r + 0.027 * ((back + 0.7e-3 - x) / 3.7e-3).clamp(0.0, 1.0),
+    ));
+    let run = assess(&points);
+    let f = &run.findings;
+    assert!(f.refused.is_none(), "{:?}", f.refused);
+    let t = hole_truth(&hole, "L1");
+    let d = matching(&f.defects, &t).unwrap_or_else(|| panic!("opening not found: {f:#?}"));
+    // The streak fills the opening's last 3 mm with data, so the gap, and the opening's
+    // length counted from it, come out short (printed; the real leakage-a streak did not
+    // shorten L1). What this test holds is that the streak is no defect of its own.
+    let (_dl, dw, _) = report(&t, d, start_offset_mm(&scene, &run.model));
+    assert!(dw.abs() <= 0.3, "opening width {dw:.3}");
+    assert_eq!(f.defects.len(), 1, "{:#?}", f.defects);
+}
+
+#[test]
+fn strays_above_a_growths_edge_do_not_take_its_peak() {
+    // attachment-a's T2 (40 × 30 × 4 mm, flat top, 1.2 mm rim, at 20° on OD 110): a patch of
+    // points 2.5 mm above the top just inside its back edge was taken for the peak (+62 %),
+    // and the extents, measured through it, came out 3 mm short and 9.5 mm narrow. The same
+    // patch (1.5 mm × 2 mm) is added to a cast cloud.
+    let r = 0.055;
+    let mut s = Scan::base(vec![section(0.12, r)]);
+    s.across_step_m = 0.3e-3;
+    let growth = DefectSpec::flat(
+        "T2",
+        scene::DefectKind::Attachment,
+        0.060,
+        20.0,
+        0.040,
+        0.030,
+        4.0e-3,
+        1.2e-3,
+    );
+    s.defects = vec![growth];
+    let scene = s.scene();
+    let mut points = s.cloud(&scene);
+    points.extend(strays(
+        &scene,
+        [0.060 + 0.016, 0.060 + 0.0175],
+        [9.0, 11.0],
+        |_, _| r + 6.5e-3,
+    ));
+    let run = assess(&points);
+    let f = &run.findings;
+    assert!(f.refused.is_none(), "{:?}", f.refused);
+    let offset = start_offset_mm(&scene, &run.model);
+    let t = truth_of(&scene, &s.defects[0], r);
+    let d = matching(&f.defects, &t).unwrap_or_else(|| panic!("T2 not found: {f:#?}"));
+    let (dl, dw, rel) = report(&t, d, offset);
+    assert!(dl.abs() <= 0.3, "T2 length {dl:.3}");
+    assert!(rel.abs() <= 0.05, "T2 {:.2} %", 100.0 * rel);
+    // Its far foot lies in its own shadow from a scanner above (the known shadow limit, see
+    // `defects_whose_steep_rims_are_hidden_stay_whole`): whole, or cut off with the seen width.
+    if d.cut_off {
+        assert!(dw <= 0.3 && dw > -1.0, "T2 seen width {dw:.3}");
+    } else {
+        assert!(dw.abs() <= 0.3, "T2 width {dw:.3}");
+    }
+    assert_eq!(f.defects.len(), 1, "{:#?}", f.defects);
+}

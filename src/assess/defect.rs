@@ -670,52 +670,57 @@ impl Ctx<'_> {
         ([s0 + bb[0], s0 + bb[1]], [deg(bb[2]), deg(bb[3])])
     }
 
-    /// The region's highest cell whose neighbourhood agrees: the median of its 3 × 3
-    /// neighbourhood (the region's cells with data) is the largest. A few cells of strays
-    /// above a steep edge (attachment-a: 6.5 mm beside a 4 mm growth's back edge) would
-    /// otherwise take the peak fit and centre the extents' strips on themselves. The cell
-    /// returned is the highest within that neighbourhood; the highest cell overall when no
-    /// cell has enough neighbours.
+    /// The region's highest cell whose neighbourhood agrees: the median over its 5 × 5
+    /// neighbourhood (the region's cells with data, at least half of them present) is the
+    /// largest. A patch of strays above a steep edge (attachment-a: 6.5 mm over 1–2 mm beside a
+    /// 4 mm growth's back edge) would otherwise take the peak fit and centre the extents'
+    /// strips on itself; 5 × 5 cells (2.5 mm) outvote such a patch, and still sit within
+    /// 5 % of the peak of the smallest reported dent (6 mm at half maximum). The cell returned
+    /// is the highest within 1 cell of that one; the highest overall when no cell has enough
+    /// neighbours.
     fn peak_cell(&self, cells: &[usize], sign: f64) -> Option<usize> {
+        const REACH: isize = 2;
         let s = self.surface;
+        let (rows, cols) = (s.rows() as isize, s.cols() as isize);
         let member: HashSet<usize> = cells.iter().copied().collect();
         let value = |i: usize| sign * s.deviation_mm[i];
+        let around = |i: usize, reach: isize| -> Vec<usize> {
+            let (r, c) = ((i as isize) / cols, (i as isize) % cols);
+            let mut out = Vec::new();
+            for dr in -reach..=reach {
+                for dc in -reach..=reach {
+                    let cc = c + dc;
+                    if cc < 0 || cc >= cols {
+                        continue;
+                    }
+                    let j = ((r + dr).rem_euclid(rows) * cols + cc) as usize;
+                    if member.contains(&j) && value(j).is_finite() {
+                        out.push(j);
+                    }
+                }
+            }
+            out
+        };
+        let needed = ((2 * REACH + 1) * (2 * REACH + 1) / 2 + 1) as usize;
         let mut best: Option<(f64, usize)> = None;
         for &i in cells {
-            let mut around: Vec<f64> = self
-                .grid
-                .neighbours(i, true)
-                .into_iter()
-                .flatten()
-                .filter(|j| member.contains(j))
-                .map(value)
-                .filter(|v| v.is_finite())
-                .collect();
-            around.push(value(i));
-            if around.len() < 5 {
+            let mut v: Vec<f64> = around(i, REACH).into_iter().map(value).collect();
+            if v.len() < needed {
                 continue;
             }
-            let m = median_mut(&mut around);
-            if best.map_or(true, |(b, _)| m > b) {
+            let m = median_mut(&mut v);
+            if best.is_none_or(|(b, _)| m > b) {
                 best = Some((m, i));
             }
         }
-        let highest = |from: &mut dyn Iterator<Item = usize>| {
-            from.filter(|&i| value(i).is_finite())
+        let highest = |from: Vec<usize>| {
+            from.into_iter()
+                .filter(|&i| value(i).is_finite())
                 .max_by(|&a, &b| value(a).total_cmp(&value(b)))
         };
         match best {
-            Some((_, i)) => {
-                let mut near = self
-                    .grid
-                    .neighbours(i, true)
-                    .into_iter()
-                    .flatten()
-                    .filter(|j| member.contains(j))
-                    .chain(std::iter::once(i));
-                highest(&mut near)
-            }
-            None => highest(&mut cells.iter().copied()),
+            Some((_, i)) => highest(around(i, 1)),
+            None => highest(cells.to_vec()),
         }
     }
 
