@@ -5,9 +5,10 @@
 //!
 //! `ANGLES=-14,-13,-12,3,4,19,20,21 B=6 FHI=0.75 cargo run --release --example axis_session`
 //! Variables: ANGLES (sheet angles, degrees) or LO, HI, N (N angles evenly over [LO, HI]); B
-//! board poses per angle; FLO, FHI board fill; TLO, THI board tilt (degrees); SEED; CONE =
-//! free | fixed (default: decided by the lean's sd); DIR keeps the rendered session there and
-//! reuses it.
+//! board poses per angle; FLO, FHI board fill; FILLS per-angle fills `lo:hi,lo:hi,...` (angles
+//! beyond the list take FLO, FHI); TLO, THI board tilt (degrees); SEED; CONE =
+//! free | fixed (default: decided by the lean's sd); WEIGHT = depth | none (the joint
+//! refinement's weights, default none); DIR keeps the rendered session there and reuses it.
 use uwsld::calib::run::{calibrate, CalibrateConfig};
 use uwsld::sim::config::ScenarioConfig;
 
@@ -28,6 +29,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     cfg.calib.laser_views = env("B", 3.0) as usize;
     cfg.calib.laser_fill = [env("FLO", 0.15), env("FHI", 0.45)];
+    if let Ok(list) = std::env::var("FILLS") {
+        cfg.calib.laser_fill_by_angle = list
+            .split(',')
+            .filter_map(|f| {
+                let (lo, hi) = f.split_once(':')?;
+                Some([lo.parse().ok()?, hi.parse().ok()?])
+            })
+            .collect();
+    }
     cfg.calib.laser_tilt_deg = [env("TLO", 10.0), env("THI", 40.0)];
     let seed = env("SEED", 3.0) as u64;
     let tmp = tempfile::tempdir()?;
@@ -47,6 +57,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Ok("fixed") => Some(false),
         _ => None,
     };
+    cc.laser.weight_by_depth = std::env::var("WEIGHT").as_deref() == Ok("depth");
     let t1 = std::time::Instant::now();
     let out = calibrate(&dir, &cc, &mut |_| {})?;
     eprintln!("calibrated in {:.1} s", t1.elapsed().as_secs_f64());

@@ -156,10 +156,79 @@ fn an_unobservable_lean_is_fixed_and_the_axis_is_off_by_the_lean() {
 #[test]
 #[ignore = "misses: 0.31° on seed 3, the laser's 0.3° lean in its holder, which a 24° sweep \
             cannot observe; the camera sees the stripe over ~35° at most, where ~40 views give \
-            the lean ± 0.06–0.3° (docs/LASER-CALIBRATION.md)"]
+            the lean ± 0.03–0.3° and biased ~0.1° low; one 42-view design meets 0.1° on this \
+            seed only (docs/LASER-CALIBRATION.md, session 7)"]
 fn the_axis_direction_is_within_the_target() {
     let axis = folder().errors.axis_direction_deg.unwrap();
     assert!(axis <= 0.1, "axis direction {axis}°");
+}
+
+/// Board size in the image (max of bbox width / W, height / H of the squares, their edges
+/// sampled since the flat port curves them) of a planned laser view.
+fn planned_fill(
+    view: &uwsld::sim::board::PlannedLaserView,
+    spec: &uwsld::sim::board::BoardSpec,
+    cam: &uwsld::sim::optics::CameraModel,
+) -> f64 {
+    let pose = view.laser_off.pose.as_ref().expect("a board pose");
+    let [x0, x1, y0, y1] = spec.squares_rect();
+    let mut e = [
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for i in 0..=16 {
+        let f = i as f64 / 16.0;
+        for p in [
+            [x0 + f * (x1 - x0), y0, 0.0],
+            [x0 + f * (x1 - x0), y1, 0.0],
+            [x0, y0 + f * (y1 - y0), 0.0],
+            [x1, y0 + f * (y1 - y0), 0.0],
+        ] {
+            let (u, v) = cam
+                .project(&pose.to_camera(&p))
+                .expect("in front of the camera");
+            e = [e[0].min(u), e[1].max(u), e[2].min(v), e[3].max(v)];
+        }
+    }
+    ((e[1] - e[0]) / cam.width as f64).max((e[3] - e[2]) / cam.height as f64)
+}
+
+#[test]
+fn one_angle_can_take_other_boards_than_the_rest() {
+    // The sweep's far end (φ = 19.1°) with small boards only, as a session that wants its
+    // boards there far from the camera would have it; the other angles keep their boards.
+    let cfg = uwsld::sim::ScenarioConfig::laser_rotation_calib();
+    let cam = uwsld::sim::camera_model(&cfg);
+    let spec = uwsld::sim::board::BoardSpec::from_config(&cfg.calib);
+    let last = cfg.calib.laser_angles_deg.len() - 1;
+    let mut small = cfg.clone();
+    small.calib.laser_fill_by_angle = vec![cfg.calib.laser_fill; last];
+    small.calib.laser_fill_by_angle.push([0.15, 0.22]);
+    let plan = uwsld::sim::board::plan_calibration(&cfg, &cam, 3).unwrap();
+    let plan_small = uwsld::sim::board::plan_calibration(&small, &cam, 3).unwrap();
+    let per_angle = cfg.calib.laser_views;
+    assert_eq!(plan.laser_views.len(), plan_small.laser_views.len());
+    for (k, (a, b)) in plan
+        .laser_views
+        .iter()
+        .zip(&plan_small.laser_views)
+        .enumerate()
+    {
+        let (fa, fb) = (planned_fill(a, &spec, &cam), planned_fill(b, &spec, &cam));
+        if k / per_angle == last {
+            assert!((0.14..=0.23).contains(&fb), "{}: fill {fb}", b.name);
+        } else {
+            assert_eq!(a.laser_off.pose, b.laser_off.pose, "{}", a.name);
+            let [lo, hi] = cfg.calib.laser_fill;
+            assert!(
+                (lo - 0.01..=hi + 0.01).contains(&fa),
+                "{}: fill {fa}",
+                a.name
+            );
+        }
+    }
 }
 
 /// A log's messages, in order, rewritten by `edit` (None drops a message).

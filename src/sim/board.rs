@@ -1243,6 +1243,11 @@ fn plan_with(cfg: &ScenarioConfig, cam: &CameraModel, seed: u64, relax: f64) -> 
     let mut laser_views = Vec::with_capacity(c.laser_views * angles.len());
     for (j, &sheet_angle_rad) in angles.iter().enumerate() {
         let sheet = LaserSheet::from_config(cfg, sheet_angle_rad);
+        let fill_range = c
+            .laser_fill_by_angle
+            .get(j)
+            .copied()
+            .unwrap_or(c.laser_fill);
         for i in 0..c.laser_views {
             let k = j * c.laser_views + i;
             let mut rng = noise::rng_for(seed, noise::stream::CALIB_POSE, 1000 + k as u64);
@@ -1253,10 +1258,10 @@ fn plan_with(cfg: &ScenarioConfig, cam: &CameraModel, seed: u64, relax: f64) -> 
             let mut found = None;
             for _ in 0..ATTEMPTS {
                 let fill = if multi {
-                    uniform(&mut rng, c.laser_fill)
+                    uniform(&mut rng, fill_range)
                 } else {
-                    c.laser_fill[0]
-                        + (c.laser_fill[1] - c.laser_fill[0])
+                    fill_range[0]
+                        + (fill_range[1] - fill_range[0])
                             * (strat + (rng.random::<f64>() - 0.5) * 0.5 / c.laser_views as f64)
                                 .clamp(0.0, 1.0)
                 };

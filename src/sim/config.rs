@@ -374,6 +374,11 @@ pub struct CalibViewsConfig {
     /// Board size in the image of the laser views (as `fill`). A sweeping sheet reaches the
     /// image edge only far from the camera, so rotating scenarios allow smaller boards.
     pub laser_fill: [f64; 2],
+    /// Board fill per sheet angle (in `laser_angles_deg`'s order), where one angle needs other
+    /// boards than the rest: at a sweep's far ends the stripe is in view only near the camera
+    /// (large boards) or far from it (small ones). Angles beyond the list use `laser_fill`.
+    #[serde(default)]
+    pub laser_fill_by_angle: Vec<[f64; 2]>,
     /// Board tilt (angle between its normal and the optical axis) of the whole-board views.
     pub max_tilt_deg: f64,
     pub max_roll_deg: f64,
@@ -606,6 +611,7 @@ impl ScenarioConfig {
                 laser_ambient_white_dn: 50.0,
                 laser_angles_deg: Vec::new(),
                 laser_fill: [0.35, 0.65],
+                laser_fill_by_angle: Vec::new(),
                 session_view_spacing_s: 2.0,
                 session_on_delay_s: 0.5,
                 session_rest_margin_s: 0.4,

@@ -23,6 +23,9 @@ pub struct ReadingPlane {
 pub struct SheetPoint {
     pub reading_rad: f64,
     pub point: Vector3<f64>,
+    /// Relative weight in the joint refinement (1 for equal points): the inverse variance of
+    /// what the point stands for, shared among the points that stand for it.
+    pub weight: f64,
 }
 
 /// The sheet model the calibration writes: the axis line, the sheet at the reference reading
@@ -505,8 +508,15 @@ pub fn refine(
     let mut iterations = 0;
     let mut converged = false;
     let cost = |r: &[f64], w: &[f64]| -> f64 { r.iter().zip(w).map(|(r, w)| w * r * r).sum() };
+    let weighted = |huber: Vec<f64>| -> Vec<f64> {
+        huber
+            .iter()
+            .zip(points)
+            .map(|(h, p)| h * p.weight)
+            .collect()
+    };
     for _ in 0..cfg.reweightings {
-        let w = huber_weights(&res, cfg);
+        let w = weighted(huber_weights(&res, cfg));
         let mut lambda = 1e-3;
         let mut settled = false;
         let start_of_round = model.clone();
@@ -553,19 +563,21 @@ pub fn refine(
         }
         converged = settled;
     }
-    let w = huber_weights(&res, cfg);
-    let inlier: Vec<bool> = w.iter().map(|&w| w > 0.0).collect();
-    let used: Vec<f64> = res
+    let inlier: Vec<bool> = huber_weights(&res, cfg).iter().map(|&w| w > 0.0).collect();
+    let inliers = inlier.iter().filter(|&&i| i).count();
+    // The point weights are relative (mean 1 over the inliers), so the weighted residual sum
+    // over the degrees of freedom is the variance of a unit-weight point.
+    let unit_w: Vec<f64> = inlier
         .iter()
-        .zip(&inlier)
-        .filter(|(_, &i)| i)
-        .map(|(r, _)| *r)
+        .zip(points)
+        .map(|(&i, p)| if i { p.weight } else { 0.0 })
         .collect();
+    let weight_mean = unit_w.iter().sum::<f64>() / inliers.max(1) as f64;
+    let unit_w: Vec<f64> = unit_w.iter().map(|w| w / weight_mean.max(1e-300)).collect();
     let active = PARAMS - fixed_params(free).len();
-    let observations = independent_observations.unwrap_or(used.len());
+    let observations = independent_observations.unwrap_or(inliers);
     let dof = (observations as f64 - active as f64).max(1.0);
-    let variance = used.iter().map(|r| r * r).sum::<f64>() / dof;
-    let unit_w: Vec<f64> = inlier.iter().map(|&i| if i { 1.0 } else { 0.0 }).collect();
+    let variance = res.iter().zip(&unit_w).map(|(r, w)| w * r * r).sum::<f64>() / dof;
     let (jtj, _) = normal_equations(&model, points, &res, &unit_w, free);
     let covariance = jtj.try_inverse().map(|c| c * variance);
     let direction_sd_deg = covariance
@@ -680,6 +692,7 @@ mod tests {
                 SheetPoint {
                     reading_rad: reading,
                     point: x,
+                    weight: 1.0,
                 }
             })
             .collect()
@@ -899,6 +912,69 @@ mod tests {
         }
         // The direction and the lean stayed the cone's.
         assert!(direction_angle_deg(&fit.model.direction, &cone.direction) < 1e-9);
+    }
+
+    #[test]
+    fn a_reading_weighted_down_no_longer_pulls_the_model() {
+        // One reading's points 0.08 mm off its true sheet (a board pose's depth error, within
+        // the Huber outlier limit of the 40 µm point noise): at equal weights the model bends
+        // towards it; weighted down, it follows the others.
+        let truth = TrueSheet::example();
+        let readings = [-0.3, -0.2, -0.1, 0.02, 0.1, 0.2, 0.3];
+        let planes: Vec<ReadingPlane> = readings
+            .iter()
+            .map(|&r| ReadingPlane {
+                reading_rad: r,
+                plane: truth.plane(r),
+            })
+            .collect();
+        let (start, _) = initial_model(&planes).unwrap();
+        let points_with = |weight_of_last: f64| -> Vec<SheetPoint> {
+            readings
+                .iter()
+                .enumerate()
+                .flat_map(|(k, &r)| {
+                    let n = normal_of(&truth.plane(r));
+                    let last = k + 1 == readings.len();
+                    points_on(&truth, r, 4e-5, k * 1000)
+                        .into_iter()
+                        .map(move |mut p| {
+                            if last {
+                                p.point += n * 8e-5;
+                                p.weight = weight_of_last;
+                            }
+                            p
+                        })
+                })
+                .collect()
+        };
+        let free = Freedoms {
+            axis_distance: true,
+            cone: false,
+            direction: true,
+        };
+        let worst_offset_mm = |weight_of_last: f64| {
+            let fit = refine(
+                &start,
+                &points_with(weight_of_last),
+                free,
+                &AxisConfig::default(),
+                None,
+            );
+            let calib = fit.model.to_laser_calib(None);
+            readings[..readings.len() - 1]
+                .iter()
+                .map(|&r| (calib.plane_at(r)[3] - truth.plane(r)[3]).abs() * 1e3)
+                .fold(0.0, f64::max)
+        };
+        let (equal, down) = (worst_offset_mm(1.0), worst_offset_mm(1e-6));
+        eprintln!(
+            "the others' sheets off by {equal:.4} mm at equal weights, {down:.4} mm weighted down"
+        );
+        assert!(
+            down < 0.005 && equal > 3.0 * down,
+            "the others' sheets off by {equal} mm at equal weights, {down} mm weighted down"
+        );
     }
 
     #[test]

@@ -72,6 +72,15 @@ pub struct LaserPlaneConfig {
     /// count instead. Readings with a line only (one board) count with their raw points.
     /// Default true.
     pub refine_on_planes: bool,
+    /// Weigh each reading in the joint refinement by how well its boards' poses should fix it,
+    /// not by its point count: a board pose's depth error grows with the square of its
+    /// distance (the board shrinks in the image), so a view at depth z stands for 1/z⁴ of
+    /// information, a reading's plane for the sum over its views, shared among its points.
+    /// Default false: measured on the simulated sessions it makes the sheets worse (worst
+    /// offset at 0.45 m 0.0977 → 0.1022 mm on `laser-rotation-calib`, 0.136 → 0.167 mm on the
+    /// clustered 35° session, docs/LASER-CALIBRATION.md): the far boards' planes are not the
+    /// worse ones there, their offsets at their own depths are as good as the near boards'.
+    pub weight_by_depth: bool,
 }
 
 impl Default for LaserPlaneConfig {
@@ -91,6 +100,7 @@ impl Default for LaserPlaneConfig {
             cone_max_sd_deg: 0.1,
             fixed_sheet_max_view_offset_mm: 1.0,
             refine_on_planes: true,
+            weight_by_depth: false,
         }
     }
 }
@@ -721,9 +731,27 @@ fn fit_rotation(
     }
     let mut sheet_points = Vec::new();
     let mut group_of_point = Vec::new();
+    let information_of_view = |k: usize| {
+        let pts = &used[k].1;
+        let depth = pts.iter().map(|p| p.z).sum::<f64>() / pts.len().max(1) as f64;
+        if cfg.weight_by_depth && depth > 0.0 {
+            depth.powi(-4)
+        } else {
+            1.0
+        }
+    };
     for (gi, g) in groups.iter().enumerate() {
+        let on_plane = angles[gi].plane.is_some() && cfg.refine_on_planes;
+        let group_information: f64 = g.iter().map(|&k| information_of_view(k)).sum();
         for &k in g {
             let own = angles[gi].plane.filter(|_| cfg.refine_on_planes);
+            // On its plane a point stands for the reading's plane, else for its view's line;
+            // unweighted, every point counts alike.
+            let weight = match (cfg.weight_by_depth, on_plane) {
+                (false, _) => 1.0,
+                (true, true) => group_information / angles[gi].points.max(1) as f64,
+                (true, false) => information_of_view(k) / used[k].1.len().max(1) as f64,
+            };
             for p in &used[k].1 {
                 let point = match own {
                     Some(pl) => {
@@ -735,10 +763,16 @@ fn fit_rotation(
                 sheet_points.push(axis::SheetPoint {
                     reading_rad: reading_of(k),
                     point,
+                    weight,
                 });
                 group_of_point.push(gi);
             }
         }
+    }
+    let mean_weight =
+        sheet_points.iter().map(|p| p.weight).sum::<f64>() / sheet_points.len().max(1) as f64;
+    for p in &mut sheet_points {
+        p.weight /= mean_weight.max(1e-300);
     }
     // Each plane's points share its error (three numbers); a line-only reading's points share
     // each view's (two: the line in the sheet).
