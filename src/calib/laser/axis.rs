@@ -698,6 +698,17 @@ mod tests {
             .collect()
     }
 
+    /// The true sheet's planes at `readings`, without error.
+    fn exact_planes(sheet: &TrueSheet, readings: &[f64]) -> Vec<ReadingPlane> {
+        readings
+            .iter()
+            .map(|&r| ReadingPlane {
+                reading_rad: r,
+                plane: sheet.plane(r),
+            })
+            .collect()
+    }
+
     const FREE: Freedoms = Freedoms {
         axis_distance: true,
         cone: true,
@@ -708,13 +719,7 @@ mod tests {
     fn noise_free_planes_give_the_exact_axis() {
         let truth = TrueSheet::example();
         let readings = [-0.3, -0.2, -0.1, 0.02, 0.1, 0.2, 0.3];
-        let planes: Vec<ReadingPlane> = readings
-            .iter()
-            .map(|&r| ReadingPlane {
-                reading_rad: r,
-                plane: truth.plane(r),
-            })
-            .collect();
+        let planes = exact_planes(&truth, &readings);
         let (start, observable) = initial_model(&planes).unwrap();
         assert!(observable);
         assert_eq!(start.reference_reading_rad, 0.02);
@@ -921,13 +926,7 @@ mod tests {
         // towards it; weighted down, it follows the others.
         let truth = TrueSheet::example();
         let readings = [-0.3, -0.2, -0.1, 0.02, 0.1, 0.2, 0.3];
-        let planes: Vec<ReadingPlane> = readings
-            .iter()
-            .map(|&r| ReadingPlane {
-                reading_rad: r,
-                plane: truth.plane(r),
-            })
-            .collect();
+        let planes = exact_planes(&truth, &readings);
         let (start, _) = initial_model(&planes).unwrap();
         let points_with = |weight_of_last: f64| -> Vec<SheetPoint> {
             readings
