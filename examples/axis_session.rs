@@ -8,7 +8,12 @@
 //! board poses per angle; FLO, FHI board fill; FILLS per-angle fills `lo:hi,lo:hi,...` (angles
 //! beyond the list take FLO, FHI); TLO, THI board tilt (degrees); SEED; CONE =
 //! free | fixed (default: decided by the lean's sd); WEIGHT = depth | none (the joint
-//! refinement's weights, default none); DIR keeps the rendered session there and reuses it.
+//! refinement's weights, default none); DIR keeps the rendered session there and reuses it;
+//! CAMERA = truth, or a list of the parts of the simulator's true camera (`f` fx and fy, `pp`
+//! the principal point, `skew`, `dist`) that replace the estimated ones in the light-plane
+//! stage (the intrinsics are still estimated and reported; the laser fit is then redone from
+//! the same views with that camera), to see which intrinsic error the sheets inherit.
+//! VIEWS, IFLO, IFHI, ITILT: the checkerboard views for the intrinsics (count, fill, tilt).
 use uwsld::calib::run::{calibrate, CalibrateConfig};
 use uwsld::sim::config::ScenarioConfig;
 
@@ -39,6 +44,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .collect();
     }
     cfg.calib.laser_tilt_deg = [env("TLO", 10.0), env("THI", 40.0)];
+    // The checkerboard views the intrinsics come from.
+    cfg.calib.views = env("VIEWS", cfg.calib.views as f64) as usize;
+    cfg.calib.fill = [
+        env("IFLO", cfg.calib.fill[0]),
+        env("IFHI", cfg.calib.fill[1]),
+    ];
+    cfg.calib.max_tilt_deg = env("ITILT", cfg.calib.max_tilt_deg);
     let seed = env("SEED", 3.0) as u64;
     let tmp = tempfile::tempdir()?;
     let dir = std::env::var("DIR")
@@ -61,8 +73,65 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t1 = std::time::Instant::now();
     let out = calibrate(&dir, &cc, &mut |_| {})?;
     eprintln!("calibrated in {:.1} s", t1.elapsed().as_secs_f64());
-    let laser = out.calibration.laser.clone().ok_or("no laser")?;
-    let fit = out.report.laser.as_ref().ok_or("no fit")?;
+    let est = &out.calibration.camera;
+    let tc = &truth.camera;
+    eprintln!(
+        "estimated intrinsics vs truth: fx {:+.4} % fy {:+.4} % cx {:+.3} px cy {:+.3} px dist {:?}",
+        (est.k[0] / tc.k[0] - 1.0) * 100.0,
+        (est.k[1] / tc.k[1] - 1.0) * 100.0,
+        est.k[2] - tc.k[2],
+        est.k[3] - tc.k[3],
+        est.dist
+            .iter()
+            .zip(&tc.dist)
+            .map(|(a, b)| a - b)
+            .collect::<Vec<_>>()
+    );
+    let refit;
+    let fit = match std::env::var("CAMERA") {
+        Ok(parts) => {
+            let parts: Vec<&str> = if parts == "truth" {
+                vec!["f", "pp", "skew", "dist"]
+            } else {
+                parts.split(',').collect()
+            };
+            let mut camera = est.clone();
+            for part in &parts {
+                match *part {
+                    "f" => camera.k[..2].copy_from_slice(&tc.k[..2]),
+                    "pp" => camera.k[2..4].copy_from_slice(&tc.k[2..4]),
+                    "skew" => camera.k[4] = tc.k[4],
+                    "dist" => camera.dist = tc.dist,
+                    other => return Err(format!("CAMERA part {other}: f, pp, skew or dist").into()),
+                }
+            }
+            camera.port = tc.port.clone();
+            eprintln!("light plane refitted with the true {parts:?}");
+            let set = uwsld::calib::views::load_views(&dir, &Default::default())?;
+            let board: uwsld::calib::BoardSpec =
+                serde_json::from_str(&std::fs::read_to_string(dir.join("board.json"))?)?;
+            let port = camera.port.clone().ok_or("no port")?;
+            let rays = uwsld::calib::run::FlatPortRays { port };
+            let model = uwsld::camera::CameraModel::from_calib(&camera);
+            let cam = uwsld::calib::laser::EstimatedCamera {
+                model: &model,
+                k: camera.k,
+                dist: camera.dist,
+                rays: &rays,
+            };
+            refit = uwsld::calib::laser::fit_laser_plane(
+                &set.laser,
+                &cam,
+                &board,
+                &cc.detect,
+                &cc.laser,
+                "angles.csv",
+            )?;
+            &refit
+        }
+        Err(_) => out.report.laser.as_ref().ok_or("no fit")?,
+    };
+    let laser = fit.laser.clone();
     let rot = fit.rotation.as_ref().ok_or("no rotation")?;
     let readings: Vec<f64> = rot.angles.iter().map(|a| a.reading_rad).collect();
     let e = uwsld::eval::calib::compare_laser(&laser, truth.laser.as_ref().unwrap(), &readings);
@@ -132,6 +201,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         (a, m.dot(&a).asin().to_degrees())
     };
     let ta = nalgebra::Vector3::from(tl.axis.as_ref().unwrap().direction);
+    let tn = tl.plane_at(0.0);
+    eprintln!(
+        "true lean {:+.4}°",
+        nalgebra::Vector3::new(tn[0], tn[1], tn[2])
+            .normalize()
+            .dot(&ta.normalize())
+            .asin()
+            .to_degrees()
+    );
     let (a, lean) = cone(&normals);
     let jack: Vec<f64> = (0..normals.len())
         .map(|i| {
