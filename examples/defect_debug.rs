@@ -238,14 +238,22 @@ fn compare_with_truth(
             (Some(t), Some(m)) => format!("{:+.2} %", 100.0 * (m / t - 1.0)),
             _ => "-".into(),
         };
+        // The true centre in the fitted frame (the cloud is in the world frame), so each axial
+        // edge's error can be told apart from the fitted pipe start's.
+        let edges = world_axial_mm(truth, ta, tc, frame).map(|s| {
+            let lo = d.axial_mm - 0.5 * d.length_mm - (s - 0.5 * tl);
+            let hi = d.axial_mm + 0.5 * d.length_mm - (s + 0.5 * tl);
+            format!(", edges −s {lo:+.3} +s {hi:+.3}")
+        });
         println!(
-            "{id} {kind} as {} {:?}: Δaxial {:+.3}, Δclock-arc {:+.3}, ΔL {:+.3}, ΔW {:+.3}, Δpeak {peak}{}",
+            "{id} {kind} as {} {:?}: Δaxial {:+.3}, Δclock-arc {:+.3}, ΔL {:+.3}, ΔW {:+.3}, Δpeak {peak}{}{}",
             d.id,
             d.kind,
             d.axial_mm - ta,
             arc(d.clock_deg),
             d.length_mm - tl,
             d.width_mm - tw,
+            edges.unwrap_or_default(),
             if d.cut_off { " (cut_off)" } else { "" }
         );
     }
@@ -257,4 +265,41 @@ fn compare_with_truth(
             );
         }
     }
+}
+
+/// The fitted frame's axial position of the truth's surface point at `axial_mm`, `clock_deg`
+/// on its straight axis (clock 0 = up, 90° = right looking along the axis), when the truth
+/// gives the axis and the simulator-to-world transform.
+fn world_axial_mm(
+    truth: &serde_json::Value,
+    axial_mm: f64,
+    clock_deg: f64,
+    frame: &StraightFrame,
+) -> Option<f64> {
+    let axis = &truth["pipe"]["axis"];
+    let v = |k: &str| -> Option<nalgebra::Vector3<f64>> {
+        let a = axis[k].as_array()?;
+        Some(nalgebra::Vector3::new(
+            a.first()?.as_f64()?,
+            a.get(1)?.as_f64()?,
+            a.get(2)?.as_f64()?,
+        ))
+    };
+    let (origin, dir) = (v("point")?, v("direction")?.try_normalize(1e-12)?);
+    let radius_m = 0.5e-3 * truth["pipe"]["diameter_mm"].as_f64()?;
+    let up0 = nalgebra::Vector3::z();
+    let up = (up0 - dir * dir.dot(&up0)).try_normalize(1e-9)?;
+    let right = dir.cross(&up);
+    let c = clock_deg.to_radians();
+    let p = origin + dir * (1e-3 * axial_mm) + (up * c.cos() + right * c.sin()) * radius_m;
+    // The cloud is in the run's world frame; the truth's pipe in the simulator's.
+    let t = truth["world"]["T_sim_world"].as_array()?;
+    let m: Vec<f64> = t.iter().filter_map(|v| v.as_f64()).collect();
+    if m.len() != 16 {
+        return None;
+    }
+    let rotation = nalgebra::Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
+    let shift = nalgebra::Vector3::new(m[3], m[7], m[11]);
+    let p = rotation.transpose() * (p - shift);
+    frame.to_pipe(&Point3::from(p)).map(|(s, _, _)| s)
 }

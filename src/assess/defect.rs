@@ -89,6 +89,16 @@ pub struct DefectConfig {
     /// hides patches of its own top; without the bridge a defect falls apart into its
     /// fragments. Default 1.5 mm (gaps up to 3 mm), below the spacing of distinct defects.
     pub bridge_gap_mm: f64,
+    /// Where the laser sheet straddled a dent's rim (the surrounding side's last point lies on
+    /// the wall below the surface), the points within this many profile spacings of a hidden
+    /// axial crossing's gap, on both sides, do not bracket it. The sheet is about one spacing
+    /// thick (σ ≈ 0.3 mm at 0.3 mm spacing in the simulated runs); a point lit only by its
+    /// tail reads up to 1 mm off in depth (lips proud, floors deep), so the crossing is
+    /// re-placed from the next points in. Default 1 (the spacing measured from the strip's
+    /// points, 0.22–0.28 mm on the simulated runs): A1 length −0.389 → −0.164 mm, B4
+    /// −0.700 → −0.525; 0.6–2 spacings all improved A1 and B4 and made no dimension worse
+    /// than 0.3 mm. 0 turns it off.
+    pub straddle_trim_spacings: f64,
 }
 
 impl Default for DefectConfig {
@@ -110,6 +120,7 @@ impl Default for DefectConfig {
             edge_band_fraction: 0.2,
             window_margin_mm: 3.0,
             bridge_gap_mm: 1.5,
+            straddle_trim_spacings: 1.0,
         }
     }
 }
@@ -804,15 +815,22 @@ impl Ctx<'_> {
                 .filter(|p| (p.x - xc).abs() <= cfg.strip_half_mm)
                 .map(|p| (p.y, p.v))
                 .collect();
-            let rim = Rim {
+            // Only along the axis does a crossing run across the profiles, where the sheet's
+            // thickness straddles a rim; around the pipe each profile is continuous.
+            let axial_rim = Rim {
                 raised: sign > 0.0,
                 noise: self.noise,
+                straddle_trim_mm: cfg.straddle_trim_spacings * profile_spacing(&along),
+            };
+            let arc_rim = Rim {
+                straddle_trim_mm: 0.0,
+                ..axial_rim
             };
             edges = [
-                half_max_edge(&along, xc, -1.0, half, peak, &rim, cfg),
-                half_max_edge(&along, xc, 1.0, half, peak, &rim, cfg),
-                half_max_edge(&across, yc, -1.0, half, peak, &rim, cfg),
-                half_max_edge(&across, yc, 1.0, half, peak, &rim, cfg),
+                half_max_edge(&along, xc, -1.0, half, peak, &axial_rim, cfg),
+                half_max_edge(&along, xc, 1.0, half, peak, &axial_rim, cfg),
+                half_max_edge(&across, yc, -1.0, half, peak, &arc_rim, cfg),
+                half_max_edge(&across, yc, 1.0, half, peak, &arc_rim, cfg),
             ];
             xc = 0.5 * (edges[0].pos + edges[1].pos);
             yc = 0.5 * (edges[2].pos + edges[3].pos);
@@ -1111,6 +1129,37 @@ struct Rim {
     /// surface is.
     raised: bool,
     noise: f64,
+    /// Points this close to a straddled gap's ends do not bracket it (0: keep them all).
+    straddle_trim_mm: f64,
+}
+
+/// The spacing of the profiles along a strip of (axial position, value) samples: each profile
+/// leaves a cluster of points across the strip, so the consecutive position differences are
+/// small within a cluster and about one spacing between them. The mean difference (span over
+/// count) falls between the two; the median of the differences above it is the spacing less a
+/// cluster's own spread along the axis (0.22–0.28 mm for the simulated runs' 0.3 mm), not
+/// moved by the few gaps. 0 when there are too few points.
+fn profile_spacing(samples: &[(f64, f64)]) -> f64 {
+    let mut c: Vec<f64> = samples.iter().map(|p| p.0).collect();
+    if c.len() < 3 {
+        return 0.0;
+    }
+    c.sort_unstable_by(f64::total_cmp);
+    let mean = (c[c.len() - 1] - c[0]) / (c.len() - 1) as f64;
+    let mut between: Vec<f64> = c
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|&d| d > mean)
+        .collect();
+    if between.is_empty() {
+        return 0.0;
+    }
+    let m = median_mut(&mut between);
+    if m.is_finite() {
+        m
+    } else {
+        0.0
+    }
 }
 
 /// A crossing of half maximum that no point shows: a steep rim hidden from the camera or in
@@ -1121,8 +1170,11 @@ struct Rim {
 /// floor or foot when the rim's shadow reaches beyond the rim). When the higher side's
 /// bracketing point lies on the wall itself (its value clearly between the plateau and half
 /// maximum: the sheet straddled the edge), the wall was seen there and the crossing is
-/// interpolated between the two bracketing points. `None` when no point below half maximum
-/// lies beyond (the seen surface ends there).
+/// interpolated; along the axis the points within `Rim::straddle_trim_mm` of the gap's ends
+/// are dropped first (lit by the sheet's tail, they read far off in depth) and the crossing is
+/// re-placed from the next points in: interpolated when the higher one still lies on the wall,
+/// the middle of the wider gap otherwise. `None` when no point below half maximum lies beyond
+/// (the seen surface ends there).
 fn hidden_crossing(
     side: &[(f64, f64)],
     dir: f64,
@@ -1141,14 +1193,37 @@ fn hidden_crossing(
         .filter(|(c, v)| dir * (c - outermost) > 0.0 && *v < half)
         .min_by(|a, b| (dir * (a.0 - outermost)).total_cmp(&(dir * (b.0 - outermost))))
         .copied()?;
-    let gap = (next - outermost).abs();
     let clear = 3.0 * rim.noise;
-    let higher_on_wall = if rim.raised {
-        inner < peak - clear
-    } else {
-        next_v > clear
+    let on_wall = |inner: f64, next_v: f64| {
+        inner > next_v
+            && if rim.raised {
+                inner < peak - clear
+            } else {
+                next_v > clear
+            }
     };
-    let pos = if higher_on_wall && inner > next_v {
+    // Dents only: on the growths (A4, B3, T2, T3) the trim moved already good edges
+    // 0.1–0.17 mm inward, their wall point being a real one on the convex rim.
+    let straddled = rim.straddle_trim_mm > 0.0 && !rim.raised && on_wall(inner, next_v);
+    let (outermost, inner, next, next_v) = if straddled {
+        let trim = rim.straddle_trim_mm;
+        let above = side
+            .iter()
+            .filter(|(c, v)| *v >= half && dir * (outermost - c) >= trim)
+            .max_by(|a, b| (dir * a.0).total_cmp(&(dir * b.0)));
+        let below = side
+            .iter()
+            .filter(|(c, v)| *v < half && dir * (c - next) >= trim)
+            .min_by(|a, b| (dir * a.0).total_cmp(&(dir * b.0)));
+        match (above, below) {
+            (Some(a), Some(b)) => (a.0, a.1, b.0, b.1),
+            _ => (outermost, inner, next, next_v),
+        }
+    } else {
+        (outermost, inner, next, next_v)
+    };
+    let gap = (next - outermost).abs();
+    let pos = if on_wall(inner, next_v) {
         outermost + (inner - half) / (inner - next_v) * (next - outermost)
     } else {
         0.5 * (outermost + next)
@@ -1241,6 +1316,7 @@ fn check_config(cfg: &DefectConfig) -> Result<()> {
         ("min_hole_extent_mm", cfg.min_hole_extent_mm),
         ("window_margin_mm", cfg.window_margin_mm),
         ("bridge_gap_mm", cfg.bridge_gap_mm),
+        ("straddle_trim_spacings", cfg.straddle_trim_spacings),
     ];
     for (name, v) in non_negative {
         if !(v.is_finite() && v >= 0.0) {
@@ -1255,4 +1331,29 @@ fn check_config(cfg: &DefectConfig) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::profile_spacing;
+
+    #[test]
+    fn the_profile_spacing_is_read_from_clustered_strip_points() {
+        // Profiles 0.3 mm apart, three points each spread 0.04 mm along the axis (a tilted
+        // profile across the strip), a 1.5 mm gap where a rim was hidden.
+        let mut samples = Vec::new();
+        for k in 0..40 {
+            let s = 0.3 * k as f64;
+            if (5.0..6.5).contains(&s) {
+                continue;
+            }
+            for j in 0..3 {
+                samples.push((s + 0.02 * j as f64, 1.0));
+            }
+        }
+        // Between clusters: the last point of one to the first of the next, 0.3 − 0.04.
+        let spacing = profile_spacing(&samples);
+        assert!((spacing - 0.26).abs() < 0.011, "spacing {spacing}");
+        assert_eq!(profile_spacing(&samples[..2]), 0.0);
+    }
 }
