@@ -36,8 +36,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 &uwsld::assess::CentrelineConfig::default(),
             ) {
                 Ok(Some(c)) => println!(
-                    "  centreline: diameter {:.2} mm, length {:.2} mm, deviation {:.2} mm, sigma {:.3} mm, slices {}, min bend radius {:.3} m",
-                    c.diameter_mm, c.length_mm, c.max_deviation_from_chord_mm, c.sigma_mm, c.slices, c.min_bend_radius_m
+                    "  centreline: diameter {:.2} mm, length {:.2} mm, deviation {:.2} mm, sigma {:.3} mm, slices {}, min bend radius {:.3} m, start {:.5?} end {:.5?}",
+                    c.diameter_mm, c.length_mm, c.max_deviation_from_chord_mm, c.sigma_mm, c.slices, c.min_bend_radius_m, c.start.coords.as_slice(), c.end.coords.as_slice()
                 ),
                 Ok(None) => println!("  centreline: straight"),
                 Err(e) => println!("  centreline: {e}"),
