@@ -426,13 +426,14 @@ pub fn reconstruct(
             Err(_) => None,
         },
     };
-    let pipe: Option<PipeModel> = match (cfg.target, &block, pipe_fit) {
-        (Target::Block, _, _) | (Target::Auto, Some(_), _) | (_, _, None) => None,
-        (_, _, Some(Ok(m))) => {
+    // No fit under `--target block`; a block measured under auto leaves the fit unused.
+    let pipe: Option<PipeModel> = match (&block, pipe_fit) {
+        (Some(_), _) | (_, None) => None,
+        (None, Some(Ok(m))) => {
             warnings.extend(m.warnings.iter().cloned());
             Some(m)
         }
-        (_, _, Some(Err(e))) => {
+        (None, Some(Err(e))) => {
             warnings.push(format!("pipe model not fitted: {e}"));
             None
         }
