@@ -52,6 +52,10 @@ pub struct CentrelineConfig {
     /// slices, a 60 mm bend radius and a 209 mm "diameter"). Below it the fit is an error and
     /// the pipe is taken as straight.
     pub min_slice_coverage: f64,
+    /// A section slice steers the centreline only when it holds at least this fraction of
+    /// the median section slice's inliers. Default 0.5: a slice reaching past a pipe end
+    /// (curved-a's last, 23 % of the median) is half empty and carries the end face.
+    pub min_slice_fill: f64,
     /// Knot spacing of the smoothing spline, mm. Default 40: a 0.5 m bend differs from a cubic
     /// over 40 mm by < 1 µm, and an S's change of curvature is smoothed over ~40 mm, which
     /// moves the centreline by ~0.1 mm and its length by < 1e-5 relative.
@@ -85,6 +89,7 @@ impl Default for CentrelineConfig {
             min_slice_points: 30,
             radius_tolerance: 0.1,
             min_slice_coverage: 0.5,
+            min_slice_fill: 0.5,
             knot_mm: 40.0,
             passes: 2,
             profile_ends: false,
@@ -183,7 +188,7 @@ pub fn fit_centreline(
     let mut radius = section_radius(&slices).unwrap_or(r_hint);
     let mut curve = fit_curve(&slices, radius, cfg).ok_or_else(|| too_few(slices.len()))?;
     for _ in 0..cfg.passes {
-        slices = slice_circles_normal(&local, &curve, cfg);
+        slices = slice_circles_normal(&local, &curve, Some(radius), cfg);
         radius = section_radius(&slices).unwrap_or(radius);
         curve = fit_curve(&slices, radius, cfg).ok_or_else(|| too_few(slices.len()))?;
     }
@@ -289,6 +294,7 @@ fn check_config(cfg: &CentrelineConfig) -> Result<()> {
         ("slice_step_mm", cfg.slice_step_mm),
         ("radius_tolerance", cfg.radius_tolerance),
         ("min_slice_coverage", cfg.min_slice_coverage),
+        ("min_slice_fill", cfg.min_slice_fill),
         ("knot_mm", cfg.knot_mm),
         ("tukey_c", cfg.tukey_c),
         ("min_scale_mm", cfg.min_scale_mm),
@@ -370,11 +376,40 @@ fn fit_circle(pts: &[(f64, f64)], cfg: &CentrelineConfig) -> Option<(f64, f64, f
         atb += row * (a * a + b * b);
     }
     let sol = ata.lu().solve(&atb)?;
-    let (mut ca, mut cb) = (sol.x + ma, sol.y + mb);
-    let mut r = (sol.z + sol.x * sol.x + sol.y * sol.y).max(0.0).sqrt();
+    let (ca, cb) = (sol.x + ma, sol.y + mb);
+    let r = (sol.z + sol.x * sol.x + sol.y * sol.y).max(0.0).sqrt();
     if !(r.is_finite() && r > 0.0) {
         return None;
     }
+    let (ca, cb, r, inliers) = refine_circle(pts, (ca, cb, r), true, cfg)?;
+    (r.is_finite() && r > 0.0 && inliers >= cfg.min_slice_points / 2)
+        .then_some((ca, cb, r, inliers))
+}
+
+/// The centre of a circle of known radius through 2-D points (m), robustly, from a start
+/// near it (the free fit's centre). A downward-looking scanner sees only the top arc of a
+/// slice, where a free fit trades radius for height (±0.2 mm of radius moved curved-a's slice
+/// centres by as much); the section radius is known from all slices together, so fixing it
+/// pins each centre.
+fn fit_centre_fixed_radius(
+    pts: &[(f64, f64)],
+    start: (f64, f64),
+    r: f64,
+    cfg: &CentrelineConfig,
+) -> Option<(f64, f64)> {
+    let (ca, cb, _, _) = refine_circle(pts, (start.0, start.1, r), false, cfg)?;
+    (ca.is_finite() && cb.is_finite()).then_some((ca, cb))
+}
+
+/// Gauss–Newton on a circle's geometric residuals with Tukey weights, from (centre a,
+/// centre b, radius); the radius stays fixed unless `free_radius`. (a, b, radius, inliers).
+fn refine_circle(
+    pts: &[(f64, f64)],
+    start: (f64, f64, f64),
+    free_radius: bool,
+    cfg: &CentrelineConfig,
+) -> Option<(f64, f64, f64, usize)> {
+    let (mut ca, mut cb, mut r) = start;
     let floor = cfg.min_scale_mm * 1e-3;
     let mut inliers = 0;
     for _ in 0..15 {
@@ -402,6 +437,16 @@ fn fit_circle(pts: &[(f64, f64)], cfg: &CentrelineConfig) -> Option<(f64, f64, f
         if inliers < 3 {
             return None;
         }
+        if !free_radius {
+            // The radius row and column become the identity with a zero right-hand side:
+            // its step is zero and the centre's steps are those of the 2-unknown problem.
+            for k in 0..2 {
+                jtj[(k, 2)] = 0.0;
+                jtj[(2, k)] = 0.0;
+            }
+            jtj[(2, 2)] = 1.0;
+            jte.z = 0.0;
+        }
         let step = jtj.lu().solve(&(-jte))?;
         ca += step.x;
         cb += step.y;
@@ -410,8 +455,7 @@ fn fit_circle(pts: &[(f64, f64)], cfg: &CentrelineConfig) -> Option<(f64, f64, f
             break;
         }
     }
-    (r.is_finite() && r > 0.0 && inliers >= cfg.min_slice_points / 2)
-        .then_some((ca, cb, r, inliers))
+    Some((ca, cb, r, inliers))
 }
 
 /// Pass 0: slices across the chord frame's x; circles in its (y, z) plane.
@@ -448,10 +492,13 @@ fn slice_circles_across(local: &[Vector3<f64>], cfg: &CentrelineConfig) -> Vec<S
 }
 
 /// Later passes: slices along the fitted centreline's arc length, each point's offset from its
-/// foot taken in the normal plane there; the circle centre moves the centreline point.
+/// foot taken in the normal plane there; the circle centre moves the centreline point. With
+/// `section_radius` (m), a slice whose free circle is a section's (within
+/// `radius_tolerance`) takes its centre from a circle of that radius.
 fn slice_circles_normal(
     local: &[Vector3<f64>],
     curve: &Curve,
+    section_radius: Option<f64>,
     cfg: &CentrelineConfig,
 ) -> Vec<SliceCircle> {
     use rayon::prelude::*;
@@ -478,7 +525,12 @@ fn slice_circles_normal(
             let a = feet.partition_point(|f| f.0 < sc - 0.5 * w);
             let b = feet.partition_point(|f| f.0 < sc + 0.5 * w);
             let p2: Vec<(f64, f64)> = feet[a..b].iter().map(|f| (f.1, f.2)).collect();
-            let (ca, cb, r, m) = fit_circle(&p2, cfg)?;
+            let (mut ca, mut cb, r, m) = fit_circle(&p2, cfg)?;
+            if let Some(rs) = section_radius {
+                if (r - rs).abs() <= cfg.radius_tolerance * rs {
+                    (ca, cb) = fit_centre_fixed_radius(&p2, (ca, cb), rs, cfg)?;
+                }
+            }
             let x = curve.x_at_arc(sc);
             let t = curve.tangent(x);
             let up_n = curve.up_normal(&t);
@@ -707,12 +759,31 @@ impl Curve {
     }
 }
 
-/// Robust least-squares spline through the section slices' centres.
-fn fit_curve(slices: &[SliceCircle], radius: f64, cfg: &CentrelineConfig) -> Option<Curve> {
-    let good: Vec<&SliceCircle> = slices
+/// The slices that steer the centreline: a section's circle (within `radius_tolerance`)
+/// over a whole slice. A slice reaching past a pipe end holds a fraction of the points and
+/// the end face's rim among them; its centre came out 0.3–0.7 mm high on curved-a, the
+/// spline's end tilted up 2.9° by it, the feet of points on the pipe top there moved 1.2 mm
+/// outward along the axis, and the far end came out 0.5 mm long.
+fn section_slices<'a>(
+    slices: &'a [SliceCircle],
+    radius: f64,
+    cfg: &CentrelineConfig,
+) -> Vec<&'a SliceCircle> {
+    let sections: Vec<&SliceCircle> = slices
         .iter()
         .filter(|s| (s.r - radius).abs() <= cfg.radius_tolerance * radius)
         .collect();
+    let mut counts: Vec<f64> = sections.iter().map(|s| s.inliers as f64).collect();
+    let min_inliers = cfg.min_slice_fill * median_mut(&mut counts);
+    sections
+        .into_iter()
+        .filter(|s| s.inliers as f64 >= min_inliers)
+        .collect()
+}
+
+/// Robust least-squares spline through the section slices' centres.
+fn fit_curve(slices: &[SliceCircle], radius: f64, cfg: &CentrelineConfig) -> Option<Curve> {
+    let good = section_slices(slices, radius, cfg);
     if good.len() < 4 {
         return None;
     }

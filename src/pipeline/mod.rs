@@ -440,7 +440,11 @@ pub fn reconstruct(
     };
     let centreline: Option<CentrelineModel> = pipe.as_ref().and_then(|m| {
         let ccfg = CentrelineConfig {
-            profile_ends: cfg.centreline.profile_ends || sheet.is_servo(),
+            // Per-profile ends only where the sheet sweeps (uneven profile spacing); in
+            // translation a servo-following sheet is still fixed to within its jitter, and
+            // per-profile ends on a bent pipe are biased (curved-a with the simulator's
+            // true laser, which has an axis: −0.21 % against −0.05 % by the point count).
+            profile_ends: cfg.centreline.profile_ends || choice.mode != Mode::Translation,
             ..cfg.centreline.clone()
         };
         match fit_centreline(&world, Some(&frames), m, &ccfg) {
