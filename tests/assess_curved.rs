@@ -37,6 +37,24 @@ fn scan(
     spacing: f64,
     sigma: f64,
 ) -> (Vec<Point3<f64>>, Vec<u32>) {
+    scan_inclined(scene, y, x_range, spacing, sigma, 0.0, 90.0)
+}
+
+/// As [`scan`], with the fan's plane leaning `incline_rad` about y so that its rays run
+/// towards −x as they descend, as the simulated scanner's sheet does (17.35° to the
+/// cross-section): it lights the far end face, which a vertical fan only grazes. Surfaces
+/// turned further than `max_side_deg` from up are dropped, except the end faces (normals along
+/// the pipe): a camera to one side sees only the top ±55° of the pipe.
+fn scan_inclined(
+    scene: &Scene,
+    y: f64,
+    x_range: [f64; 2],
+    spacing: f64,
+    sigma: f64,
+    incline_rad: f64,
+    max_side_deg: f64,
+) -> (Vec<Point3<f64>>, Vec<u32>) {
+    let min_up = max_side_deg.to_radians().cos();
     let n = ((x_range[1] - x_range[0]) / spacing).ceil() as u32;
     let rays = 300;
     let per: Vec<Vec<(Point3<f64>, u32)>> = (0..n)
@@ -46,8 +64,15 @@ fn scan(
             (0..rays)
                 .filter_map(|j| {
                     let a = -0.3 + 0.6 * j as f64 / (rays - 1) as f64;
-                    let d = Vector3::new(0.0, a.sin(), -a.cos());
+                    let d = Vector3::new(
+                        -a.cos() * incline_rad.sin(),
+                        a.sin(),
+                        -a.cos() * incline_rad.cos(),
+                    );
                     let hit = scene.intersect(&o, &d, 2.0)?;
+                    if hit.normal.z.abs() < min_up - 1e-12 && hit.normal.x.abs() < 0.5 {
+                        return None;
+                    }
                     let id = (k as u64) * rays as u64 + j as u64;
                     let e =
                         Vector3::new(gauss(1, 3 * id), gauss(1, 3 * id + 1), gauss(1, 3 * id + 2));
@@ -216,4 +241,52 @@ fn bad_inputs_are_errors_not_panics() {
     // A handful of points: no slice holds enough for a circle.
     let few: Vec<Point3<f64>> = pts.iter().step_by(2000).copied().collect();
     assert!(fit_centreline(&few, None, &straight, &cfg).is_err());
+}
+
+/// The end face lit by an inclined sheet sits in the slices that reach past the pipe's far
+/// end; through those the centreline's end had tilted up 2.9° on the simulated curved-a, which
+/// moved the feet of the pipe top's points 1.2 mm along and the far end 0.5 mm out.
+#[test]
+fn an_inclined_sheet_lighting_the_far_end_face_leaves_the_ends_in_place() {
+    let p = plan_of("curved-a");
+    let [lo, hi] = p.scene.pipe_axial_extent();
+    let y = p.traj.position(p.t_first).y;
+    let incline = 17.35f64.to_radians();
+    // The fan meets the pipe ~0.33 m below the scanner, that much times tan(incline) behind.
+    let lag = 0.33 * incline.tan();
+    let (pts, frames) = scan_inclined(
+        &p.scene,
+        y,
+        [lo - 0.03 + lag, hi + 0.03 + lag],
+        0.4e-3,
+        0.08e-3,
+        incline,
+        55.0,
+    );
+    let straight = fit_pipe_profiles(&pts, &frames, &PipeFitConfig::default()).unwrap();
+    let model = fit_centreline(&pts, Some(&frames), &straight, &CentrelineConfig::default())
+        .unwrap()
+        .expect("the pipe is curved");
+    let c = p.scene.curved().unwrap();
+    // Each fitted end against the true one, along the true tangent there (+ = outward).
+    let along = |fitted: &Point3<f64>, s: f64, outward: f64| {
+        let h = c.heading(s);
+        let t = Vector3::new(h.cos(), h.sin(), 0.0);
+        (fitted - c.axis_point(s)).dot(&t) * outward * 1e3
+    };
+    let start = along(&model.start, 0.0, -1.0);
+    let end = along(&model.end, c.length(), 1.0);
+    eprintln!(
+        "curved-a, inclined sheet: length {:.3} mm (truth 490), start {start:+.3} mm, end {end:+.3} mm outward",
+        model.length_mm
+    );
+    assert!(
+        start.abs() < 0.25 && end.abs() < 0.25,
+        "start {start:+.3}, end {end:+.3} mm"
+    );
+    assert!(
+        (model.length_mm - 490.0).abs() <= 0.49,
+        "{}",
+        model.length_mm
+    );
 }
