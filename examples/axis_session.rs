@@ -4,7 +4,8 @@
 //! is observable (docs/LASER-CALIBRATION.md, "Making the lean observable").
 //!
 //! `ANGLES=-14,-13,-12,3,4,19,20,21 B=6 FHI=0.75 cargo run --release --example axis_session`
-//! Variables: ANGLES (sheet angles, degrees) or LO, HI, N (N angles evenly over [LO, HI]); B
+//! Variables (unset ones keep the scenario's own session): ANGLES (sheet angles, degrees) or
+//! LO, HI, N (N angles evenly over [LO, HI]; either drops the scenario's per-angle fills); B
 //! board poses per angle; FLO, FHI board fill; FILLS per-angle fills `lo:hi,lo:hi,...` (angles
 //! beyond the list take FLO, FHI); TLO, THI board tilt (degrees); SEED; CONE =
 //! free | fixed (default: decided by the lean's sd); WEIGHT = depth | none (the joint
@@ -14,6 +15,10 @@
 //! stage (the intrinsics are still estimated and reported; the laser fit is then redone from
 //! the same views with that camera), to see which intrinsic error the sheets inherit.
 //! VIEWS, IFLO, IFHI, ITILT: the checkerboard views for the intrinsics (count, fill, tilt).
+//! POSES = truth puts each view's stripe on the board plane of the simulator's true board pose
+//! (corners_truth.json) instead of the estimated one; STRIPE = exact then moves every stripe
+//! point along its board onto the true sheet's line there (no stripe-centre error left), to
+//! see which measurement the sheets' errors come from.
 use uwsld::calib::run::{calibrate, CalibrateConfig};
 use uwsld::sim::config::ScenarioConfig;
 
@@ -26,14 +31,22 @@ fn env(k: &str, d: f64) -> f64 {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cfg = ScenarioConfig::laser_rotation_calib();
-    let n = env("N", 7.0) as usize;
-    let (lo, hi) = (env("LO", -5.3), env("HI", 19.1));
-    cfg.calib.laser_angles_deg = match std::env::var("ANGLES") {
-        Ok(list) => list.split(',').filter_map(|v| v.parse().ok()).collect(),
-        Err(_) => uwsld::sim::config::spread_deg(lo, hi, n, 0.0),
-    };
-    cfg.calib.laser_views = env("B", 3.0) as usize;
-    cfg.calib.laser_fill = [env("FLO", 0.15), env("FHI", 0.45)];
+    // Unset variables keep the scenario's own session.
+    let set = |k: &str| std::env::var(k).is_ok();
+    if let Ok(list) = std::env::var("ANGLES") {
+        cfg.calib.laser_angles_deg = list.split(',').filter_map(|v| v.parse().ok()).collect();
+        cfg.calib.laser_fill_by_angle.clear();
+    } else if set("N") || set("LO") || set("HI") {
+        let n = env("N", 7.0) as usize;
+        let (lo, hi) = (env("LO", -5.3), env("HI", 19.1));
+        cfg.calib.laser_angles_deg = uwsld::sim::config::spread_deg(lo, hi, n, 0.0);
+        cfg.calib.laser_fill_by_angle.clear();
+    }
+    cfg.calib.laser_views = env("B", cfg.calib.laser_views as f64) as usize;
+    cfg.calib.laser_fill = [
+        env("FLO", cfg.calib.laser_fill[0]),
+        env("FHI", cfg.calib.laser_fill[1]),
+    ];
     if let Ok(list) = std::env::var("FILLS") {
         cfg.calib.laser_fill_by_angle = list
             .split(',')
@@ -88,12 +101,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .collect::<Vec<_>>()
     );
     let refit;
-    let fit = match std::env::var("CAMERA") {
-        Ok(parts) => {
+    let poses_truth = std::env::var("POSES").as_deref() == Ok("truth");
+    let stripe_exact = std::env::var("STRIPE").as_deref() == Ok("exact");
+    let camera_parts = std::env::var("CAMERA").ok().or_else(|| {
+        // The other refits keep the estimated camera.
+        (poses_truth || stripe_exact).then(String::new)
+    });
+    let fit = match camera_parts {
+        Some(parts) => {
             let parts: Vec<&str> = if parts == "truth" {
                 vec!["f", "pp", "skew", "dist"]
             } else {
-                parts.split(',').collect()
+                parts.split(',').filter(|p| !p.is_empty()).collect()
             };
             let mut camera = est.clone();
             for part in &parts {
@@ -119,17 +138,182 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 dist: camera.dist,
                 rays: &rays,
             };
-            refit = uwsld::calib::laser::fit_laser_plane(
-                &set.laser,
-                &cam,
-                &board,
-                &cc.detect,
-                &cc.laser,
-                "angles.csv",
-            )?;
+            refit = if poses_truth || stripe_exact {
+                let truth_set: uwsld::sim::board::CalibTruth = serde_json::from_str(
+                    &std::fs::read_to_string(dir.join("corners_truth.json"))?,
+                )?;
+                let mut fits = Vec::new();
+                let mut used = Vec::new();
+                for (index, view) in set.laser.iter().enumerate() {
+                    let name = view.stripe.name.clone();
+                    let skip = |reason: String| uwsld::calib::laser::LaserViewFit {
+                        name: name.clone(),
+                        reading_rad: view.reading_rad,
+                        points: 0,
+                        board_rms_px: None,
+                        skipped: Some(reason),
+                    };
+                    let vs = match uwsld::calib::laser::view_stripe(
+                        view, &cam, &board, &cc.detect, &cc.laser,
+                    ) {
+                        Ok(vs) => vs,
+                        Err(e) => {
+                            fits.push(skip(e));
+                            continue;
+                        }
+                    };
+                    let tv = truth_set
+                        .laser_views
+                        .iter()
+                        .find(|t| t.name == name)
+                        .ok_or("view not in corners_truth.json")?;
+                    let (r, t) = if poses_truth {
+                        (
+                            nalgebra::Matrix3::from_row_slice(&tv.pose.r),
+                            nalgebra::Vector3::from(tv.pose.t),
+                        )
+                    } else {
+                        (vs.rotation, vs.translation)
+                    };
+                    let n = r * nalgebra::Vector3::z();
+                    let board_plane = [n.x, n.y, n.z, -n.dot(&t)];
+                    // The true sheet's line on this board plane: through a point on both,
+                    // along the planes' cross product.
+                    let sn = nalgebra::Vector3::new(
+                        tv.laser_plane[0],
+                        tv.laser_plane[1],
+                        tv.laser_plane[2],
+                    );
+                    let dir_line = n.cross(&sn).normalize();
+                    let a = nalgebra::Matrix3::from_rows(&[
+                        n.transpose(),
+                        sn.transpose(),
+                        dir_line.transpose(),
+                    ]);
+                    let line_point = a
+                        .lu()
+                        .solve(&nalgebra::Vector3::new(
+                            -board_plane[3],
+                            -tv.laser_plane[3],
+                            0.0,
+                        ))
+                        .ok_or("sheet parallel to board")?;
+                    let points: Vec<nalgebra::Point3<f64>> = vs
+                        .pixels
+                        .iter()
+                        .filter_map(|p| cam.model.back_project(p.x, p.y))
+                        .filter_map(|ray| uwsld::camera::intersect_plane(&ray, &board_plane, 0.05))
+                        .map(|p| {
+                            if stripe_exact {
+                                let along = (p.coords - line_point).dot(&dir_line);
+                                nalgebra::Point3::from(line_point + dir_line * along)
+                            } else {
+                                p
+                            }
+                        })
+                        .collect();
+                    if std::env::var("DIAG").is_ok() && !points.is_empty() {
+                        // Stripe points' offsets from the true sheet's line in the board
+                        // plane (signed, across the line), and the stripe's image slope.
+                        let across = n.cross(&dir_line);
+                        let raw: Vec<nalgebra::Point3<f64>> = vs
+                            .pixels
+                            .iter()
+                            .filter_map(|p| cam.model.back_project(p.x, p.y))
+                            .filter_map(|ray| {
+                                uwsld::camera::intersect_plane(&ray, &board_plane, 0.05)
+                            })
+                            .collect();
+                        let d: Vec<f64> = raw
+                            .iter()
+                            .map(|p| (p.coords - line_point).dot(&across) * 1e3)
+                            .collect();
+                        // Offsets split by where the point lies on the board: on a white or a
+                        // black square, at least 1.5 mm from every square edge, or nearer one.
+                        let sq = board.square_m;
+                        let mut groups = [(0.0f64, 0usize); 3];
+                        for (p, di) in raw.iter().zip(&d) {
+                            let b = r.transpose() * (p.coords - t);
+                            let (fx, fy) = ((b.x + sq) / sq, (b.y + sq) / sq);
+                            let edge = (fx - fx.round()).abs().min((fy - fy.round()).abs()) * sq;
+                            let black = (fx.floor() as i64 + fy.floor() as i64) % 2 == 0;
+                            let g = if edge < 1.5e-3 {
+                                2
+                            } else if black {
+                                1
+                            } else {
+                                0
+                            };
+                            groups[g].0 += di;
+                            groups[g].1 += 1;
+                        }
+                        let gm =
+                            |g: (f64, usize)| if g.1 > 0 { g.0 / g.1 as f64 } else { f64::NAN };
+                        eprintln!(
+                            "diag-sq {name} white {:+.4} mm ({}) black {:+.4} mm ({}) near an edge {:+.4} mm ({})",
+                            gm(groups[0]), groups[0].1, gm(groups[1]), groups[1].1, gm(groups[2]), groups[2].1
+                        );
+                        let m = d.iter().sum::<f64>() / d.len() as f64;
+                        let sd = (d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / d.len() as f64)
+                            .sqrt();
+                        let z = raw.iter().map(|p| p.z).sum::<f64>() / raw.len() as f64;
+                        let px = &vs.pixels;
+                        let (u0, v0) = (px[0], px[px.len() - 1]);
+                        let slope = (v0.y - u0.y) / (v0.x - u0.x);
+                        let phase =
+                            px.iter().map(|p| p.y - p.y.round()).sum::<f64>() / px.len() as f64;
+                        // mm per px across the stripe at this depth (fx from the model's K).
+                        let mm_px = z * 1e3 / camera.k[0];
+                        eprintln!(
+                            "diag {name} phi {:+6.2} z {:.3} m slope {slope:+.4} phase {phase:+.3} offset {m:+.4} mm ({:+.4} px-ish) sd {sd:.4} mm n {}",
+                            tv.servo_angle_rad.to_degrees(),
+                            z,
+                            m / mm_px,
+                            d.len()
+                        );
+                    }
+                    if points.len() < cc.laser.min_points_per_view {
+                        fits.push(skip(format!("only {} stripe points", points.len())));
+                        continue;
+                    }
+                    fits.push(uwsld::calib::laser::LaserViewFit {
+                        name: name.clone(),
+                        reading_rad: view.reading_rad,
+                        points: points.len(),
+                        board_rms_px: Some(vs.board_rms_px),
+                        skipped: None,
+                    });
+                    used.push((index, points));
+                }
+                eprintln!(
+                    "stripe points on the {} board poses{}",
+                    if poses_truth { "true" } else { "estimated" },
+                    if stripe_exact {
+                        ", moved onto the true sheet"
+                    } else {
+                        ""
+                    }
+                );
+                uwsld::calib::laser::fit_laser_plane_to_points(
+                    &set.laser,
+                    fits,
+                    used,
+                    &cc.laser,
+                    "angles.csv",
+                )?
+            } else {
+                uwsld::calib::laser::fit_laser_plane(
+                    &set.laser,
+                    &cam,
+                    &board,
+                    &cc.detect,
+                    &cc.laser,
+                    "angles.csv",
+                )?
+            };
             &refit
         }
-        Err(_) => out.report.laser.as_ref().ok_or("no fit")?,
+        None => out.report.laser.as_ref().ok_or("no fit")?,
     };
     let laser = fit.laser.clone();
     let rot = fit.rotation.as_ref().ok_or("no rotation")?;

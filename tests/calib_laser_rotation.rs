@@ -1,10 +1,10 @@
-//! The rotating laser's calibration on the simulator's `laser-rotation-calib` session (7 servo
-//! angles × 3 board poses over the block scans' 24° sweep, the laser rolled 0.3° in its holder,
-//! angles.csv with noisy quantised readings), calibrated as `uwsld calibrate` does it
+//! The rotating laser's calibration on the simulator's `laser-rotation-calib` session (8 servo
+//! angles × 6 board poses clustered over the 32° the camera sees, the laser rolled 0.3° in its
+//! holder, angles.csv with noisy quantised readings), calibrated as `uwsld calibrate` does it
 //! (intrinsics from the simulated views, never the true camera) and judged against the
-//! simulator's true sheet (`truth_calib.json`) at every calibration reading: from the folder,
-//! from `laser_session.mcap`, and from a log holding the checkerboard views too; then the log's
-//! bad inputs. One simulation serves every test.
+//! simulator's true sheet (`truth_calib.json`) at every calibration reading and for the axis:
+//! from the folder, from `laser_session.mcap`, and from a log holding the checkerboard views
+//! too; then the log's bad inputs. One simulation serves every test.
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use uwsld::calib::run::{calibrate, CalibrateConfig, CalibrateOutcome};
@@ -121,9 +121,9 @@ fn every_calibration_reading_gets_its_sheet_within_the_targets() {
     let c = folder();
     let laser = c.outcome.calibration.laser.as_ref().unwrap();
     assert!(laser.axis.is_some(), "a rotating laser has an axis");
-    assert_eq!(c.readings.len(), 7, "seven servo angles");
+    assert_eq!(c.readings.len(), 8, "eight servo angles");
     let [lo, hi] = laser.calibrated_range_rad.expect("a calibrated range");
-    assert!(lo <= c.readings[0] && hi >= c.readings[6]);
+    assert!(lo <= c.readings[0] && hi >= c.readings[7]);
     // The written file turns a reading into the sheet: plane_at is what was judged above, and
     // its reference sheet is the calibration reading nearest 0.
     assert!(c
@@ -134,32 +134,39 @@ fn every_calibration_reading_gets_its_sheet_within_the_targets() {
 }
 
 #[test]
-fn an_unobservable_lean_is_fixed_and_the_axis_is_off_by_the_lean() {
+fn the_lean_is_observed_and_fitted() {
     let c = folder();
     let rotation = c.outcome.report.laser.as_ref().unwrap().rotation.as_ref();
     let rotation = rotation.unwrap();
-    // Over 24° with three boards per reading the lean is far from measurable ...
-    assert!(!rotation.cone_free && rotation.cone_sd_deg > 0.1);
-    assert!(c
+    eprintln!(
+        "lean {:+.4}° ± {:.4}° (truth {:+.4}°), fitted: {}",
+        rotation.sheet_lean_deg,
+        rotation.cone_sd_deg,
+        uwsld::sim::config::ROTATING_LASER_TILT_DEG,
+        rotation.cone_free
+    );
+    // Clustered readings at both ends of the 32° sweep with six boards each measure the
+    // quadratic term through which the lean shows ...
+    assert!(rotation.cone_free && rotation.cone_sd_deg <= 0.1);
+    assert!(!c
         .outcome
         .report
         .warnings
         .iter()
         .any(|w| w.contains("not observable")));
-    // ... so the axis is the direction every normal is perpendicular to, which leans by the
-    // laser's roll in its holder (the simulator's 0.3°) away from the true axis.
+    // ... and it is the laser's roll in its holder (the simulator's 0.3°), within 2 sd.
     let lean = uwsld::sim::config::ROTATING_LASER_TILT_DEG;
-    let axis = c.errors.axis_direction_deg.unwrap();
-    assert!((axis - lean).abs() <= 0.05, "axis direction {axis}°");
+    assert!(
+        (rotation.sheet_lean_deg - lean).abs() <= 2.0 * rotation.cone_sd_deg,
+        "lean {}°",
+        rotation.sheet_lean_deg
+    );
 }
 
 #[test]
-#[ignore = "misses: 0.31° on seed 3, the laser's 0.3° lean in its holder, which a 24° sweep \
-            cannot observe; the camera sees the stripe over ~35° at most, where ~40 views give \
-            the lean ± 0.03–0.3° and biased ~0.1° low; one 42-view design meets 0.1° on this \
-            seed only (docs/LASER-CALIBRATION.md, session 7)"]
 fn the_axis_direction_is_within_the_target() {
     let axis = folder().errors.axis_direction_deg.unwrap();
+    eprintln!("axis direction {axis:.4}° from the truth");
     assert!(axis <= 0.1, "axis direction {axis}°");
 }
 
@@ -203,9 +210,18 @@ fn one_angle_can_take_other_boards_than_the_rest() {
     let cam = uwsld::sim::camera_model(&cfg);
     let spec = uwsld::sim::board::BoardSpec::from_config(&cfg.calib);
     let last = cfg.calib.laser_angles_deg.len() - 1;
+    let fills: Vec<[f64; 2]> = (0..=last)
+        .map(|k| {
+            cfg.calib
+                .laser_fill_by_angle
+                .get(k)
+                .copied()
+                .unwrap_or(cfg.calib.laser_fill)
+        })
+        .collect();
     let mut small = cfg.clone();
-    small.calib.laser_fill_by_angle = vec![cfg.calib.laser_fill; last];
-    small.calib.laser_fill_by_angle.push([0.15, 0.22]);
+    small.calib.laser_fill_by_angle = fills.clone();
+    small.calib.laser_fill_by_angle[last] = [0.15, 0.22];
     let plan = uwsld::sim::board::plan_calibration(&cfg, &cam, 3).unwrap();
     let plan_small = uwsld::sim::board::plan_calibration(&small, &cam, 3).unwrap();
     let per_angle = cfg.calib.laser_views;
@@ -221,7 +237,7 @@ fn one_angle_can_take_other_boards_than_the_rest() {
             assert!((0.14..=0.23).contains(&fb), "{}: fill {fb}", b.name);
         } else {
             assert_eq!(a.laser_off.pose, b.laser_off.pose, "{}", a.name);
-            let [lo, hi] = cfg.calib.laser_fill;
+            let [lo, hi] = fills[k / per_angle];
             assert!(
                 (lo - 0.01..=hi + 0.01).contains(&fa),
                 "{}: fill {fa}",
@@ -280,17 +296,19 @@ fn sidecars(dir: &Path) {
 fn the_session_log_gives_the_folders_figures() {
     let session_log = judge("session log", &calib_dir().join("laser_session.mcap"));
     let rot = session_log.outcome.report.laser.as_ref().unwrap();
-    assert_eq!(
-        rot.views.iter().filter(|v| v.skipped.is_none()).count(),
-        21,
-        "every laser view found"
-    );
+    let used = |fit: &uwsld::calib::laser::LaserPlaneFit| {
+        fit.views.iter().filter(|v| v.skipped.is_none()).count()
+    };
+    let folder_fit = folder().outcome.report.laser.as_ref().unwrap();
+    // Every view the folder could use is found in the log and used (the log does not list
+    // the views whose board carries no stripe; the folder lists and skips them).
+    assert_eq!(used(rot), used(folder_fit), "every usable laser view found");
     // The readings: robust means of the JointState around each view, against angles.csv's
     // 1 s means of the same stream.
     for (a, b) in session_log.readings.iter().zip(&folder().readings) {
         assert!((a - b).abs() < 0.05f64.to_radians(), "reading {a} vs {b}");
     }
-    // Its intrinsics come from the 21 laser-off twins alone, and still the sheets hold.
+    // Its intrinsics come from the laser-off twins alone, and still the sheets hold.
     assert_sheets_within_targets("session log", &session_log);
 
     // The checkerboard views too, as frames before the session's: the same images as the
@@ -350,22 +368,25 @@ fn a_log_without_servo_readings_or_with_nan_readings() {
     let session_log = calib_dir().join("laser_session.mcap");
     let run = |log: &Path| calibrate(log, &CalibrateConfig::default(), &mut |_| {});
 
-    // The first two angles' views (12 frames) and the JointState of their time keep these
-    // runs short.
+    // The first two angles' views (laser on and off: `per_angle` frames each) and the
+    // JointState of their time keep these runs short.
+    let per_angle = 2 * uwsld::sim::ScenarioConfig::laser_rotation_calib()
+        .calib
+        .laser_views;
     let end_ns = {
         let reader = LogReader::open(&session_log).unwrap();
         let stamps: Vec<i64> = reader
             .messages(&["/camera/image_raw"])
             .map(|m| m.unwrap().log_time_ns)
             .collect();
-        stamps[11] + 500_000_000
+        stamps[2 * per_angle - 1] + 500_000_000
     };
     // No JointState, the views at two angles: the stripes show the sheet moved.
     let moved = tmp.path().join("moved.mcap");
     let mut frames = 0;
     rewrite_log(&session_log, &moved, &[], |t, m| {
         frames += usize::from(t == "/camera/image_raw");
-        (t == "/camera/image_raw" && frames <= 12).then_some(m)
+        (t == "/camera/image_raw" && frames <= 2 * per_angle).then_some(m)
     });
     let err = run(&moved).err().expect("an error").to_string();
     assert!(
@@ -373,7 +394,7 @@ fn a_log_without_servo_readings_or_with_nan_readings() {
         "{err}"
     );
 
-    // No JointState, the first angle's three views only: one fixed sheet, with a warning.
+    // No JointState, the first angle's views only: one fixed sheet, with a warning.
     let still = tmp.path().join("still.mcap");
     let mut frames = 0;
     rewrite_log(&session_log, &still, &[], |t, m| {
@@ -381,7 +402,7 @@ fn a_log_without_servo_readings_or_with_nan_readings() {
             return None;
         }
         frames += 1;
-        (frames <= 6).then_some(m)
+        (frames <= per_angle).then_some(m)
     });
     let outcome = run(&still).expect("a fixed laser");
     let laser = outcome.calibration.laser.as_ref().unwrap();
@@ -423,7 +444,7 @@ fn a_log_without_servo_readings_or_with_nan_readings() {
     rewrite_log(&session_log, &nan, &[], |t, mut m| {
         let keep = if t == "/camera/image_raw" {
             frames += 1;
-            frames <= 12
+            frames <= 2 * per_angle
         } else {
             m.header().stamp_ns <= end_ns
         };

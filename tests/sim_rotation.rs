@@ -420,7 +420,7 @@ fn angles_csv_and_the_session_log_match_the_views() {
         &mut |_, _| {},
     )
     .unwrap();
-    assert_eq!(s.laser_views, 21);
+    assert_eq!(s.laser_views, 48);
     let calib = out.join("calib");
     let truth = CalibTruth::load(&calib.join("corners_truth.json")).unwrap();
     let cfg = uwsld::sim::ScenarioConfig::laser_rotation_calib();

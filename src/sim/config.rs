@@ -721,14 +721,26 @@ impl ScenarioConfig {
     }
 
     /// The rotating laser's calibration session alone (pipeline-a-tr's camera and rolled
-    /// laser), at the block scenarios' 7 servo angles × 3 board poses: the widest sweep any
-    /// scan makes (block-rotation's), so what this session measures holds for every scan.
+    /// laser), made to measure the sheet's lean towards the servo axis and so the axis itself:
+    /// 8 servo angles × 6 board poses clustered at both ends and the middle of the sweep the
+    /// camera can see (the design that best fixes the quadratic term through which the lean
+    /// shows), from −13° (the first angle whose stripe crosses a whole board at every planned
+    /// fill) to 19.1° (the widest scan's end, block-rotation's, where the 0.45 m point is in
+    /// view), the far three with boards at fill 0.3–0.5 (beyond ~0.6 m only smaller ones see
+    /// the stripe, and their poses carry 2–3× the depth error). It covers every scan's sweep,
+    /// so what it measures holds for each (docs/LASER-CALIBRATION.md, "Session 8").
     /// `DIR/calib/` with angles.csv and laser_session.mcap, and truth_calib.json.
     pub fn laser_rotation_calib() -> Self {
         let mut c = Self::pipeline_a_tr();
         c.name = "laser-rotation-calib".into();
         c.calib.calibration_only = true;
-        c.use_block_calibration_angles();
+        c.calib.laser_views = 6;
+        c.calib.laser_angles_deg = vec![-13.0, -12.0, -11.0, 3.0, 4.0, 17.1, 18.1, 19.1];
+        c.calib.laser_fill = [0.15, 0.75];
+        c.calib.laser_fill_by_angle = [[0.15, 0.75]; 5]
+            .into_iter()
+            .chain([[0.3, 0.5]; 3])
+            .collect();
         c
     }
 

@@ -81,6 +81,16 @@ pub struct LaserPlaneConfig {
     /// clustered 35° session, docs/LASER-CALIBRATION.md): the far boards' planes are not the
     /// worse ones there, their offsets at their own depths are as good as the near boards'.
     pub weight_by_depth: bool,
+    /// Drop a stripe centre whose centre window (the stripe's ± `half_window` rows, widened by
+    /// this many pixels each way for the blur) reaches across a square edge of the board, as
+    /// placed by the board's pose. The laser light comes back in proportion to the albedo, so
+    /// where a black/white edge runs under the stripe the profile is lopsided and its centre
+    /// moves toward the white side: on the simulated sessions, with the true board poses and
+    /// camera, centres inside one square lie within 0.01–0.04 mm of the true sheet's line, those
+    /// within 1.5 mm of an edge up to 0.42 mm off on average over a view. Such offsets vary
+    /// with each board's pose and the stripe's place on it, and bent the sheets' normals enough
+    /// to halve the fitted lean. Default Some(1.0); None keeps every centre.
+    pub square_edge_margin_px: Option<f64>,
 }
 
 impl Default for LaserPlaneConfig {
@@ -101,6 +111,7 @@ impl Default for LaserPlaneConfig {
             fixed_sheet_max_view_offset_mm: 1.0,
             refine_on_planes: true,
             weight_by_depth: false,
+            square_edge_margin_px: Some(1.0),
         }
     }
 }
@@ -302,14 +313,32 @@ pub fn view_stripe(
     let obs = ViewObservations::from_detection(&board_image.name, &detection, spec);
     let (rotation, translation, rms) =
         estimate_board_pose(&cam.k, &cam.dist, cam.rays, &obs).map_err(|e| e.to_string())?;
-    let pixels = stripe_pixels_on_board(view, &detection, spec, cfg)?;
+    let mut pixels = stripe_pixels_on_board(view, &detection, spec, cfg)?;
     let normal = rotation * Vector3::z();
     let plane = [normal.x, normal.y, normal.z, -normal.dot(&translation)];
-    let points: Vec<Point3<f64>> = pixels
-        .iter()
-        .filter_map(|p| cam.model.back_project(p.x, p.y))
-        .filter_map(|ray| intersect_plane(&ray, &plane, 0.05))
-        .collect();
+    let on_board = |u: f64, v: f64| {
+        let ray = cam.model.back_project(u, v)?;
+        intersect_plane(&ray, &plane, 0.05)
+    };
+    if let Some(margin) = cfg.square_edge_margin_px {
+        let reach = cfg.stripe.half_window as f64 + margin;
+        // Squares are counted from the one beyond corner (0, 0): the board frame's origin is
+        // that corner, so square i spans x ∈ [(i − 1) s, i s).
+        let square_of = |p: Point3<f64>| {
+            let b = rotation.inverse_transform_vector(&(p.coords - translation));
+            (
+                ((b.x + spec.square_m) / spec.square_m).floor() as i64,
+                ((b.y + spec.square_m) / spec.square_m).floor() as i64,
+            )
+        };
+        pixels.retain(
+            |p| match (on_board(p.x, p.y - reach), on_board(p.x, p.y + reach)) {
+                (Some(a), Some(b)) => square_of(a) == square_of(b),
+                _ => false,
+            },
+        );
+    }
+    let points: Vec<Point3<f64>> = pixels.iter().filter_map(|p| on_board(p.x, p.y)).collect();
     Ok(ViewStripe {
         points,
         pixels,
@@ -479,6 +508,20 @@ pub fn fit_laser_plane(
             }),
         }
     }
+    fit_laser_plane_to_points(views, fits, used, cfg, readings_source)
+}
+
+/// The light plane, or the sheets and the rotation axis, from the stripe points each view
+/// put on its board (`used`: view index, points in the camera frame, m) and what every view
+/// gave (`fits`); the second half of [`fit_laser_plane`], open so that stripe points from
+/// elsewhere (the simulator's true board poses, say) can be fitted the same way.
+pub fn fit_laser_plane_to_points(
+    views: &[LaserView],
+    fits: Vec<LaserViewFit>,
+    used: Vec<(usize, Vec<Point3<f64>>)>,
+    cfg: &LaserPlaneConfig,
+    readings_source: &str,
+) -> Result<LaserPlaneFit> {
     let mut warnings: Vec<String> = fits
         .iter()
         .filter_map(|f| {
