@@ -9,7 +9,8 @@
 //! board poses per angle; FLO, FHI board fill; FILLS per-angle fills `lo:hi,lo:hi,...` (angles
 //! beyond the list take FLO, FHI); TLO, THI board tilt (degrees); SEED; CONE =
 //! free | fixed (default: decided by the lean's sd); WEIGHT = depth | none (the joint
-//! refinement's weights, default none); DIR keeps the rendered session there and reuses it;
+//! refinement's weights, default none); EDGE = none or the reach in px of the square-edge
+//! test on stripe centres (`LaserPlaneConfig::square_edge_reach_px`); DIR keeps the rendered session there and reuses it;
 //! CAMERA = truth, or a list of the parts of the simulator's true camera (`f` fx and fy, `pp`
 //! the principal point, `skew`, `dist`) that replace the estimated ones in the light-plane
 //! stage (the intrinsics are still estimated and reported; the laser fit is then redone from
@@ -83,6 +84,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         _ => None,
     };
     cc.laser.weight_by_depth = std::env::var("WEIGHT").as_deref() == Ok("depth");
+    match std::env::var("EDGE").as_deref() {
+        Ok("none") => cc.laser.square_edge_reach_px = None,
+        Ok(px) => cc.laser.square_edge_reach_px = Some(px.parse()?),
+        Err(_) => {}
+    }
     let t1 = std::time::Instant::now();
     let out = calibrate(&dir, &cc, &mut |_| {})?;
     eprintln!("calibrated in {:.1} s", t1.elapsed().as_secs_f64());
@@ -152,6 +158,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         points: 0,
                         board_rms_px: None,
                         skipped: Some(reason),
+                        note: None,
                     };
                     let vs = match uwsld::calib::laser::view_stripe(
                         view, &cam, &board, &cc.detect, &cc.laser,
@@ -282,6 +289,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         points: points.len(),
                         board_rms_px: Some(vs.board_rms_px),
                         skipped: None,
+                        note: None,
                     });
                     used.push((index, points));
                 }

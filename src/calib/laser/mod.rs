@@ -81,16 +81,19 @@ pub struct LaserPlaneConfig {
     /// clustered 35° session, docs/LASER-CALIBRATION.md): the far boards' planes are not the
     /// worse ones there, their offsets at their own depths are as good as the near boards'.
     pub weight_by_depth: bool,
-    /// Drop a stripe centre whose centre window (the stripe's ± `half_window` rows, widened by
-    /// this many pixels each way for the blur) reaches across a square edge of the board, as
-    /// placed by the board's pose. The laser light comes back in proportion to the albedo, so
-    /// where a black/white edge runs under the stripe the profile is lopsided and its centre
-    /// moves toward the white side: on the simulated sessions, with the true board poses and
-    /// camera, centres inside one square lie within 0.01–0.04 mm of the true sheet's line, those
-    /// within 1.5 mm of an edge up to 0.42 mm off on average over a view. Such offsets vary
-    /// with each board's pose and the stripe's place on it, and bent the sheets' normals enough
-    /// to halve the fitted lean. Default Some(1.0); None keeps every centre.
-    pub square_edge_margin_px: Option<f64>,
+    /// Drop a stripe centre when the rows within this many pixels of it, up and down its
+    /// column, reach across a square edge of the board as placed by the board's pose. The
+    /// laser light comes back in proportion to the albedo, so where a black/white edge runs
+    /// under the stripe the profile is lopsided and its centre moves toward the white side: on
+    /// the simulated sessions, with the true board poses and camera, centres inside one square
+    /// lie within 0.01–0.04 mm of the true sheet's line, those within 1.5 mm of an edge up to
+    /// 0.42 mm off on average over a view. Such offsets vary with each board's pose and the
+    /// stripe's place on it, and bent the sheets' normals enough to halve the fitted lean.
+    /// A view left with fewer than `min_points_per_view` centres keeps them all, with a
+    /// warning (its squares are too small in the image for edge-free windows). Default
+    /// Some(5.0): the centre window's ± `stripe.half_window` (4) rows and a pixel of blur.
+    /// None keeps every centre.
+    pub square_edge_reach_px: Option<f64>,
 }
 
 impl Default for LaserPlaneConfig {
@@ -111,7 +114,7 @@ impl Default for LaserPlaneConfig {
             fixed_sheet_max_view_offset_mm: 1.0,
             refine_on_planes: true,
             weight_by_depth: false,
-            square_edge_margin_px: Some(1.0),
+            square_edge_reach_px: Some(5.0),
         }
     }
 }
@@ -130,6 +133,9 @@ pub struct LaserViewFit {
     /// Why the view was not used.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub skipped: Option<String>,
+    /// What limits a used view's points, for the report's warnings.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
 }
 
 /// The fitted light plane.
@@ -264,6 +270,9 @@ pub struct ViewStripe {
     pub rotation: Matrix3<f64>,
     pub translation: Vector3<f64>,
     pub board_rms_px: f64,
+    /// Too few centres lay clear of the square edges, so all were kept
+    /// ([`LaserPlaneConfig::square_edge_reach_px`]).
+    pub edge_centres_kept: bool,
 }
 
 /// The stripe's sub-pixel centres (laser-on minus laser-off) inside the board's corner grid,
@@ -320,8 +329,8 @@ pub fn view_stripe(
         let ray = cam.model.back_project(u, v)?;
         intersect_plane(&ray, &plane, 0.05)
     };
-    if let Some(margin) = cfg.square_edge_margin_px {
-        let reach = cfg.stripe.half_window as f64 + margin;
+    let mut edge_centres_kept = false;
+    if let Some(reach) = cfg.square_edge_reach_px {
         // Squares are counted from the one beyond corner (0, 0): the board frame's origin is
         // that corner, so square i spans x ∈ [(i − 1) s, i s).
         let square_of = |p: Point3<f64>| {
@@ -331,12 +340,21 @@ pub fn view_stripe(
                 ((b.y + spec.square_m) / spec.square_m).floor() as i64,
             )
         };
-        pixels.retain(
-            |p| match (on_board(p.x, p.y - reach), on_board(p.x, p.y + reach)) {
-                (Some(a), Some(b)) => square_of(a) == square_of(b),
-                _ => false,
-            },
-        );
+        let clear: Vec<Point2<f64>> = pixels
+            .iter()
+            .copied()
+            .filter(
+                |p| match (on_board(p.x, p.y - reach), on_board(p.x, p.y + reach)) {
+                    (Some(a), Some(b)) => square_of(a) == square_of(b),
+                    _ => false,
+                },
+            )
+            .collect();
+        if clear.len() >= cfg.min_points_per_view {
+            pixels = clear;
+        } else {
+            edge_centres_kept = !pixels.is_empty();
+        }
     }
     let points: Vec<Point3<f64>> = pixels.iter().filter_map(|p| on_board(p.x, p.y)).collect();
     Ok(ViewStripe {
@@ -346,6 +364,7 @@ pub fn view_stripe(
         rotation: *rotation.matrix(),
         translation,
         board_rms_px: rms,
+        edge_centres_kept,
     })
 }
 
@@ -485,6 +504,12 @@ pub fn fit_laser_plane(
                     points: vs.points.len(),
                     board_rms_px: Some(vs.board_rms_px),
                     skipped: None,
+                    note: vs.edge_centres_kept.then(|| {
+                        "its board's squares are too small in the image for stripe centres \
+                         clear of their edges, so centres next to square edges were kept \
+                         (they lean toward the white squares; closer boards fix it)"
+                            .to_string()
+                    }),
                 });
                 used.push((index, vs.points));
             }
@@ -498,6 +523,7 @@ pub fn fit_laser_plane(
                     vs.points.len(),
                     cfg.min_points_per_view
                 )),
+                note: None,
             }),
             Err(reason) => fits.push(LaserViewFit {
                 name,
@@ -505,6 +531,7 @@ pub fn fit_laser_plane(
                 points: 0,
                 board_rms_px: None,
                 skipped: Some(reason),
+                note: None,
             }),
         }
     }
@@ -524,10 +551,10 @@ pub fn fit_laser_plane_to_points(
 ) -> Result<LaserPlaneFit> {
     let mut warnings: Vec<String> = fits
         .iter()
-        .filter_map(|f| {
-            f.skipped
-                .as_ref()
-                .map(|s| format!("laser view {} skipped: {s}", f.name))
+        .filter_map(|f| match (&f.skipped, &f.note) {
+            (Some(s), _) => Some(format!("laser view {} skipped: {s}", f.name)),
+            (None, Some(n)) => Some(format!("laser view {}: {n}", f.name)),
+            (None, None) => None,
         })
         .collect();
     let skipped_list = || {
