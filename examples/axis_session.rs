@@ -1,7 +1,8 @@
 //! The rotating laser's calibration on a `laser-rotation-calib` session whose laser views are
 //! set from the environment, judged against the simulator's truth: how the sweep, the
 //! readings and the boards per reading decide whether the sheet's lean towards the servo axis
-//! is observable (docs/LASER-CALIBRATION.md, "Making the lean observable").
+//! is observable, and which measurement the sheets' errors come from (docs/LASER-CALIBRATION.md,
+//! "Making the lean observable" and "Session 8").
 //!
 //! `ANGLES=-14,-13,-12,3,4,19,20,21 B=6 FHI=0.75 cargo run --release --example axis_session`
 //! Variables (unset ones keep the scenario's own session): ANGLES (sheet angles, degrees) or
