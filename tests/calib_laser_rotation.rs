@@ -210,15 +210,7 @@ fn one_angle_can_take_other_boards_than_the_rest() {
     let cam = uwsld::sim::camera_model(&cfg);
     let spec = uwsld::sim::board::BoardSpec::from_config(&cfg.calib);
     let last = cfg.calib.laser_angles_deg.len() - 1;
-    let fills: Vec<[f64; 2]> = (0..=last)
-        .map(|k| {
-            cfg.calib
-                .laser_fill_by_angle
-                .get(k)
-                .copied()
-                .unwrap_or(cfg.calib.laser_fill)
-        })
-        .collect();
+    let fills: Vec<[f64; 2]> = (0..=last).map(|k| cfg.calib.laser_fill_of(k)).collect();
     let mut small = cfg.clone();
     small.calib.laser_fill_by_angle = fills.clone();
     small.calib.laser_fill_by_angle[last] = [0.15, 0.22];

@@ -1243,11 +1243,7 @@ fn plan_with(cfg: &ScenarioConfig, cam: &CameraModel, seed: u64, relax: f64) -> 
     let mut laser_views = Vec::with_capacity(c.laser_views * angles.len());
     for (j, &sheet_angle_rad) in angles.iter().enumerate() {
         let sheet = LaserSheet::from_config(cfg, sheet_angle_rad);
-        let fill_range = c
-            .laser_fill_by_angle
-            .get(j)
-            .copied()
-            .unwrap_or(c.laser_fill);
+        let fill_range = c.laser_fill_of(j);
         for i in 0..c.laser_views {
             let k = j * c.laser_views + i;
             let mut rng = noise::rng_for(seed, noise::stream::CALIB_POSE, 1000 + k as u64);

@@ -420,6 +420,17 @@ pub struct CalibViewsConfig {
     pub session_reading_window_s: f64,
 }
 
+impl CalibViewsConfig {
+    /// The board fill range of the laser views at sheet angle number `angle_index` (in
+    /// `laser_angles_deg`'s order): its entry in `laser_fill_by_angle`, else `laser_fill`.
+    pub fn laser_fill_of(&self, angle_index: usize) -> [f64; 2] {
+        self.laser_fill_by_angle
+            .get(angle_index)
+            .copied()
+            .unwrap_or(self.laser_fill)
+    }
+}
+
 /// `n` angles evenly from `from − margin` to `to + margin` (degrees), so the calibrated range
 /// holds the sweep's ends with the readings' noise around them.
 pub fn spread_deg(from: f64, to: f64, n: usize, margin: f64) -> Vec<f64> {
