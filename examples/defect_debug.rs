@@ -157,7 +157,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             println!("{}", text.join(" "));
         }
     }
-    let found = find_defects(&points, &frame, &surface, &DefectConfig::default())?;
+    let found = find_defects(&points, None, &frame, &surface, &DefectConfig::default())?;
     println!(
         "\n{} defects; refused: {:?}",
         found.defects.len(),

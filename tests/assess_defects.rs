@@ -150,6 +150,14 @@ impl Scan {
 
     /// The scanned cloud (world = sim world, metres, z up).
     fn cloud(&self, scene: &Scene) -> Vec<Point3<f64>> {
+        self.cloud_seen_from(scene)
+            .into_iter()
+            .map(|(p, _)| p)
+            .collect()
+    }
+
+    /// The scanned cloud with the point each ray came from (the scanner of its profile).
+    fn cloud_seen_from(&self, scene: &Scene) -> Vec<(Point3<f64>, Point3<f64>)> {
         let spec = scene.spec().pipe.as_ref().expect("pipe scene");
         let dir = Vector3::from(spec.direction);
         let start = Point3::from(spec.start);
@@ -177,10 +185,7 @@ impl Scan {
                 let mut rng = ChaCha8Rng::seed_from_u64(self.seed * 1_000_003 + k as u64);
                 let gauss = Normal::new(0.0, self.noise_m.max(1e-12)).expect("sigma");
                 let x = x0 + k as f64 * self.profile_step_m;
-                // The axis under the scanner at this x.
-                let t = (x - start.x) / dir.x;
-                let axis = start + dir * t;
-                let origin = Point3::new(x, axis.y, axis.z + SENSOR_HEIGHT);
+                let origin = scanner_above(scene, x);
                 // A few profiles lose a run of columns (glare, a dropped stripe segment).
                 let mut lost = 0..0;
                 if self.dropouts && Uniform::new(0.0, 1.0).expect("u").sample(&mut rng) < 0.03 {
@@ -199,7 +204,7 @@ impl Scan {
                         Vec::new()
                     });
                 for y in targets {
-                    let target = Point3::new(x, axis.y + y, axis.z);
+                    let target = Point3::new(x, origin.y + y, origin.z - SENSOR_HEIGHT);
                     let ray = (target - origin).normalize();
                     let Some(hit) = scene.intersect(&origin, &ray, 2.0) else {
                         continue;
@@ -224,12 +229,20 @@ impl Scan {
                             }
                         }
                     }
-                    out.push(p + ray * gauss.sample(&mut rng));
+                    out.push((p + ray * gauss.sample(&mut rng), origin));
                 }
                 out
             })
             .collect()
     }
+}
+
+/// The scanner of the profile at world x: `SENSOR_HEIGHT` above the pipe axis there.
+fn scanner_above(scene: &Scene, x: f64) -> Point3<f64> {
+    let spec = scene.spec().pipe.as_ref().expect("pipe scene");
+    let (start, dir) = (Point3::from(spec.start), Vector3::from(spec.direction));
+    let axis = start + dir * ((x - start.x) / dir.x);
+    Point3::new(x, axis.y, axis.z + SENSOR_HEIGHT)
 }
 
 fn in_hole(h: &Hole, local: &Vector3<f64>, clock_deg: f64) -> bool {
@@ -324,11 +337,16 @@ struct Run {
 }
 
 fn assess(points: &[Point3<f64>]) -> Run {
+    assess_seen_from(points, None)
+}
+
+/// [`assess`], the defect stage told where each point was seen from when `sight` is given.
+fn assess_seen_from(points: &[Point3<f64>], sight: Option<&[Point3<f64>]>) -> Run {
     let model = fit_pipe(points, &PipeFitConfig::default()).expect("pipe fit");
     let frame = StraightFrame::new(&model);
     let surface = unroll(points, &frame, &UnrollConfig::default()).expect("unroll");
     let findings =
-        find_defects(points, &frame, &surface, &DefectConfig::default()).expect("defects");
+        find_defects(points, sight, &frame, &surface, &DefectConfig::default()).expect("defects");
     Run {
         model,
         surface,
@@ -753,11 +771,15 @@ fn profiles_wider_apart_than_a_cell_still_give_whole_defects() {
 /// Every truth defect found with its kind, length and width within 0.3 mm and depth/height
 /// within 5 %, and nothing else found.
 fn assert_all_within_targets(scene: &Scene, specs: &[DefectSpec], run: &Run) {
+    assert_all_within_targets_on(scene, specs, run, R50);
+}
+
+fn assert_all_within_targets_on(scene: &Scene, specs: &[DefectSpec], run: &Run, radius: f64) {
     let f = &run.findings;
     assert!(f.refused.is_none(), "{:?}", f.refused);
     let offset = start_offset_mm(scene, &run.model);
     for spec in specs {
-        let t = truth_of(scene, spec, R50);
+        let t = truth_of(scene, spec, radius);
         let d = matching(&f.defects, &t).unwrap_or_else(|| panic!("{} not found", t.id));
         let (dl, dw, rel) = report(&t, d, offset);
         assert!(
@@ -922,6 +944,21 @@ fn what_is_seen_at_an_openings_edge_stays_part_of_the_opening() {
     assert_eq!(f.defects.len(), 1, "{:#?}", f.defects);
 }
 
+/// Attachment-a's T2: a flat-topped growth 40 × 30 × 4 mm with a 1.2 mm rim at 20°, 60 mm
+/// along the pipe.
+fn attachment_a_t2(id: &str) -> DefectSpec {
+    DefectSpec::flat(
+        id,
+        scene::DefectKind::Attachment,
+        0.060,
+        20.0,
+        0.040,
+        0.030,
+        4.0e-3,
+        1.2e-3,
+    )
+}
+
 #[test]
 fn strays_above_a_growths_edge_do_not_take_its_peak() {
     // attachment-a's T2 (40 × 30 × 4 mm, flat top, 1.2 mm rim, at 20° on OD 110): a patch of
@@ -931,26 +968,19 @@ fn strays_above_a_growths_edge_do_not_take_its_peak() {
     let r = 0.055;
     let mut s = Scan::base(vec![section(0.12, r)]);
     s.across_step_m = 0.3e-3;
-    let growth = DefectSpec::flat(
-        "T2",
-        scene::DefectKind::Attachment,
-        0.060,
-        20.0,
-        0.040,
-        0.030,
-        4.0e-3,
-        1.2e-3,
-    );
-    s.defects = vec![growth];
+    s.defects = vec![attachment_a_t2("T2")];
     let scene = s.scene();
-    let mut points = s.cloud(&scene);
-    points.extend(strays(
+    let (mut points, mut origins): (Vec<Point3<f64>>, Vec<Point3<f64>>) =
+        s.cloud_seen_from(&scene).into_iter().unzip();
+    let patch = strays(
         &scene,
         [0.060 + 0.016, 0.060 + 0.0175],
         [9.0, 11.0],
         |_, _| r + 6.5e-3,
-    ));
-    let run = assess(&points);
+    );
+    origins.extend(patch.iter().map(|p| scanner_above(&scene, p.x)));
+    points.extend(patch);
+    let run = assess_seen_from(&points, Some(&origins));
     let f = &run.findings;
     assert!(f.refused.is_none(), "{:?}", f.refused);
     let offset = start_offset_mm(&scene, &run.model);
@@ -959,12 +989,34 @@ fn strays_above_a_growths_edge_do_not_take_its_peak() {
     let (dl, dw, rel) = report(&t, d, offset);
     assert!(dl.abs() <= 0.3, "T2 length {dl:.3}");
     assert!(rel.abs() <= 0.05, "T2 {:.2} %", 100.0 * rel);
-    // Its far foot lies in its own shadow from a scanner above (the known shadow limit, see
-    // `defects_whose_steep_rims_are_hidden_stay_whole`): whole, or cut off with the seen width.
-    if d.cut_off {
-        assert!(dw <= 0.3 && dw > -1.0, "T2 seen width {dw:.3}");
-    } else {
-        assert!(dw.abs() <= 0.3, "T2 width {dw:.3}");
-    }
+    // Its far foot lies in its own shadow from the scanner; the lines of sight place it.
+    assert!(!d.cut_off && dw.abs() <= 0.3, "T2 width {dw:.3}");
     assert_eq!(f.defects.len(), 1, "{:#?}", f.defects);
+}
+
+#[test]
+fn a_growths_far_flank_hidden_from_the_scanner_is_placed_from_the_line_of_sight() {
+    // Attachment-a's T2: a flat-topped growth 40 × 30 × 4 mm at 20° on OD 110, seen from
+    // 0.3 m above the axis. Its far flank (35.6° round) faces away: the growth hides the
+    // surface beyond it for ~4.5 mm, and the middle of that gap put the edge 1.3 mm out in the
+    // simulated run. The scanner of each ray is passed, so the gap is read from what hid it.
+    const R110: f64 = 0.055;
+    let mut s = Scan::base(vec![section(0.12, R110)]);
+    s.defects = vec![attachment_a_t2("S1")];
+    s.across_step_m = 0.25e-3;
+    s.profile_step_m = 0.3e-3;
+    s.seed = 7;
+    let scene = s.scene();
+    let (points, origins): (Vec<Point3<f64>>, Vec<Point3<f64>>) =
+        s.cloud_seen_from(&scene).into_iter().unzip();
+    let t = truth_of(&scene, &s.defects[0], R110);
+    let blind = assess(&points);
+    let d = matching(&blind.findings.defects, &t).expect("found without lines of sight");
+    let (_, blind_dw, _) = report(&t, d, start_offset_mm(&scene, &blind.model));
+    assert!(
+        blind_dw > 0.5,
+        "the far flank no longer hides enough to test the rule: width {blind_dw:+.3} mm"
+    );
+    let seen = assess_seen_from(&points, Some(&origins));
+    assert_all_within_targets_on(&scene, &s.defects, &seen, R110);
 }

@@ -82,6 +82,12 @@ pub struct DefectConfig {
     pub edge_band_fraction: f64,
     /// Margin around a region's cells within which its points are gathered. Default 3 mm.
     pub window_margin_mm: f64,
+    /// The margin is at least this many times the region's peak displacement. A growth seen
+    /// obliquely hides the surface beyond its far foot for its height × tan of the sight's
+    /// angle to the surface normal (≈ 1.1 heights at 35° round the pipe, 2.4 at 65°); the
+    /// first point seen beyond must be in the window for the hidden edge to be placed and
+    /// not reported cut off. Default 2.5.
+    pub window_margin_peaks: f64,
     /// No-data gaps up to twice this wide between cells beyond the threshold are bridged, so
     /// the cells on both sides are one region. A dent's or growth's steep rim hides from the
     /// camera or lies in the laser's shadow, leaving gaps ~1 mm wide along it (1–2 mm on
@@ -119,6 +125,7 @@ impl Default for DefectConfig {
             strip_half_mm: 0.4,
             edge_band_fraction: 0.2,
             window_margin_mm: 3.0,
+            window_margin_peaks: 2.5,
             bridge_gap_mm: 1.5,
             straddle_trim_spacings: 1.0,
         }
@@ -197,10 +204,16 @@ pub struct DefectFindings {
 /// too sparse to measure is not an error: `refused` says why.
 pub fn find_defects(
     points: &[Point3<f64>],
+    sight: Option<&[Point3<f64>]>,
     frame: &dyn PipeFrame,
     surface: &UnrolledSurface,
     cfg: &DefectConfig,
 ) -> Result<DefectFindings> {
+    if sight.is_some_and(|v| v.len() != points.len()) {
+        return Err(Error::Usage(
+            "find_defects: one sight origin per point is needed".into(),
+        ));
+    }
     check_config(cfg)?;
     let (rows, cols) = (surface.rows(), surface.cols());
     let n_cells = rows * cols;
@@ -293,6 +306,9 @@ pub fn find_defects(
         pts: &pts,
         cfg,
         noise,
+        world: points,
+        sight,
+        frame,
     };
 
     // Regions: cells beyond the threshold of either sign, joined through the no-data gaps a
@@ -583,6 +599,10 @@ struct Ctx<'a> {
     pts: &'a [PipePoint],
     cfg: &'a DefectConfig,
     noise: f64,
+    world: &'a [Point3<f64>],
+    /// Where each point was seen from (the camera's centre), world frame, m.
+    sight: Option<&'a [Point3<f64>]>,
+    frame: &'a dyn PipeFrame,
 }
 
 /// Signed angle difference wrapped to (−180, 180].
@@ -597,20 +617,31 @@ fn wrap180(d: f64) -> f64 {
 
 /// A point near a region: axial offset and arc offset from the region's reference (mm), and
 /// its deviation signed so the defect is positive.
-#[derive(Clone, Copy)]
+#[derive(Debug, Clone, Copy)]
 struct Local {
     x: f64,
     y: f64,
     v: f64,
     cell: usize,
+    index: usize,
 }
 
 /// Where a half-maximum crossing lies along one direction from the centre.
+#[derive(Debug, Clone, Copy)]
 struct Edge {
     pos: f64,
     sigma: f64,
     /// False when the data end before the crossing (cut off) or it could not be fitted.
     found: bool,
+    /// A crossing no point showed, placed in a gap: the higher side's last point and the
+    /// lower side's first one.
+    hidden: Option<HiddenGap>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct HiddenGap {
+    high: f64,
+    low: f64,
 }
 
 impl Ctx<'_> {
@@ -667,9 +698,136 @@ impl Ctx<'_> {
                     y,
                     v: sign * p.dev,
                     cell: self.cell_of(p.s, p.clock)?,
+                    index: p.index,
                 })
             })
             .collect()
+    }
+
+    /// Where the line of sight from point `index` to the camera that saw it first stands
+    /// `level` (mm) off the nominal surface, rising from below, in local coordinates (axial mm
+    /// from `s0`, arc mm about `c0` at `radius`). `None` without sight origins or when the line
+    /// never gets that high.
+    fn sight_reaches(
+        &self,
+        index: usize,
+        level: f64,
+        (s0, c0, radius): (f64, f64, f64),
+    ) -> Option<(f64, f64)> {
+        let sight = self.sight?;
+        let (p, c) = (self.world[index], sight[index]);
+        let at = |t: f64| p + (c - p) * t;
+        let above = |t: f64| {
+            self.frame
+                .to_pipe(&at(t))
+                .map(|(s, _, r)| r - self.frame.nominal_radius_mm(s) >= level)
+        };
+        if above(0.0)? {
+            return None;
+        }
+        // Bracket the crossing from just above the point, doubling the step.
+        let dist_mm = (c - p).norm() * 1e3;
+        let mut hi = (1.0 / dist_mm).min(1.0);
+        while !above(hi)? {
+            hi *= 2.0;
+            if hi > 1.0 {
+                return None;
+            }
+        }
+        let mut lo = 0.0;
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if above(mid)? {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        let (s, clock, _) = self.frame.to_pipe(&at(hi))?;
+        Some((s - s0, wrap180(clock - c0).to_radians() * radius))
+    }
+
+    /// Re-places the two crossings of one direction that no point showed (`hidden_crossing`'s
+    /// gap middles) from what hid them. The wall of a gap is taken as wide as the room the
+    /// data leave for the pair's narrower wall (a wall seen edge-on leaves a gap about its own
+    /// width; a seen one lies between the plateau's last point and the surface's first). Where the line
+    /// of sight from a gap's first point on the lower side (the surface beyond a growth, a
+    /// dent's floor) passes over the gap, whatever hid the gap stood below that line: the
+    /// wall's upper corner lies between the higher side's last point and where the line
+    /// reaches the higher side's level, and its foot at or before that first point; the
+    /// crossing is half a wall beyond the corner's middle. With a single gap in the pair the
+    /// line still bounds the crossing: at most where the line has risen to half maximum, and
+    /// the middle of [last point, that bound] is taken. Gaps the line does not pass over keep
+    /// their middles.
+    fn place_hidden_pair(
+        &self,
+        pair: [Edge; 2],
+        strip: &[Local],
+        axial: bool,
+        (half, peak, sign): (f64, f64, f64),
+        frame: (f64, f64, f64),
+    ) -> [Edge; 2] {
+        let coord = |p: &Local| if axial { p.x } else { p.y };
+        // How wide a wall the data leave room for at each crossing: a hidden one's gap; at a
+        // seen one, from the last point still on the plateau to the first on the surface
+        // beyond (the same two bounds, with the wall's own points between them).
+        let clear = 3.0 * self.noise;
+        let wall_room = |e: &Edge, dir: f64| -> Option<f64> {
+            if let Some(g) = e.hidden {
+                return Some((g.low - g.high).abs());
+            }
+            if !e.found {
+                return None;
+            }
+            let plateau = strip
+                .iter()
+                .filter(|p| dir * (coord(p) - e.pos) < 0.0 && p.v >= peak - clear)
+                .map(|p| dir * coord(p))
+                .fold(f64::NEG_INFINITY, f64::max);
+            let surface = strip
+                .iter()
+                .filter(|p| dir * (coord(p) - e.pos) > 0.0 && p.v <= clear)
+                .map(|p| dir * coord(p))
+                .fold(f64::INFINITY, f64::min);
+            let room = surface - plateau;
+            room.is_finite().then_some(room)
+        };
+        let wall = match (wall_room(&pair[0], -1.0), wall_room(&pair[1], 1.0)) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            _ => None,
+        };
+        // The line of sight from the gap's lower-side point, where it stands at `level` off the
+        // nominal surface: its distance from the higher side's last point toward the gap.
+        let sight_at = |g: &HiddenGap, level: f64| -> Option<f64> {
+            let low = strip.iter().find(|p| coord(p) == g.low)?;
+            let (x, y) = self.sight_reaches(low.index, level, frame)?;
+            let toward = (g.low - g.high).signum();
+            Some(((if axial { x } else { y }) - g.high) * toward)
+        };
+        pair.map(|edge| {
+            let Some(g) = edge.hidden else {
+                return edge;
+            };
+            let gap = (g.low - g.high).abs();
+            let toward = (g.low - g.high).signum();
+            let placed = |tau: f64, spread: f64| Edge {
+                pos: g.high + toward * tau,
+                sigma: spread / 12f64.sqrt(),
+                ..edge
+            };
+            let top_level = if sign > 0.0 { peak } else { 0.0 };
+            match wall {
+                Some(w) if w < gap => match sight_at(&g, top_level) {
+                    Some(t) if t > 0.0 && t < gap - w => placed(t + 0.5 * w, w),
+                    _ => placed(0.5 * gap, gap - w),
+                },
+                Some(_) => edge,
+                None => match sight_at(&g, sign * half) {
+                    Some(t) if t > 0.0 && t < gap => placed(0.5 * t, t),
+                    _ => edge,
+                },
+            }
+        })
     }
 
     fn touches_edge(&self, cells: &[usize]) -> bool {
@@ -742,7 +900,8 @@ impl Ctx<'_> {
         let peak_cell = self.peak_cell(cells, sign)?;
         let p0 = sign * s.deviation_mm[peak_cell];
         let (s0, c0, radius, bb) = self.frame_of(cells, peak_cell);
-        let local = self.gather(s0, c0, radius, bb, cfg.window_margin_mm, sign);
+        let margin = cfg.window_margin_mm.max(cfg.window_margin_peaks * p0);
+        let local = self.gather(s0, c0, radius, bb, margin, sign);
         if local.is_empty() {
             return None;
         }
@@ -775,6 +934,7 @@ impl Ctx<'_> {
             pos: 0.0,
             sigma: 0.0,
             found: false,
+            hidden: None,
         });
         // Passes 1–2 place the extents (the second on strips centred by the first); then the
         // peak is refitted on the central part of the half-maximum footprint, where a smooth
@@ -805,16 +965,18 @@ impl Ctx<'_> {
                 }
             }
             let half = 0.5 * peak;
-            let along: Vec<(f64, f64)> = local
+            let along_pts: Vec<Local> = local
                 .iter()
                 .filter(|p| (p.y - yc).abs() <= cfg.strip_half_mm)
-                .map(|p| (p.x, p.v))
+                .copied()
                 .collect();
-            let across: Vec<(f64, f64)> = local
+            let across_pts: Vec<Local> = local
                 .iter()
                 .filter(|p| (p.x - xc).abs() <= cfg.strip_half_mm)
-                .map(|p| (p.y, p.v))
+                .copied()
                 .collect();
+            let along: Vec<(f64, f64)> = along_pts.iter().map(|p| (p.x, p.v)).collect();
+            let across: Vec<(f64, f64)> = across_pts.iter().map(|p| (p.y, p.v)).collect();
             // Only along the axis does a crossing run across the profiles, where the sheet's
             // thickness straddles a rim; around the pipe each profile is continuous.
             let axial_rim = Rim {
@@ -832,6 +994,13 @@ impl Ctx<'_> {
                 half_max_edge(&across, yc, -1.0, half, peak, &arc_rim, cfg),
                 half_max_edge(&across, yc, 1.0, half, peak, &arc_rim, cfg),
             ];
+            let local_frame = (s0, c0, radius);
+            let levels = (half, peak, sign);
+            let [e0, e1, e2, e3] = edges;
+            let [e0, e1] = self.place_hidden_pair([e0, e1], &along_pts, true, levels, local_frame);
+            let [e2, e3] =
+                self.place_hidden_pair([e2, e3], &across_pts, false, levels, local_frame);
+            edges = [e0, e1, e2, e3];
             xc = 0.5 * (edges[0].pos + edges[1].pos);
             yc = 0.5 * (edges[2].pos + edges[3].pos);
         }
@@ -1073,6 +1242,7 @@ fn half_max_edge(
         pos: outermost,
         sigma: 0.0,
         found: false,
+        hidden: None,
     };
     if rough.len() < 3 {
         return hidden_crossing(&side, dir, half, peak, outermost, rim).unwrap_or(not_found);
@@ -1119,6 +1289,7 @@ fn half_max_edge(
         pos: e,
         sigma,
         found: beyond,
+        hidden: None,
     }
 }
 
@@ -1167,7 +1338,8 @@ fn profile_spacing(samples: &[(f64, f64)]) -> f64 {
 /// and the first below it beyond. The crossing lies somewhere in the gap; with nothing seen
 /// there its middle is taken, with the uniform distribution's sigma (exact when the gap is
 /// the rim itself and the rim is symmetric, like the cosine rim; short by half the hidden
-/// floor or foot when the rim's shadow reaches beyond the rim). When the higher side's
+/// floor or foot when the rim's shadow reaches beyond the rim; the gap is returned with the
+/// edge so that `Ctx::place_hidden_pair` can re-place it from the lines of sight). When the higher side's
 /// bracketing point lies on the wall itself (its value clearly between the plateau and half
 /// maximum: the sheet straddled the edge), the wall was seen there and the crossing is
 /// interpolated; along the axis the points within `Rim::straddle_trim_mm` of the gap's ends
@@ -1223,15 +1395,24 @@ fn hidden_crossing(
         (outermost, inner, next, next_v)
     };
     let gap = (next - outermost).abs();
-    let pos = if on_wall(inner, next_v) {
-        outermost + (inner - half) / (inner - next_v) * (next - outermost)
+    let (pos, hidden) = if on_wall(inner, next_v) {
+        (
+            outermost + (inner - half) / (inner - next_v) * (next - outermost),
+            None,
+        )
     } else {
-        0.5 * (outermost + next)
+        let (high, low) = if rim.raised {
+            (outermost, next)
+        } else {
+            (next, outermost)
+        };
+        (0.5 * (outermost + next), Some(HiddenGap { high, low }))
     };
     Some(Edge {
         pos,
         sigma: gap / 12f64.sqrt(),
         found: true,
+        hidden,
     })
 }
 
@@ -1315,6 +1496,7 @@ fn check_config(cfg: &DefectConfig) -> Result<()> {
         ("min_hole_area_mm2", cfg.min_hole_area_mm2),
         ("min_hole_extent_mm", cfg.min_hole_extent_mm),
         ("window_margin_mm", cfg.window_margin_mm),
+        ("window_margin_peaks", cfg.window_margin_peaks),
         ("bridge_gap_mm", cfg.bridge_gap_mm),
         ("straddle_trim_spacings", cfg.straddle_trim_spacings),
     ];

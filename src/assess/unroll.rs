@@ -149,6 +149,8 @@ impl UnrolledSurface {
 /// A point in pipe coordinates: axial mm, clock deg, deviation from the nominal radius mm.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct PipePoint {
+    /// Index of the point in the cloud it came from.
+    pub index: usize,
     pub s: f64,
     pub clock: f64,
     pub dev: f64,
@@ -164,7 +166,8 @@ pub(crate) fn pipe_points(
     let length = frame.length_mm();
     points
         .par_iter()
-        .filter_map(|p| {
+        .enumerate()
+        .filter_map(|(index, p)| {
             if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
                 return None;
             }
@@ -174,7 +177,12 @@ pub(crate) fn pipe_points(
             }
             let nominal = frame.nominal_radius_mm(s);
             let dev = r - nominal;
-            (dev.abs() <= max_deviation_fraction * nominal).then_some(PipePoint { s, clock, dev })
+            (dev.abs() <= max_deviation_fraction * nominal).then_some(PipePoint {
+                index,
+                s,
+                clock,
+                dev,
+            })
         })
         .collect()
 }

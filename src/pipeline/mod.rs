@@ -366,10 +366,14 @@ pub fn reconstruct(
     };
     let motion_s = plan_s + t_motion.elapsed().as_secs_f64();
 
-    // Every frame into the world frame with the pose at its stamp.
+    // Every frame into the world frame with the pose at its stamp. Where the camera stood is
+    // kept per point: the defect stage follows lines of sight to tell what hid a gap.
     let mut cloud: Vec<CloudPoint> = Vec::new();
+    let mut seen_from: Vec<Point3<f64>> = Vec::new();
     for scan in &scans {
         let t_world_camera = motion.pose_at(scan.stamp_ns) * t_base_camera;
+        let camera_centre = Point3::from(t_world_camera.translation.vector);
+        seen_from.extend(std::iter::repeat_n(camera_centre, scan.points.len()));
         cloud.extend(scan.points.iter().map(|cp| {
             let w = t_world_camera * cp.p;
             CloudPoint {
@@ -397,6 +401,8 @@ pub fn reconstruct(
     let (keep, isolated_removed) = remove_small_components(&positions, &outlier_cfg);
     let mut keep_iter = keep.iter();
     cloud.retain(|_| *keep_iter.next().unwrap_or(&false));
+    let mut keep_iter = keep.iter();
+    seen_from.retain(|_| *keep_iter.next().unwrap_or(&false));
 
     progress(Progress::Stage("pipe model"));
     let t_fit = Instant::now();
@@ -491,8 +497,16 @@ pub fn reconstruct(
             }
         }
     });
-    let surface =
-        frame.map(|frame| assess_surface(&world, frame, states.as_ref(), cfg, &mut warnings));
+    let surface = frame.map(|frame| {
+        assess_surface(
+            &world,
+            &seen_from,
+            frame,
+            states.as_ref(),
+            cfg,
+            &mut warnings,
+        )
+    });
     let fit_s = t_fit.elapsed().as_secs_f64();
 
     progress(Progress::Stage("writing outputs"));
@@ -655,17 +669,19 @@ struct SurfaceFindings {
 /// the cloud and the pipe model stand without them.
 fn assess_surface(
     world: &[Point3<f64>],
+    sight: &[Point3<f64>],
     frame: &dyn PipeFrame,
     states: Option<&StateAssessment>,
     cfg: &ReconstructConfig,
     warnings: &mut Vec<String>,
 ) -> SurfaceFindings {
-    let above_sand: Vec<Point3<f64>> = match states {
+    let (above_sand, above_sand_sight): (Vec<Point3<f64>>, Vec<Point3<f64>>) = match states {
         Some(a) if a.profile.iter().any(|b| b.level_mm.is_finite()) => {
             let bin = cfg.states.bin_mm;
             world
                 .iter()
-                .filter(|p| {
+                .zip(sight)
+                .filter(|(p, _)| {
                     let Some((s, clock, r)) = frame.to_pipe(p) else {
                         return false;
                     };
@@ -677,10 +693,10 @@ fn assess_surface(
                         .map_or(f64::NAN, |b| b.level_mm);
                     sand.is_nan() || level >= sand + cfg.states.sand_clearance_mm
                 })
-                .copied()
-                .collect()
+                .map(|(p, c)| (*p, *c))
+                .unzip()
         }
-        _ => world.to_vec(),
+        _ => (world.to_vec(), sight.to_vec()),
     };
     let unrolled = match unroll(&above_sand, frame, &cfg.unroll) {
         Ok(u) => u,
@@ -693,7 +709,13 @@ fn assess_surface(
             };
         }
     };
-    let defects = match find_defects(&above_sand, frame, &unrolled, &cfg.defects) {
+    let defects = match find_defects(
+        &above_sand,
+        Some(&above_sand_sight),
+        frame,
+        &unrolled,
+        &cfg.defects,
+    ) {
         Ok(f) => {
             warnings.extend(f.warnings);
             if let Some(why) = f.refused {
