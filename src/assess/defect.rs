@@ -198,9 +198,13 @@ pub struct DefectFindings {
 }
 
 /// Finds and measures the defects of a pipe's unrolled surface. `points` (world frame, metres)
-/// and `frame` must be those `surface` was built from.
+/// and `frame` must be those `surface` was built from. `sight`, when given, holds for each point
+/// the position it was seen from (the camera centre, world frame, metres): a crossing the
+/// defect's own shadow hides is then placed from the line of sight that grazed past it, not at
+/// the hidden gap's middle.
 ///
-/// Errors: [`Error::Usage`] for an invalid `cfg` or a `surface` whose arrays disagree. A cloud
+/// Errors: [`Error::Usage`] for an invalid `cfg`, a `surface` whose arrays disagree, or a
+/// `sight` of another length than `points`. A cloud
 /// too sparse to measure is not an error: `refused` says why.
 pub fn find_defects(
     points: &[Point3<f64>],
