@@ -644,7 +644,10 @@ struct Edge {
 
 #[derive(Debug, Clone, Copy)]
 struct HiddenGap {
+    /// The last point seen on the higher side (a growth's top, the surface beside a dent).
     high: f64,
+    /// The first point seen on the lower side (the surface beyond a growth, a dent's floor):
+    /// the side a wall shadows, whose line of sight is followed.
     low: f64,
 }
 

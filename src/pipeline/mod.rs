@@ -17,6 +17,8 @@ use crate::report::{self, CloudPoint, TrajectorySample};
 use crate::scan::{
     extract_stripe, triangulate, CameraPoint, RejectCounts, ServoConfig, ServoTrack, StripeConfig,
 };
+use std::collections::HashMap;
+
 use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -367,13 +369,12 @@ pub fn reconstruct(
     let motion_s = plan_s + t_motion.elapsed().as_secs_f64();
 
     // Every frame into the world frame with the pose at its stamp. Where the camera stood is
-    // kept per point: the defect stage follows lines of sight to tell what hid a gap.
+    // kept per frame: the defect stage follows lines of sight to tell what hid a gap.
     let mut cloud: Vec<CloudPoint> = Vec::new();
-    let mut seen_from: Vec<Point3<f64>> = Vec::new();
+    let mut camera_centres: HashMap<u32, Point3<f64>> = HashMap::with_capacity(scans.len());
     for scan in &scans {
         let t_world_camera = motion.pose_at(scan.stamp_ns) * t_base_camera;
-        let camera_centre = Point3::from(t_world_camera.translation.vector);
-        seen_from.extend(std::iter::repeat_n(camera_centre, scan.points.len()));
+        camera_centres.insert(scan.index, Point3::from(t_world_camera.translation.vector));
         cloud.extend(scan.points.iter().map(|cp| {
             let w = t_world_camera * cp.p;
             CloudPoint {
@@ -401,8 +402,11 @@ pub fn reconstruct(
     let (keep, isolated_removed) = remove_small_components(&positions, &outlier_cfg);
     let mut keep_iter = keep.iter();
     cloud.retain(|_| *keep_iter.next().unwrap_or(&false));
-    let mut keep_iter = keep.iter();
-    seen_from.retain(|_| *keep_iter.next().unwrap_or(&false));
+    let seen_from: Vec<Point3<f64>> = cloud
+        .iter()
+        .map(|c| camera_centres.get(&c.frame).copied())
+        .collect::<Option<_>>()
+        .ok_or_else(|| Error::Internal("a cloud point's frame has no camera pose".into()))?;
 
     progress(Progress::Stage("pipe model"));
     let t_fit = Instant::now();
