@@ -11,7 +11,7 @@ use uwsld::eval::scenario::{run_scenario, ScenarioOptions, ScenarioRun};
 use uwsld::pipeline::Mode;
 use uwsld::sim::SimOptions;
 
-const SCENARIOS: [&str; 9] = [
+const SCENARIOS: [&str; 10] = [
     "pipeline-a",
     "pipeline-a-defects",
     "pipeline-b-defects",
@@ -21,6 +21,7 @@ const SCENARIOS: [&str; 9] = [
     "seabed-states-b",
     "curved-a",
     "curved-b",
+    "ovality-a",
 ];
 
 struct Args {
@@ -125,6 +126,23 @@ fn print_run(scenario: &str, r: &ScenarioRun) {
                 s.span_length_truth_mm
                     .map_or("—".into(), |v| format!("{v:.2}")),
                 f(s.span_length_error_mm),
+            );
+        }
+    }
+    if !e.ovality.is_empty() {
+        println!("\n| section | out-of-roundness truth mm | measured ± σ mm | error mm | major axis error deg |");
+        println!("|---|---:|---:|---:|---:|");
+        let f = |v: Option<f64>, p: usize| v.map_or("—".to_string(), |v| format!("{v:+.p$}"));
+        for o in &e.ovality {
+            println!(
+                "| {} | {:.3} | {} | {} | {} |",
+                o.segment,
+                o.truth_mm,
+                o.measured_mm
+                    .zip(o.sigma_mm)
+                    .map_or("—".into(), |(m, s)| format!("{m:.3} ± {s:.3}")),
+                f(o.error_mm, 3),
+                f(o.major_axis_error_deg, 1),
             );
         }
     }

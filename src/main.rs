@@ -254,7 +254,9 @@ struct SimulateArgs {
     /// Scenario: `pipeline-a` (the paper's Pipeline A, defect-free: 1280x960, 30 fps, 3 mm/s,
     /// about 5700 frames), `pipeline-a-defects` / `pipeline-b-defects` (table 15's defects),
     /// `leakage-a` / `attachment-a` (305 and 452 mm plain pipes), `seabed-states-a` /
-    /// `seabed-states-b` (buried, normal, exposed, suspended sections), `pipeline-a-variable` (pipeline A starting at 3 mm/s, then fluctuating
+    /// `seabed-states-b` (buried, normal, exposed, suspended sections), `curved-a` /
+    /// `curved-b` (bent pipes), `ovality-a` (pipeline A with two out-of-round sections),
+    /// `pipeline-a-variable` (pipeline A starting at 3 mm/s, then fluctuating
     /// irregularly, with 0.1° attitude sway), `dvl-outage` (pipeline-a-variable at 320x240 and
     /// 10 fps with the DVL invalid for 20-40 s), `demo` (480x360, 10 fps, 15 mm/s), `tiny`
     /// (160x120, 5 fps, 20 mm/s), or `checkerboard-water` (only the calibration views, with
@@ -687,6 +689,22 @@ fn print_evaluation(e: &eval::Evaluation) {
             opt(s.embedment_error_mm),
             opt(s.gap_error_mm),
             opt(s.span_length_error_mm)
+        );
+    }
+    for o in &e.ovality {
+        let measured = match (o.measured_mm, o.sigma_mm) {
+            (Some(m), Some(s)) => format!("{m:.3} ± {s:.3} mm"),
+            _ => "not measured".into(),
+        };
+        let axis = o
+            .major_axis_error_deg
+            .map_or(String::new(), |a| format!("  major axis {a:+.1}°"));
+        eprintln!(
+            "section {:<2} out-of-roundness {measured}  truth {:.3} mm{}{axis}",
+            o.segment,
+            o.truth_mm,
+            o.error_mm
+                .map_or(String::new(), |e| format!("  error {e:+.3} mm"))
         );
     }
     for w in &e.warnings {

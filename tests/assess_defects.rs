@@ -22,11 +22,12 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Uniform};
 use rayon::prelude::*;
 use uwsld::assess::{
-    find_defects, fit_pipe, unroll, Defect, DefectConfig, DefectFindings, DefectKind,
-    PipeFitConfig, PipeModel, StraightFrame, UnrollConfig, UnrolledSurface,
+    find_defects, fit_pipe, section_ovality, unroll, Defect, DefectConfig, DefectFindings,
+    DefectKind, OvalityConfig, PipeFitConfig, PipeModel, SegmentKind, StraightFrame, UnrollConfig,
+    UnrolledSurface,
 };
 use uwsld::sim::scene::{
-    self, material, DefectSpec, PipeSpec, Scene, SceneSpec, SeabedSpec, SegmentSpec,
+    self, material, DefectSpec, OvalitySpec, PipeSpec, Scene, SceneSpec, SeabedSpec, SegmentSpec,
 };
 
 /// An opening cut into the cloud: an ellipse on the outer surface (axial length × arc width),
@@ -55,6 +56,8 @@ struct Scan {
     yaw_deg: f64,
     dropouts: bool,
     seed: u64,
+    /// Out-of-roundness of each segment by index (missing: round).
+    ovality: Vec<Option<OvalitySpec>>,
 }
 
 const SENSOR_HEIGHT: f64 = 0.3;
@@ -99,6 +102,7 @@ impl Scan {
             yaw_deg: 2.0,
             dropouts: true,
             seed: 1,
+            ovality: Vec::new(),
         }
     }
 
@@ -111,13 +115,15 @@ impl Scan {
         let segments = self
             .segments
             .iter()
-            .map(|&(kind, len, r)| {
+            .enumerate()
+            .map(|(i, &(kind, len, r))| {
                 let s = SegmentSpec {
                     kind,
                     start_m: start,
                     length_m: len,
                     radius_m: r,
                     wall_m: None,
+                    ovality: self.ovality.get(i).copied().flatten(),
                 };
                 start += len;
                 s
@@ -557,8 +563,75 @@ fn flanges_are_marked_and_the_noise_is_estimated() {
     // Noise along the ray is 0.15 mm; radially it is 0.15 · cos(clock) and the flanks carry
     // fewer points, so the estimate lies between 0.5 and 1.0 of it.
     assert!(s.noise_mm > 0.075 && s.noise_mm < 0.16, "{}", s.noise_mm);
-    let ov = s.radius_range_mm(5.0, 95.0).expect("ovality");
-    eprintln!("radius range over clock on section 1 (a round pipe with 2 dents): {ov:.3} mm");
+}
+
+/// Out-of-roundness (D_max − D_min) measured per section on a pipe whose sections the
+/// simulator ovalises (r + ¼·oor·cos 2(θ − φ), exact D_max − D_min), seen over ±65° from
+/// above: every section within 0.1 mm (0.2 % of OD 50) of its truth, the oval ones' major axes
+/// within 5°, and the ovality poses as no defect.
+#[test]
+fn each_sections_out_of_roundness_is_measured_and_ovality_is_no_defect() {
+    let mut s = Scan::base(vec![
+        section(0.12, R50),
+        flange(0.01, 0.04),
+        section(0.12, R50),
+        flange(0.01, 0.04),
+        section(0.12, R50),
+    ]);
+    let oval = |mm: f64, axis: f64| {
+        Some(OvalitySpec {
+            out_of_roundness_m: mm * 1e-3,
+            major_axis_clock_deg: axis,
+        })
+    };
+    s.ovality = vec![None, None, oval(1.0, 0.0), None, oval(0.6, 45.0)];
+    s.seed = 7;
+    let scene = s.scene();
+    let points = s.cloud(&scene);
+    let run = assess(&points);
+    let found = section_ovality(
+        &points,
+        &StraightFrame::new(&run.model),
+        &run.surface,
+        &run.model.segments,
+        &OvalityConfig::default(),
+    )
+    .expect("ovality");
+    assert_eq!(found.len(), run.model.segments.len());
+    let sections: Vec<_> = run
+        .model
+        .segments
+        .iter()
+        .zip(&found)
+        .filter(|(seg, _)| seg.kind == SegmentKind::Section)
+        .map(|(_, o)| o.expect("a section seen over ±65° has an ovality"))
+        .collect();
+    assert_eq!(sections.len(), 3);
+    for (o, truth) in sections
+        .iter()
+        .zip([(0.0, None), (1.0, Some(0.0)), (0.6, Some(45.0))])
+    {
+        eprintln!(
+            "out-of-roundness {:.3} ± {:.3} mm (truth {:.1}), ovality {:.2} %, major axis {:.1}° \
+             (truth {truth:?}), arc {:.0}°",
+            o.out_of_roundness_mm,
+            o.out_of_roundness_sigma_mm,
+            truth.0,
+            o.ovality_pct,
+            o.major_axis_clock_deg,
+            o.arc_deg
+        );
+        assert!((o.out_of_roundness_mm - truth.0).abs() <= 0.1, "{o:?}");
+        if let Some(axis) = truth.1 {
+            let d = (o.major_axis_clock_deg - axis + 90.0).rem_euclid(180.0) - 90.0;
+            assert!(d.abs() <= 5.0, "major axis off by {d:.1}°");
+        }
+    }
+    assert!(
+        run.findings.defects.is_empty(),
+        "ovality taken for defects: {:#?}",
+        run.findings.defects
+    );
 }
 
 #[test]

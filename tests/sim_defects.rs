@@ -550,3 +550,66 @@ fn points_seen_through_an_opening_lie_on_the_bore_or_its_cut_faces() {
         assert!(bore_hits > n * n / 4, "{name}: {bore_hits}");
     }
 }
+
+/// ovality-a's sections against the definition r(θ) = r + ¼·oor·cos 2(θ − φ): rays aimed at
+/// the axis from every 2.5° of clock meet that radius, the diameters D(θ) = r(θ) + r(θ + 180°)
+/// span exactly the out-of-roundness, and the truth carries the values.
+#[test]
+fn rays_meet_an_out_of_round_section_where_its_definition_puts_it() {
+    let (spec, scene) = scene_of("ovality-a");
+    let cfg = ScenarioConfig::by_name("ovality-a").unwrap();
+    let truths = truth::segment_truths(&scene);
+    let sections: Vec<_> = spec
+        .pipe
+        .as_ref()
+        .unwrap()
+        .segments
+        .iter()
+        .filter(|s| s.kind == SegmentKind::Section)
+        .collect();
+    assert_eq!(sections.len(), 3);
+    for (k, s) in sections.iter().enumerate() {
+        let want = cfg.scene.section_ovality[k];
+        assert_eq!(s.ovality, want);
+        let (oor, phi) = want.map_or((0.0, 0.0), |o| {
+            (o.out_of_roundness_m, o.major_axis_clock_deg.to_radians())
+        });
+        let x = s.start_m + 0.5 * s.length_m;
+        // Rays from outside toward the axis; the hit's distance from the axis.
+        let radius_at = |theta: f64| {
+            let n = radial(theta);
+            let (p, m) = cast_local(
+                &scene,
+                Vector3::new(x, 0.0, 0.0) + n * (s.radius_m + 0.05),
+                -n,
+            )
+            .expect("hit");
+            assert_eq!(m, material::SECTION);
+            p.y.hypot(p.z)
+        };
+        let (mut d_max, mut d_min) = (f64::NEG_INFINITY, f64::INFINITY);
+        for i in 0..72 {
+            let theta = (i as f64 * 2.5).to_radians();
+            let r = radius_at(theta);
+            let defined = s.radius_m + 0.25 * oor * (2.0 * (theta - phi)).cos();
+            assert!(
+                (r - defined).abs() < 1e-9,
+                "section {k} at {i}: {r} vs {defined}"
+            );
+            let d = r + radius_at(theta + std::f64::consts::PI);
+            d_max = d_max.max(d);
+            d_min = d_min.min(d);
+        }
+        assert!((d_max - d_min - oor).abs() < 1e-8, "section {k}");
+        let seg_truth = truths
+            .iter()
+            .filter(|g| g.kind == "section")
+            .nth(k)
+            .unwrap();
+        assert!((seg_truth.out_of_roundness_mm.unwrap() - oor * 1e3).abs() < 1e-9);
+        assert_eq!(
+            seg_truth.major_axis_clock_deg,
+            want.map(|o| o.major_axis_clock_deg)
+        );
+    }
+}

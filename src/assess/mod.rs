@@ -10,6 +10,7 @@ pub mod centreline;
 mod cylinder;
 pub mod defect;
 pub mod frame;
+pub mod ovality;
 mod seabed;
 mod segment;
 pub mod state;
@@ -26,6 +27,7 @@ pub use defect::{
     find_defects, Defect, DefectConfig, DefectFindings, DefectKind, DefectUncertainty,
 };
 pub use frame::{PipeFrame, StraightFrame};
+pub use ovality::{section_ovality, Ovality, OvalityConfig};
 pub use seabed::SeabedModel;
 pub use state::{assess_states, SeabedState, StateAssessment, StateConfig};
 pub use unroll::{unroll, UnrollConfig, UnrolledSurface};

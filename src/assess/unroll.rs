@@ -111,39 +111,6 @@ impl UnrolledSurface {
         let r = (clock_deg.rem_euclid(360.0) / self.clock_step_deg).floor() as usize;
         r.min(self.rows() - 1)
     }
-
-    /// Out-of-roundness over the seen arc between two axial positions: the range (max − min)
-    /// over clock rows of the rows' median deviation, mm. Only rows with data in at least half
-    /// the columns count, so a defect or a dropped column does not pose as ovality; `None`
-    /// when fewer than 3 rows qualify. It sees the visible arc only: a scanner from above
-    /// sees ovality as the difference between top and flanks.
-    pub fn radius_range_mm(&self, from_mm: f64, to_mm: f64) -> Option<f64> {
-        let cols: Vec<usize> = (0..self.cols())
-            .filter(|&c| {
-                !self.excluded[c] && self.axial_mm[c] >= from_mm && self.axial_mm[c] <= to_mm
-            })
-            .collect();
-        if cols.is_empty() {
-            return None;
-        }
-        let mut medians = Vec::new();
-        for r in 0..self.rows() {
-            let mut v: Vec<f64> = cols
-                .iter()
-                .map(|&c| self.deviation_mm[self.idx(r, c)])
-                .filter(|d| d.is_finite())
-                .collect();
-            if 2 * v.len() >= cols.len() {
-                medians.push(median_mut(&mut v));
-            }
-        }
-        if medians.len() < 3 {
-            return None;
-        }
-        let lo = medians.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = medians.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        Some(hi - lo)
-    }
 }
 
 /// A point in pipe coordinates: axial mm, clock deg, deviation from the nominal radius mm.

@@ -67,6 +67,55 @@ pub struct StateComparison {
     pub span_length_error_mm: Option<f64>,
 }
 
+/// A section's out-of-roundness against the truth.
+#[derive(Debug, Clone, Serialize)]
+pub struct OvalityComparison {
+    /// 1-based, in order along the pipe.
+    pub segment: usize,
+    pub truth_mm: f64,
+    /// Absent when the report gives none (the seen arc was too short).
+    pub measured_mm: Option<f64>,
+    pub sigma_mm: Option<f64>,
+    pub error_mm: Option<f64>,
+    pub truth_major_axis_clock_deg: Option<f64>,
+    /// Measured minus true major axis, deg in (−90, 90] (the axis is a line).
+    pub major_axis_error_deg: Option<f64>,
+}
+
+/// Section by section (the caller has checked both sides have the same segments); truth
+/// segments without an out-of-roundness (flanges) are skipped.
+pub(crate) fn compare_ovality(
+    truth: &[SegmentTruth],
+    measured: &[SegmentReport],
+) -> Vec<OvalityComparison> {
+    truth
+        .iter()
+        .zip(measured)
+        .enumerate()
+        .filter_map(|(i, (t, m))| {
+            let truth_mm = t.out_of_roundness_mm?;
+            Some(OvalityComparison {
+                segment: i + 1,
+                truth_mm,
+                measured_mm: m.out_of_roundness_mm,
+                sigma_mm: m.out_of_roundness_sigma_mm,
+                error_mm: m.out_of_roundness_mm.map(|v| v - truth_mm),
+                truth_major_axis_clock_deg: t.major_axis_clock_deg,
+                major_axis_error_deg: m.major_axis_clock_deg.zip(t.major_axis_clock_deg).map(
+                    |(m, t)| {
+                        let d = (m - t).rem_euclid(180.0);
+                        if d > 90.0 {
+                            d - 180.0
+                        } else {
+                            d
+                        }
+                    },
+                ),
+            })
+        })
+        .collect()
+}
+
 /// Where the report's pipe-local position lies in the truth's pipe-local frame: the report's
 /// (axial, clock) is placed on its own fitted axis in the world frame, carried into the sim
 /// frame, and read back in the true pipe's frame.
@@ -234,6 +283,7 @@ mod tests {
                     length_m: 0.3,
                     radius_m: 0.025,
                     wall_m: None,
+                    ovality: None,
                 }],
             }),
             block: None,

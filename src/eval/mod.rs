@@ -56,6 +56,8 @@ pub struct Evaluation {
     pub defects: assess::DefectEvaluation,
     /// Seabed state of each segment against the truth (same segmentation only).
     pub states: Vec<assess::StateComparison>,
+    /// Each section's out-of-roundness against the truth (same segmentation only).
+    pub ovality: Vec<assess::OvalityComparison>,
     pub warnings: Vec<String>,
 }
 
@@ -204,11 +206,12 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
         &t_sim_world,
         section_radius_mm,
     );
-    let states = match (&pipe, &truth.pipe) {
-        (Some(p), Some(t)) if p.segments.len() == t.segments.len() => {
-            assess::compare_states(&t.segments, &p.segments)
-        }
-        _ => Vec::new(),
+    let (states, ovality) = match (&pipe, &truth.pipe) {
+        (Some(p), Some(t)) if p.segments.len() == t.segments.len() => (
+            assess::compare_states(&t.segments, &p.segments),
+            assess::compare_ovality(&t.segments, &p.segments),
+        ),
+        _ => (Vec::new(), Vec::new()),
     };
     Ok(Evaluation {
         surface_all: stats(all),
@@ -219,6 +222,7 @@ pub fn evaluate(out_dir: &Path, truth_path: &Path) -> Result<Evaluation> {
         dimensions,
         defects,
         states,
+        ovality,
         warnings,
     })
 }

@@ -1,9 +1,10 @@
 //! The stage sequence of `reconstruct`: log → frames → stripe → triangulation → world frame via
 //! motion → pipe model → output files. Each stage is called through its module's public API.
 use crate::assess::{
-    assess_states, find_defects, fit_centreline, fit_pipe_profiles, measure_block, unroll,
-    BlockConfig, CentrelineConfig, CentrelineModel, Defect, DefectConfig, PipeFitConfig, PipeFrame,
-    PipeModel, StateAssessment, StateConfig, StraightFrame, UnrollConfig, UnrolledSurface,
+    assess_states, find_defects, fit_centreline, fit_pipe_profiles, measure_block, section_ovality,
+    unroll, BlockConfig, CentrelineConfig, CentrelineModel, Defect, DefectConfig, Ovality,
+    OvalityConfig, PipeFitConfig, PipeFrame, PipeModel, Segment, StateAssessment, StateConfig,
+    StraightFrame, UnrollConfig, UnrolledSurface,
 };
 use crate::calib::CalibrationFile;
 use crate::camera::CameraModel;
@@ -120,6 +121,8 @@ pub struct ReconstructConfig {
     pub unroll: UnrollConfig,
     /// Defect segmentation and measurement (`assess::defect`).
     pub defects: DefectConfig,
+    /// Each section's out-of-roundness from the unrolled surface (`assess::ovality`).
+    pub ovality: OvalityConfig,
     pub outliers: OutlierConfig,
     /// Triangulated points farther than this from the camera are discarded (default 2 m: the
     /// laser is invisible beyond ~1.5 m in turbid water, so such points are mismatches).
@@ -155,6 +158,7 @@ impl Default for ReconstructConfig {
             centreline: CentrelineConfig::default(),
             unroll: UnrollConfig::default(),
             defects: DefectConfig::default(),
+            ovality: OvalityConfig::default(),
             outliers: OutlierConfig::default(),
             max_range_m: 2.0,
             batch_frames: 64,
@@ -506,6 +510,7 @@ pub fn reconstruct(
             &world,
             &seen_from,
             frame,
+            segments.unwrap_or_default(),
             states.as_ref(),
             cfg,
             &mut warnings,
@@ -592,6 +597,9 @@ pub fn reconstruct(
             if let Some(a) = &states {
                 r.set_states(a);
             }
+            if let Some(f) = &surface {
+                r.set_ovality(&f.ovality);
+            }
             r
         }),
         dimensions: block
@@ -663,6 +671,8 @@ pub fn reconstruct(
 struct SurfaceFindings {
     unrolled: Option<UnrolledSurface>,
     defects: Vec<Defect>,
+    /// Each segment's ovality (empty without a surface).
+    ovality: Vec<Option<Ovality>>,
     /// Why there is no unrolled surface (for the page), when there is none.
     why_no_surface: String,
 }
@@ -675,6 +685,7 @@ fn assess_surface(
     world: &[Point3<f64>],
     sight: &[Point3<f64>],
     frame: &dyn PipeFrame,
+    segments: &[Segment],
     states: Option<&StateAssessment>,
     cfg: &ReconstructConfig,
     warnings: &mut Vec<String>,
@@ -709,6 +720,7 @@ fn assess_surface(
             return SurfaceFindings {
                 unrolled: None,
                 defects: Vec::new(),
+                ovality: Vec::new(),
                 why_no_surface: format!("the pipe surface could not be unrolled: {e}"),
             };
         }
@@ -732,9 +744,15 @@ fn assess_surface(
             Vec::new()
         }
     };
+    let ovality = section_ovality(&above_sand, frame, &unrolled, segments, &cfg.ovality)
+        .unwrap_or_else(|e| {
+            warnings.push(format!("ovality not measured: {e}"));
+            Vec::new()
+        });
     SurfaceFindings {
         unrolled: Some(unrolled),
         defects,
+        ovality,
         why_no_surface: String::new(),
     }
 }

@@ -315,6 +315,22 @@ pub struct SegmentReport {
     /// Suspended: length of the free span the segment lies in, mm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub span_length_mm: Option<f64>,
+    /// Sections: D_max − D_min over the section (`assess::ovality`), mm; absent when the seen
+    /// arc is too short to tell ovality from an axis shift.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub out_of_roundness_mm: Option<f64>,
+    /// Standard error of `out_of_roundness_mm`, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub out_of_roundness_sigma_mm: Option<f64>,
+    /// `out_of_roundness_mm` over the diameter, %.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ovality_pct: Option<f64>,
+    /// Clock angle of the major axis, deg in [0, 180).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub major_axis_clock_deg: Option<f64>,
+    /// The seen arc the ovality was fitted on, deg.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ovality_arc_deg: Option<f64>,
 }
 
 /// A free span: where the pipe clears the seabed by more than the suspension gap.
@@ -394,6 +410,18 @@ impl PipeReport {
             .collect();
     }
 
+    /// Adds each section's ovality ([`crate::assess::section_ovality`], one entry per
+    /// segment of the model this report came from).
+    pub fn set_ovality(&mut self, ovality: &[Option<crate::assess::Ovality>]) {
+        for (seg, o) in self.segments.iter_mut().zip(ovality) {
+            seg.out_of_roundness_mm = o.map(|o| o.out_of_roundness_mm);
+            seg.out_of_roundness_sigma_mm = o.map(|o| o.out_of_roundness_sigma_mm);
+            seg.ovality_pct = o.map(|o| o.ovality_pct);
+            seg.major_axis_clock_deg = o.map(|o| o.major_axis_clock_deg);
+            seg.ovality_arc_deg = o.map(|o| o.arc_deg);
+        }
+    }
+
     pub fn from_model(m: &PipeModel) -> Self {
         PipeReport {
             diameter_mm: m.diameter_mm,
@@ -429,6 +457,11 @@ fn segment_reports(segments: &[crate::assess::Segment]) -> Vec<SegmentReport> {
             embedment_sigma_mm: None,
             gap_mm: None,
             span_length_mm: None,
+            out_of_roundness_mm: None,
+            out_of_roundness_sigma_mm: None,
+            ovality_pct: None,
+            major_axis_clock_deg: None,
+            ovality_arc_deg: None,
         })
         .collect()
 }

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::block::TierSpec;
 use super::curved::{BendPiece, BendSpec, CurvedConfig};
-use super::scene::{DefectKind, DefectSpec};
+use super::scene::{DefectKind, DefectSpec, OvalitySpec};
 
 /// Everything that defines one simulated run.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -177,6 +177,9 @@ pub struct SceneConfig {
     /// A curved pipe (its own sections; `None`: the straight pipe of equal sections above).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub curved: Option<CurvedConfig>,
+    /// Out-of-roundness of each straight section in order (missing or `None`: round).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub section_ovality: Vec<Option<OvalitySpec>>,
 }
 
 // ---- SIMDEF: seabed relief per section ----
@@ -551,6 +554,7 @@ impl ScenarioConfig {
                 wall_thickness_m: None,
                 relief: None,
                 curved: None,
+                section_ovality: Vec::new(),
             },
             imu: ImuConfig {
                 rate_hz: 200.0,
@@ -915,6 +919,7 @@ impl ScenarioConfig {
             "seabed-states-b" => Some(Self::seabed_states_b()),
             "curved-a" => Some(Self::curved_a()),
             "curved-b" => Some(Self::curved_b()),
+            "ovality-a" => Some(Self::ovality_a()),
             _ => None,
         }
     }
@@ -980,7 +985,9 @@ impl ScenarioConfig {
     /// Pipeline A with table 15's pipeline-A defects (length × width at half the peak,
     /// depth/height): A1 12×11×2.0, A2 16×17×2.5, A3 23×21×3.0 depressions, A4 a 30×35×5
     /// attachment, A5 a 27×21×3.5 depression, spread over the three sections within ±40° of
-    /// the top.
+    /// the top. A4, 80° wide on this OD 50 mm pipe, sits on the top so that both its flanks are
+    /// in the scanner's view (its edges at ±40°); a defect past the seen arc is the cut-off
+    /// case, which `assess_defects` tests on its own.
     pub fn pipeline_a_defects() -> Self {
         use DefectKind::{Attachment, Depression};
         let mut c = Self::pipeline_a();
@@ -989,9 +996,25 @@ impl ScenarioConfig {
             table_defect("A1", Depression, 45.0, -25.0, 12.0, 11.0, 2.0),
             table_defect("A2", Depression, 115.0, 20.0, 16.0, 17.0, 2.5),
             table_defect("A3", Depression, 215.0, 10.0, 23.0, 21.0, 3.0),
-            table_defect("A4", Attachment, 285.0, -15.0, 30.0, 35.0, 5.0),
+            table_defect("A4", Attachment, 285.0, 0.0, 30.0, 35.0, 5.0),
             table_defect("A5", Depression, 420.0, 30.0, 27.0, 21.0, 3.5),
         ];
+        c
+    }
+
+    /// Pipeline A with two out-of-round sections: the first round, the second flattened by
+    /// 1.0 mm (D_max − D_min, 2 % of OD 50; major axis across, at 90°), the third 0.5 mm out of
+    /// round with its major axis at 30°.
+    pub fn ovality_a() -> Self {
+        let mut c = Self::pipeline_a();
+        c.name = "ovality-a".into();
+        let oval = |mm: f64, axis_deg: f64| {
+            Some(OvalitySpec {
+                out_of_roundness_m: mm * 1e-3,
+                major_axis_clock_deg: axis_deg,
+            })
+        };
+        c.scene.section_ovality = vec![None, oval(1.0, 90.0), oval(0.5, 30.0)];
         c
     }
 

@@ -69,6 +69,7 @@ impl CurvedConfig {
                     length_m: flange_length_m,
                     radius_m: flange_radius_m,
                     wall_m: None,
+                    ovality: None,
                 });
                 s += flange_length_m;
             }
@@ -78,6 +79,7 @@ impl CurvedConfig {
                 length_m: len,
                 radius_m: section_radius_m,
                 wall_m: None,
+                ovality: None,
             });
             s += len;
         }

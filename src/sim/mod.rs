@@ -202,6 +202,7 @@ pub fn scene_spec(cfg: &ScenarioConfig, seed: u64) -> SceneSpec {
                 length_m: sc.flange_length_m,
                 radius_m: rf,
                 wall_m: None,
+                ovality: None,
             });
             x += sc.flange_length_m;
         }
@@ -211,6 +212,7 @@ pub fn scene_spec(cfg: &ScenarioConfig, seed: u64) -> SceneSpec {
             length_m: sc.section_length_m,
             radius_m: rp,
             wall_m: sc.wall_thickness_m,
+            ovality: sc.section_ovality.get(i).copied().flatten(),
         });
         x += sc.section_length_m;
     }

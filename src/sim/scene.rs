@@ -198,6 +198,21 @@ pub struct SegmentSpec {
     /// opening is drawn; a leakage scene gives its sections one).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub wall_m: Option<f64>,
+    /// A section that is not round (absent: round).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ovality: Option<OvalitySpec>,
+}
+
+/// Out-of-roundness of a section: its radius at clock θ is r + ¼·(D_max − D_min)·cos 2(θ − φ),
+/// the first even harmonic of an ovalised tube (an ellipse to first order in the
+/// out-of-roundness, ≤ 0.01 mm off one for 1 mm on OD 50), so D_max − D_min is exact and the
+/// mean diameter stays 2r.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OvalitySpec {
+    /// D_max − D_min, m.
+    pub out_of_roundness_m: f64,
+    /// φ: clock angle of the major axis (0 at the top), deg.
+    pub major_axis_clock_deg: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -285,13 +300,41 @@ struct Piece {
     lipschitz: f64,
     /// Leakage openings through this piece's wall (indices into `Scene::holes`).
     holes: Vec<usize>,
+    /// ¼ (D_max − D_min) of an ovalised section, m (0: round).
+    oval_amp: f64,
+    /// Clock angle of the major axis, rad.
+    oval_axis: f64,
 }
 
+impl Piece {
+    /// The radius without defects at clock θ, and its ∂/∂θ.
+    #[inline]
+    fn base_radius(&self, theta: f64) -> (f64, f64) {
+        if self.oval_amp == 0.0 {
+            return (self.radius, 0.0);
+        }
+        let (sin, cos) = (2.0 * (theta - self.oval_axis)).sin_cos();
+        (
+            self.radius + self.oval_amp * cos,
+            -2.0 * self.oval_amp * sin,
+        )
+    }
+
+    /// Whether the surface departs from the cylinder ρ = radius (defects or ovality), so rays
+    /// must march it.
+    fn displaced(&self) -> bool {
+        !self.defects.is_empty() || self.oval_amp != 0.0
+    }
+}
+
+/// A flat annulus across the axis: a pipe end or the step between two pieces. Its radii follow
+/// the pieces it joins (an ovalised section's outline).
 #[derive(Debug, Clone)]
 struct Face {
     x: f64,
-    r_in: f64,
-    r_out: f64,
+    /// Pieces whose outlines bound it inside (`None`: the axis, an end cap) and outside.
+    inner: Option<usize>,
+    outer: usize,
 }
 
 #[derive(Debug, Clone)]
@@ -642,8 +685,20 @@ impl Scene {
                 r_hi: s.radius_m,
                 lipschitz: 1.0,
                 holes: Vec::new(),
+                oval_amp: 0.0,
+                oval_axis: 0.0,
             })
             .collect();
+        for (p, s) in pieces.iter_mut().zip(&pipe.segments) {
+            if let Some(o) = s.ovality {
+                p.oval_amp = 0.25 * o.out_of_roundness_m.abs();
+                p.oval_axis = o.major_axis_clock_deg.to_radians();
+                p.r_lo -= p.oval_amp;
+                p.r_hi += p.oval_amp;
+                // |∂r/∂θ|/ρ ≤ 2·amp/r_lo.
+                p.lipschitz += 2.0 * p.oval_amp / p.r_lo.max(1e-6);
+            }
+        }
         let length = pieces.last().map(|p| p.x1).unwrap_or(0.0);
         let mut defects = Vec::new();
         let mut holes = Vec::new();
@@ -689,22 +744,23 @@ impl Scene {
         if let (Some(first), Some(last)) = (pieces.first(), pieces.last()) {
             faces.push(Face {
                 x: first.x0,
-                r_in: 0.0,
-                r_out: first.radius,
+                inner: None,
+                outer: 0,
             });
             faces.push(Face {
                 x: last.x1,
-                r_in: 0.0,
-                r_out: last.radius,
+                inner: None,
+                outer: pieces.len() - 1,
             });
         }
-        for w in pieces.windows(2) {
+        for (i, w) in pieces.windows(2).enumerate() {
             let (a, b) = (w[0].radius, w[1].radius);
-            if (a - b).abs() > 1e-12 {
+            if (a - b).abs() > 1e-12 || w[0].oval_amp != w[1].oval_amp {
+                let (inner, outer) = if a <= b { (i, i + 1) } else { (i + 1, i) };
                 faces.push(Face {
                     x: w[0].x1,
-                    r_in: a.min(b),
-                    r_out: a.max(b),
+                    inner: Some(inner),
+                    outer,
                 });
             }
         }
@@ -761,7 +817,8 @@ impl Scene {
     /// Nominal surface radius plus defects, and its partials (∂r/∂x, ∂r/∂θ), for a piece.
     #[inline]
     fn piece_radius(&self, piece: &Piece, x: f64, theta: f64) -> (f64, f64, f64) {
-        let (mut r, mut rx, mut rt) = (piece.radius, 0.0, 0.0);
+        let (r0, rt0) = piece.base_radius(theta);
+        let (mut r, mut rx, mut rt) = (r0, 0.0, rt0);
         for &k in &piece.defects {
             let (d, dx, dt) = self.defects[k].eval(x, theta);
             r += d;
@@ -842,7 +899,7 @@ impl Scene {
             p.z / rho - rt * p.y / (rho * rho),
         )
         .normalize();
-        let material = if r - piece.radius > 0.1e-3 {
+        let material = if r - piece.base_radius(theta).0 > 0.1e-3 {
             material::GROWTH
         } else {
             piece.material
@@ -853,6 +910,14 @@ impl Scene {
             material,
             p,
         })
+    }
+
+    /// A face's inner and outer radius at clock θ.
+    fn face_radii(&self, face: &Face, theta: f64) -> (f64, f64) {
+        let r_in = face
+            .inner
+            .map_or(0.0, |k| self.pieces[k].base_radius(theta).0);
+        (r_in, self.pieces[face.outer].base_radius(theta).0)
     }
 
     /// Nearest pipe hit in pipe-local coordinates with t in (EPS, t_max).
@@ -897,7 +962,7 @@ impl Scene {
             if piece.x1 < x_lo || piece.x0 > x_hi {
                 continue;
             }
-            if !piece.defects.is_empty() {
+            if piece.displaced() {
                 if let Some((s0, s1)) = roots(piece.r_hi) {
                     let s0 = s0.max(EPS_T);
                     let s_end = match roots(piece.r_lo) {
@@ -965,7 +1030,8 @@ impl Scene {
                 if t > EPS_T && t < t_best {
                     let p = o + d * t;
                     let r = (p.y * p.y + p.z * p.z).sqrt();
-                    if r >= face.r_in && r <= face.r_out {
+                    let (r_in, r_out) = self.face_radii(face, Self::clock_angle(p.y, p.z));
+                    if r >= r_in && r <= r_out {
                         t_best = t;
                         best = Some(LocalHit {
                             t,
@@ -1154,6 +1220,9 @@ impl Scene {
         s0: f64,
         s1: f64,
     ) -> bool {
+        if piece.oval_amp != 0.0 {
+            return true;
+        }
         let pa = o + d * s0;
         let pb = o + d * s1;
         let (xa, xb) = (pa.x.min(pb.x), pa.x.max(pb.x));
@@ -1428,7 +1497,8 @@ impl Scene {
             best = best.min(d);
         }
         for f in &self.faces {
-            best = best.min(seg(f.x, f.r_in, f.x, f.r_out));
+            let (r_in, r_out) = self.face_radii(f, theta);
+            best = best.min(seg(f.x, r_in, f.x, r_out));
         }
         if let Some(bore) = self.bore {
             // A pipe with openings is hollow: its bore is a surface along the whole length.

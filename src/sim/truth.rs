@@ -158,6 +158,15 @@ pub struct SegmentTruth {
     /// belongs to, mm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub span_length_mm: Option<f64>,
+    /// Sections only: D_max − D_min, mm (0 for a round section).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub out_of_roundness_mm: Option<f64>,
+    /// Sections only: `out_of_roundness_mm` as a share of the diameter, %.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ovality_pct: Option<f64>,
+    /// Out-of-round sections only: clock angle of the major axis, deg in [0, 180).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub major_axis_clock_deg: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -259,11 +268,19 @@ pub fn segment_truths(scene: &Scene) -> Vec<SegmentTruth> {
         .iter()
         .map(|s| {
             let mid = scene.axis_point(s.start_m + 0.5 * s.length_m);
-            let bottom = mid.z - s.radius_m;
+            // r(θ) = r + ¼·oor·cos 2(θ − φ) at the bottom, θ = 180°.
+            let bottom_radius = s.radius_m
+                + s.ovality.map_or(0.0, |o| {
+                    0.25 * o.out_of_roundness_m.abs()
+                        * (2.0 * (180.0 - o.major_axis_clock_deg).to_radians()).cos()
+                });
+            let bottom = mid.z - bottom_radius;
             let sand = relief::mean_seabed_under_axis(scene, s.start_m, s.start_m + s.length_m);
             let embedment_mm = mm(sand - bottom);
             let diameter_mm = 2e3 * s.radius_m;
             let state = relief::state_of(embedment_mm, diameter_mm);
+            let section = s.kind == SegmentKind::Section;
+            let oor_mm = s.ovality.map_or(0.0, |o| mm(o.out_of_roundness_m.abs()));
             SegmentTruth {
                 kind: match s.kind {
                     SegmentKind::Section => "section".into(),
@@ -276,6 +293,12 @@ pub fn segment_truths(scene: &Scene) -> Vec<SegmentTruth> {
                 embedment_mm,
                 gap_mm: (state == "suspended").then_some(-embedment_mm),
                 span_length_mm: None,
+                out_of_roundness_mm: section.then_some(oor_mm),
+                ovality_pct: section.then(|| 100.0 * oor_mm / diameter_mm),
+                major_axis_clock_deg: s
+                    .ovality
+                    .filter(|o| section && o.out_of_roundness_m != 0.0)
+                    .map(|o| o.major_axis_clock_deg.rem_euclid(180.0)),
             }
         })
         .collect();

@@ -1,0 +1,258 @@
+//! Out-of-roundness of each pipe section from the unrolled surface.
+//!
+//! An ovalised tube's radius varies around it as r(θ) ≈ r̄ + ¼·(D_max − D_min)·cos 2(θ − φ).
+//! The unrolled deviations are measured from the fitted model, whose axis and radius have
+//! already absorbed whatever of that shape a cylinder can take on the seen arc, so the section's
+//! deviation around the clock is fitted with the harmonics 0, 1 and 2 together: the constant
+//! and the first harmonic stand for the model's radius and axis errors (a centre offset e reads
+//! as e·cos(θ − ψ) to first order), the second harmonic is the ovality. On a short arc about the
+//! top cos 2θ is nearly 4·cos θ − 3, i.e. a radius change plus a vertical shift; what separates
+//! them is 2·(1 − cos θ)², which the flanks carry. The seen arc therefore sets how well ovality
+//! can be observed, and the reported uncertainty grows as it shrinks; below `min_arc_deg` no
+//! ovality is reported.
+//!
+//! Each clock row of a section contributes one point of the cross-section, the median radius
+//! of its points over the section's columns, so a defect covering less than half the
+//! section's length does not pose as ovality. The curve is fitted exactly, centre free.
+use nalgebra::{Point3, SMatrix, SVector};
+use serde::Serialize;
+
+use super::frame::PipeFrame;
+use super::median_mut;
+use super::unroll::{pipe_points, PipePoint, UnrolledSurface};
+use super::{Segment, SegmentKind};
+use crate::error::{Error, Result};
+
+/// Every tunable of [`section_ovality`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OvalityConfig {
+    /// Smallest seen arc (largest minus smallest clock angle of the rows used) for which
+    /// ovality is reported. Default 60°: below it the second harmonic is too close to a radius
+    /// change plus an axis shift (its distinguishing part is under 1/15 of its amplitude at
+    /// ±30°).
+    pub min_arc_deg: f64,
+    /// A clock row enters the fit when it holds data in at least this share of the section's
+    /// searchable columns. Default 0.5 (its median is then not a defect's).
+    pub min_row_coverage: f64,
+    /// Least number of rows for a fit (five harmonic terms are fitted). Default 12.
+    pub min_rows: usize,
+}
+
+impl Default for OvalityConfig {
+    fn default() -> Self {
+        Self {
+            min_arc_deg: 60.0,
+            min_row_coverage: 0.5,
+            min_rows: 12,
+        }
+    }
+}
+
+/// One section's ovality, as `report.json` gives it per segment.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Ovality {
+    /// D_max − D_min, mm.
+    pub out_of_roundness_mm: f64,
+    /// Standard error of `out_of_roundness_mm` from the fit's residuals, mm.
+    pub out_of_roundness_sigma_mm: f64,
+    /// `out_of_roundness_mm` over the section's diameter, % (the way ovality limits are
+    /// stated).
+    pub ovality_pct: f64,
+    /// Clock angle of the major axis, deg in [0, 180) (0: the pipe is taller than wide).
+    pub major_axis_clock_deg: f64,
+    /// The seen arc the fit used, deg.
+    pub arc_deg: f64,
+}
+
+/// The ovality of each section of `segments` (`None` for flanges and for sections whose seen
+/// arc is too short or too sparsely covered), in the segments' order. `points` and `frame`
+/// are those `surface` was unrolled from; the surface gives the columns left out (steps,
+/// flanges) and the clock rows.
+///
+/// Errors: [`Error::Usage`] for an invalid `cfg`.
+pub fn section_ovality(
+    points: &[Point3<f64>],
+    frame: &dyn PipeFrame,
+    surface: &UnrolledSurface,
+    segments: &[Segment],
+    cfg: &OvalityConfig,
+) -> Result<Vec<Option<Ovality>>> {
+    if !(cfg.min_arc_deg.is_finite() && cfg.min_arc_deg > 0.0 && cfg.min_arc_deg < 360.0) {
+        return Err(Error::Usage(format!(
+            "ovality: min_arc_deg must lie in (0, 360), got {}",
+            cfg.min_arc_deg
+        )));
+    }
+    if !(cfg.min_row_coverage > 0.0 && cfg.min_row_coverage <= 1.0) {
+        return Err(Error::Usage(format!(
+            "ovality: min_row_coverage must lie in (0, 1], got {}",
+            cfg.min_row_coverage
+        )));
+    }
+    let pts = pipe_points(points, frame, surface.max_deviation_fraction);
+    Ok(segments
+        .iter()
+        .map(|s| match s.kind {
+            SegmentKind::Section => fit_section(&pts, frame, surface, s, cfg),
+            SegmentKind::Flange => None,
+        })
+        .collect())
+}
+
+/// Signed clock angle in (−180, 180] rad, so the seen top arc is contiguous.
+fn signed_clock_rad(deg: f64) -> f64 {
+    let d = deg.rem_euclid(360.0);
+    (if d > 180.0 { d - 360.0 } else { d }).to_radians()
+}
+
+fn fit_section(
+    pts: &[PipePoint],
+    frame: &dyn PipeFrame,
+    s: &UnrolledSurface,
+    seg: &Segment,
+    cfg: &OvalityConfig,
+) -> Option<Ovality> {
+    let in_section =
+        |c: usize| !s.excluded[c] && s.axial_mm[c] >= seg.start_mm && s.axial_mm[c] <= seg.end_mm;
+    let cols = (0..s.cols()).filter(|&c| in_section(c)).count();
+    if cols == 0 {
+        return None;
+    }
+    // Per clock row, its points' clock angles and radii. A row's cross-section point is the
+    // median of each: the points' own angles, not the row's centre, because a row cut by the
+    // edge of the seen arc is filled on one side only, and its leverage on the fit is largest.
+    let mut rows: Vec<(Vec<f64>, Vec<f64>)> = vec![(Vec::new(), Vec::new()); s.rows()];
+    for p in pts {
+        let Some(c) = s.col_of(p.s) else { continue };
+        if !in_section(c) {
+            continue;
+        }
+        let r = s.row_of(p.clock);
+        rows[r].0.push(signed_clock_rad(p.clock));
+        rows[r].1.push(frame.nominal_radius_mm(p.s) + p.dev);
+    }
+    let mut section: Vec<(f64, f64)> = Vec::new();
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (r, (clocks, radii)) in rows.iter_mut().enumerate() {
+        let covered = (0..s.cols())
+            .filter(|&c| in_section(c) && s.count[s.idx(r, c)] > 0)
+            .count();
+        if clocks.is_empty() || (covered as f64) < cfg.min_row_coverage * cols as f64 {
+            continue;
+        }
+        let t = median_mut(clocks);
+        let rho = median_mut(radii);
+        section.push((-rho * t.sin(), rho * t.cos()));
+        lo = lo.min(t);
+        hi = hi.max(t);
+    }
+    if section.len() < cfg.min_rows.max(6) {
+        return None;
+    }
+    let arc_deg = (hi - lo).to_degrees();
+    if arc_deg < cfg.min_arc_deg {
+        return None;
+    }
+    let x = fit_oval_curve(&section, s.section_radius_mm)?;
+    let (a2, b2) = (x.params[3], x.params[4]);
+    let amp = a2.hypot(b2);
+    let c = &x.covariance;
+    // d(amp) = (a2·da2 + b2·db2)/amp; at amp ≈ 0 the mean of both variances.
+    let var_amp = if amp > 1e-9 {
+        (a2 * a2 * c[(3, 3)] + 2.0 * a2 * b2 * c[(3, 4)] + b2 * b2 * c[(4, 4)]) / (amp * amp)
+    } else {
+        0.5 * (c[(3, 3)] + c[(4, 4)])
+    };
+    let oor = 4.0 * amp;
+    Some(Ovality {
+        out_of_roundness_mm: oor,
+        out_of_roundness_sigma_mm: 4.0 * var_amp.max(0.0).sqrt(),
+        ovality_pct: 100.0 * oor / seg.diameter_mm,
+        major_axis_clock_deg: (0.5 * b2.atan2(a2).to_degrees()).rem_euclid(180.0),
+        arc_deg,
+    })
+}
+
+struct CurveFit {
+    /// Centre y, z; mean radius; cos 2θ and sin 2θ amplitudes (mm).
+    params: SVector<f64, 5>,
+    covariance: SMatrix<f64, 5, 5>,
+}
+
+/// Residual of a cross-section point from the curve r̄ + a·cos 2θ + b·sin 2θ about a free
+/// centre, θ the clock angle about that centre (0 up, positive toward −y).
+fn curve_residual(x: &SVector<f64, 5>, p: (f64, f64)) -> f64 {
+    let (qy, qz) = (p.0 - x[0], p.1 - x[1]);
+    let t = (-qy).atan2(qz);
+    qy.hypot(qz) - x[2] - x[3] * (2.0 * t).cos() - x[4] * (2.0 * t).sin()
+}
+
+/// Gauss–Newton on the exact curve, not on deviations from the cylinder: linearising the
+/// centre's offset leaves second-order terms that, on a short arc, the second harmonic
+/// absorbs many times over (a 1 mm out-of-roundness on OD 50 read as 0.86 mm).
+fn fit_oval_curve(points: &[(f64, f64)], radius_mm: f64) -> Option<CurveFit> {
+    let mut x = SVector::<f64, 5>::new(0.0, 0.0, radius_mm, 0.0, 0.0);
+    let h = 1e-6 * radius_mm.max(1.0);
+    let jacobian_row = |x: &SVector<f64, 5>, p: (f64, f64)| {
+        let mut row = SVector::<f64, 5>::zeros();
+        for k in 0..5 {
+            let (mut up, mut down) = (*x, *x);
+            up[k] += h;
+            down[k] -= h;
+            row[k] = (curve_residual(&up, p) - curve_residual(&down, p)) / (2.0 * h);
+        }
+        row
+    };
+    let mut normal = SMatrix::<f64, 5, 5>::zeros();
+    for _ in 0..50 {
+        normal = SMatrix::zeros();
+        let mut grad = SVector::<f64, 5>::zeros();
+        for &p in points {
+            let j = jacobian_row(&x, p);
+            normal += j * j.transpose();
+            grad += j * curve_residual(&x, p);
+        }
+        let step = normal.cholesky()?.solve(&grad);
+        x -= step;
+        if step.norm() < 1e-9 * radius_mm.max(1.0) {
+            break;
+        }
+    }
+    if !x.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let rss: f64 = points.iter().map(|&p| curve_residual(&x, p).powi(2)).sum();
+    let var = rss / (points.len() - 5) as f64;
+    Some(CurveFit {
+        params: x,
+        covariance: normal.try_inverse()? * var,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points exactly on r̄ + a·cos 2θ + b·sin 2θ about an off-origin centre, over ±60°: the
+    /// fit returns the curve (the model is the curve, so only rounding remains).
+    #[test]
+    fn the_curve_fit_recovers_an_exact_curve_on_a_short_arc() {
+        let (yc, zc, r, a, b) = (0.3, -0.8, 25.0, 0.2, -0.1);
+        let pts: Vec<(f64, f64)> = (0..=120)
+            .map(|k| {
+                let t = (-60.0 + k as f64).to_radians();
+                let rho = r + a * (2.0 * t).cos() + b * (2.0 * t).sin();
+                (yc - rho * t.sin(), zc + rho * t.cos())
+            })
+            .collect();
+        let f = fit_oval_curve(&pts, 24.0).expect("fit");
+        let want = [yc, zc, r, a, b];
+        for (k, w) in want.iter().enumerate() {
+            assert!(
+                (f.params[k] - w).abs() < 1e-6,
+                "{k}: {} vs {w}",
+                f.params[k]
+            );
+        }
+    }
+}
