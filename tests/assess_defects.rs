@@ -22,9 +22,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Uniform};
 use rayon::prelude::*;
 use uwsld::assess::{
-    find_defects, fit_pipe, section_ovality, unroll, Defect, DefectConfig, DefectFindings,
-    DefectKind, OvalityConfig, PipeFitConfig, PipeModel, SegmentKind, StraightFrame, UnrollConfig,
-    UnrolledSurface,
+    find_defects, fit_pipe, section_ovality, significant_curves, unroll, Defect, DefectConfig,
+    DefectFindings, DefectKind, OvalSurfaceFrame, OvalityConfig, PipeFitConfig, PipeModel,
+    SegmentKind, StraightFrame, UnrollConfig, UnrolledSurface,
 };
 use uwsld::sim::scene::{
     self, material, DefectSpec, OvalitySpec, PipeSpec, Scene, SceneSpec, SeabedSpec, SegmentSpec,
@@ -565,25 +565,32 @@ fn flanges_are_marked_and_the_noise_is_estimated() {
     assert!(s.noise_mm > 0.075 && s.noise_mm < 0.16, "{}", s.noise_mm);
 }
 
+/// Three 120 mm sections of OD 50 between two 10 mm flanges of OD 80.
+fn three_sections_between_flanges() -> Scan {
+    Scan::base(vec![
+        section(0.12, R50),
+        flange(0.01, 0.04),
+        section(0.12, R50),
+        flange(0.01, 0.04),
+        section(0.12, R50),
+    ])
+}
+
+/// An out-of-roundness of `mm` (D_max − D_min) with its major axis at `axis_deg`.
+fn oval(mm: f64, axis_deg: f64) -> Option<OvalitySpec> {
+    Some(OvalitySpec {
+        out_of_roundness_m: mm * 1e-3,
+        major_axis_clock_deg: axis_deg,
+    })
+}
+
 /// Out-of-roundness (D_max − D_min) measured per section on a pipe whose sections the
 /// simulator ovalises (r + ¼·oor·cos 2(θ − φ), exact D_max − D_min), seen over ±65° from
 /// above: every section within 0.1 mm (0.2 % of OD 50) of its truth, the oval ones' major axes
 /// within 5°, and the ovality poses as no defect.
 #[test]
 fn each_sections_out_of_roundness_is_measured_and_ovality_is_no_defect() {
-    let mut s = Scan::base(vec![
-        section(0.12, R50),
-        flange(0.01, 0.04),
-        section(0.12, R50),
-        flange(0.01, 0.04),
-        section(0.12, R50),
-    ]);
-    let oval = |mm: f64, axis: f64| {
-        Some(OvalitySpec {
-            out_of_roundness_m: mm * 1e-3,
-            major_axis_clock_deg: axis,
-        })
-    };
+    let mut s = three_sections_between_flanges();
     s.ovality = vec![None, None, oval(1.0, 0.0), None, oval(0.6, 45.0)];
     s.seed = 7;
     let scene = s.scene();
@@ -594,6 +601,7 @@ fn each_sections_out_of_roundness_is_measured_and_ovality_is_no_defect() {
         &StraightFrame::new(&run.model),
         &run.surface,
         &run.model.segments,
+        &[],
         &OvalityConfig::default(),
     )
     .expect("ovality");
@@ -1092,4 +1100,73 @@ fn a_growths_far_flank_hidden_from_the_scanner_is_placed_from_the_line_of_sight(
     );
     let seen = assess_seen_from(&points, Some(&origins));
     assert_all_within_targets_on(&scene, &s.defects, &seen, R110);
+}
+
+/// A section flattened by 1 mm (2 % of OD 50, major axis across) between two round ones,
+/// which set the pipe's cylinder: against it the flattened section's flanks stand up to
+/// 0.5 mm proud of its top (on the rendered `ovality-a` run the round search reported a
+/// growth at the seen arc's edge there). Unrolled about the section's fitted cross-section
+/// (`OvalSurfaceFrame`) the section is flat to within 0.1 mm over the seen arc, and no defect
+/// is found.
+#[test]
+fn a_flattened_sections_flanks_are_no_growth_about_its_fitted_cross_section() {
+    let mut s = three_sections_between_flanges();
+    s.ovality = vec![None, None, oval(1.0, 90.0), None, None];
+    s.seed = 3;
+    let scene = s.scene();
+    let points = s.cloud(&scene);
+    let run = assess(&points);
+    let round = StraightFrame::new(&run.model);
+    let cfg = OvalityConfig::default();
+    let ovality = section_ovality(
+        &points,
+        &round,
+        &run.surface,
+        &run.model.segments,
+        &[],
+        &cfg,
+    )
+    .expect("ovality");
+    let o = ovality[2].expect("a section seen over ±65°");
+    eprintln!(
+        "out-of-roundness {:.3} ± {:.3} mm (truth 1.0), major axis {:.1}°; round search: {} defects",
+        o.out_of_roundness_mm,
+        o.out_of_roundness_sigma_mm,
+        o.major_axis_clock_deg,
+        run.findings.defects.len()
+    );
+    assert!(o.is_significant(&cfg));
+    let oval = OvalSurfaceFrame::new(&round, significant_curves(&ovality, &cfg));
+    let surface = unroll(&points, &oval, &UnrollConfig::default()).expect("unroll");
+    let found =
+        find_defects(&points, None, &oval, &surface, &DefectConfig::default()).expect("defects");
+    assert!(found.defects.is_empty(), "{:#?}", found.defects);
+    // Range over clock rows of the rows' medians over the flattened section's middle.
+    let seg = &run.model.segments[2];
+    let row_range = |u: &UnrolledSurface| {
+        let cols: Vec<usize> = (0..u.cols())
+            .filter(|&c| u.axial_mm[c] > seg.start_mm + 5.0 && u.axial_mm[c] < seg.end_mm - 5.0)
+            .collect();
+        let medians: Vec<f64> = (0..u.rows())
+            .filter_map(|r| {
+                let mut v: Vec<f64> = cols
+                    .iter()
+                    .map(|&c| u.deviation_mm[r * u.cols() + c])
+                    .filter(|d| d.is_finite())
+                    .collect();
+                (2 * v.len() >= cols.len()).then(|| {
+                    v.sort_by(f64::total_cmp);
+                    v[v.len() / 2]
+                })
+            })
+            .collect();
+        let hi = medians.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let lo = medians.iter().copied().fold(f64::INFINITY, f64::min);
+        hi - lo
+    };
+    let (before, after) = (row_range(&run.surface), row_range(&surface));
+    eprintln!(
+        "range of the rows' medians: {before:.3} mm round, {after:.3} mm about the cross-section"
+    );
+    assert!(after < 0.1, "{after:.3} mm");
 }

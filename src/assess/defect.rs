@@ -727,7 +727,7 @@ impl Ctx<'_> {
         let above = |t: f64| {
             self.frame
                 .to_pipe(&at(t))
-                .map(|(s, _, r)| r - self.frame.nominal_radius_mm(s) >= level)
+                .map(|(s, clock, r)| r - self.frame.surface_radius_mm(s, clock) >= level)
         };
         if above(0.0)? {
             return None;

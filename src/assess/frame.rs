@@ -15,6 +15,12 @@ pub trait PipeFrame: Sync {
     fn to_pipe(&self, p: &Point3<f64>) -> Option<(f64, f64, f64)>;
     /// Nominal outer radius at an axial position (section or flange there), mm.
     fn nominal_radius_mm(&self, axial_mm: f64) -> f64;
+    /// The surface defects are measured from, at an axial position and clock angle (deg), as
+    /// a distance from the axis, mm: the nominal radius, unless the frame knows the section
+    /// to be out of round ([`OvalSurfaceFrame`]).
+    fn surface_radius_mm(&self, axial_mm: f64, _clock_deg: f64) -> f64 {
+        self.nominal_radius_mm(axial_mm)
+    }
     /// Pipe length along its axis / centreline, mm.
     fn length_mm(&self) -> f64;
 }
@@ -84,6 +90,83 @@ impl PipeFrame for StraightFrame {
     }
 }
 
+/// A section's fitted cross-section: r̄ + a·cos 2θ + b·sin 2θ about a centre offset from the
+/// frame's axis, θ the clock angle about that centre (`assess::ovality`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SectionCurve {
+    pub start_mm: f64,
+    pub end_mm: f64,
+    /// Centre offset from the axis toward the top and toward the right (clock 90°), mm.
+    pub centre_up_mm: f64,
+    pub centre_right_mm: f64,
+    pub mean_radius_mm: f64,
+    pub cos2_mm: f64,
+    pub sin2_mm: f64,
+}
+
+impl SectionCurve {
+    /// Distance from the frame's axis to the curve along the clock direction `clock_deg`.
+    pub fn radius_along(&self, clock_deg: f64) -> f64 {
+        let (sin, cos) = clock_deg.to_radians().sin_cos();
+        let mut rho = self.mean_radius_mm;
+        // The ray from the axis meets the curve almost square on (the centre is off by far
+        // less than the radius), so ρ moves by the radial miss each step.
+        for _ in 0..6 {
+            let (up, right) = (
+                rho * cos - self.centre_up_mm,
+                rho * sin - self.centre_right_mm,
+            );
+            let t = right.atan2(up);
+            let miss = up.hypot(right)
+                - (self.mean_radius_mm
+                    + self.cos2_mm * (2.0 * t).cos()
+                    + self.sin2_mm * (2.0 * t).sin());
+            rho -= miss;
+            if miss.abs() < 1e-9 {
+                break;
+            }
+        }
+        rho
+    }
+}
+
+/// A frame whose out-of-round sections are measured from their fitted cross-sections: an
+/// ovalised section's flanks stand proud of (or sink below) the round surface by up to a
+/// quarter of its out-of-roundness, which the defect search would otherwise take for growths
+/// (or dents) at the seen arc's edge.
+pub struct OvalSurfaceFrame<'a> {
+    base: &'a dyn PipeFrame,
+    sections: Vec<SectionCurve>,
+}
+
+impl<'a> OvalSurfaceFrame<'a> {
+    pub fn new(base: &'a dyn PipeFrame, sections: Vec<SectionCurve>) -> Self {
+        OvalSurfaceFrame { base, sections }
+    }
+}
+
+impl PipeFrame for OvalSurfaceFrame<'_> {
+    fn to_pipe(&self, p: &Point3<f64>) -> Option<(f64, f64, f64)> {
+        self.base.to_pipe(p)
+    }
+    fn nominal_radius_mm(&self, axial_mm: f64) -> f64 {
+        self.base.nominal_radius_mm(axial_mm)
+    }
+    fn surface_radius_mm(&self, axial_mm: f64, clock_deg: f64) -> f64 {
+        match self
+            .sections
+            .iter()
+            .find(|c| axial_mm >= c.start_mm && axial_mm <= c.end_mm)
+        {
+            Some(c) => c.radius_along(clock_deg),
+            None => self.base.surface_radius_mm(axial_mm, clock_deg),
+        }
+    }
+    fn length_mm(&self) -> f64 {
+        self.base.length_mm()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -97,5 +180,30 @@ mod tests {
         assert!((clock_deg(0.0, 1.0) - 90.0).abs() < 1e-12);
         assert!((clock_deg(-1.0, 0.0) - 180.0).abs() < 1e-12);
         assert!((clock_deg(0.0, -1.0) - 270.0).abs() < 1e-12);
+    }
+
+    /// The curve read along clock directions from an axis the centre is offset from: the
+    /// point found lies on the curve about its own centre.
+    #[test]
+    fn a_section_curve_is_read_along_the_frames_clock_directions() {
+        let c = SectionCurve {
+            start_mm: 0.0,
+            end_mm: 100.0,
+            centre_up_mm: -0.8,
+            centre_right_mm: 0.3,
+            mean_radius_mm: 25.0,
+            cos2_mm: -0.25,
+            sin2_mm: 0.1,
+        };
+        for k in 0..36 {
+            let clock = k as f64 * 10.0;
+            let rho = c.radius_along(clock);
+            let (sin, cos) = clock.to_radians().sin_cos();
+            let (up, right) = (rho * cos - c.centre_up_mm, rho * sin - c.centre_right_mm);
+            let t = right.atan2(up);
+            let on_curve =
+                c.mean_radius_mm + c.cos2_mm * (2.0 * t).cos() + c.sin2_mm * (2.0 * t).sin();
+            assert!((up.hypot(right) - on_curve).abs() < 1e-9, "{clock}°");
+        }
     }
 }

@@ -26,8 +26,8 @@ pub use centreline::{fit_centreline, CentrelineConfig, CentrelineModel};
 pub use defect::{
     find_defects, Defect, DefectConfig, DefectFindings, DefectKind, DefectUncertainty,
 };
-pub use frame::{PipeFrame, StraightFrame};
-pub use ovality::{section_ovality, Ovality, OvalityConfig};
+pub use frame::{OvalSurfaceFrame, PipeFrame, SectionCurve, StraightFrame};
+pub use ovality::{section_ovality, significant_curves, Ovality, OvalityConfig};
 pub use seabed::SeabedModel;
 pub use state::{assess_states, SeabedState, StateAssessment, StateConfig};
 pub use unroll::{unroll, UnrollConfig, UnrolledSurface};

@@ -17,7 +17,8 @@
 use nalgebra::{Point3, SMatrix, SVector};
 use serde::Serialize;
 
-use super::frame::PipeFrame;
+use super::defect::Defect;
+use super::frame::{PipeFrame, SectionCurve};
 use super::median_mut;
 use super::unroll::{pipe_points, PipePoint, UnrolledSurface};
 use super::{Segment, SegmentKind};
@@ -36,6 +37,15 @@ pub struct OvalityConfig {
     pub min_row_coverage: f64,
     /// Least number of rows for a fit (five harmonic terms are fitted). Default 12.
     pub min_rows: usize,
+    /// A section whose out-of-roundness exceeds this many of its standard errors is searched
+    /// for defects about its fitted cross-section ([`Ovality::is_significant`]). Default 3: a
+    /// round section's reading (about one σ) leaves it round, and with it every defect figure
+    /// of the round-pipe scenarios.
+    pub significant_sigmas: f64,
+    /// Margin round a defect's outline within which points are left out, mm. Default 2 (the
+    /// outline is where the deviation passes the detection threshold; the rim's foot lies a
+    /// little beyond).
+    pub defect_margin_mm: f64,
 }
 
 impl Default for OvalityConfig {
@@ -44,6 +54,8 @@ impl Default for OvalityConfig {
             min_arc_deg: 60.0,
             min_row_coverage: 0.5,
             min_rows: 12,
+            significant_sigmas: 3.0,
+            defect_margin_mm: 2.0,
         }
     }
 }
@@ -62,12 +74,34 @@ pub struct Ovality {
     pub major_axis_clock_deg: f64,
     /// The seen arc the fit used, deg.
     pub arc_deg: f64,
+    /// The fitted cross-section in the frame the surface was unrolled in.
+    pub curve: SectionCurve,
+}
+
+impl Ovality {
+    /// Whether the out-of-roundness stands clear of its own uncertainty.
+    pub fn is_significant(&self, cfg: &OvalityConfig) -> bool {
+        self.out_of_roundness_mm > cfg.significant_sigmas * self.out_of_roundness_sigma_mm
+    }
+}
+
+/// The fitted cross-sections of the significantly out-of-round sections, for
+/// [`super::frame::OvalSurfaceFrame`].
+pub fn significant_curves(ovality: &[Option<Ovality>], cfg: &OvalityConfig) -> Vec<SectionCurve> {
+    ovality
+        .iter()
+        .flatten()
+        .filter(|o| o.is_significant(cfg))
+        .map(|o| o.curve)
+        .collect()
 }
 
 /// The ovality of each section of `segments` (`None` for flanges and for sections whose seen
 /// arc is too short or too sparsely covered), in the segments' order. `points` and `frame`
 /// are those `surface` was unrolled from; the surface gives the columns left out (steps,
-/// flanges) and the clock rows.
+/// flanges) and the clock rows. Points within the outlines of `defects` (grown by
+/// `defect_margin_mm`) are left out: a defect covering a fifth of a row's length moves its
+/// median by a few hundredths of a mm, which the short arc turns into tenths of ovality.
 ///
 /// Errors: [`Error::Usage`] for an invalid `cfg`.
 pub fn section_ovality(
@@ -75,6 +109,7 @@ pub fn section_ovality(
     frame: &dyn PipeFrame,
     surface: &UnrolledSurface,
     segments: &[Segment],
+    defects: &[Defect],
     cfg: &OvalityConfig,
 ) -> Result<Vec<Option<Ovality>>> {
     if !(cfg.min_arc_deg.is_finite() && cfg.min_arc_deg > 0.0 && cfg.min_arc_deg < 360.0) {
@@ -89,7 +124,23 @@ pub fn section_ovality(
             cfg.min_row_coverage
         )));
     }
-    let pts = pipe_points(points, frame, surface.max_deviation_fraction);
+    let margin = cfg.defect_margin_mm;
+    let in_defect = |p: &PipePoint| {
+        defects.iter().any(|d| {
+            let [a0, a1] = d.outline_axial_mm;
+            let [c0, c1] = d.outline_clock_deg;
+            let arc = (margin / surface.section_radius_mm).to_degrees();
+            // Clockwise from c0 to c1, as the outline gives it.
+            let span = (c1 - c0).rem_euclid(360.0) + 2.0 * arc;
+            p.s >= a0 - margin
+                && p.s <= a1 + margin
+                && (p.clock - c0 + arc).rem_euclid(360.0) <= span
+        })
+    };
+    let pts: Vec<PipePoint> = pipe_points(points, frame, surface.max_deviation_fraction)
+        .into_iter()
+        .filter(|p| !in_defect(p))
+        .collect();
     Ok(segments
         .iter()
         .map(|s| match s.kind {
@@ -129,7 +180,9 @@ fn fit_section(
         }
         let r = s.row_of(p.clock);
         rows[r].0.push(signed_clock_rad(p.clock));
-        rows[r].1.push(frame.nominal_radius_mm(p.s) + p.dev);
+        rows[r]
+            .1
+            .push(frame.surface_radius_mm(p.s, p.clock) + p.dev);
     }
     let mut section: Vec<(f64, f64)> = Vec::new();
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -170,6 +223,16 @@ fn fit_section(
         ovality_pct: 100.0 * oor / seg.diameter_mm,
         major_axis_clock_deg: (0.5 * b2.atan2(a2).to_degrees()).rem_euclid(180.0),
         arc_deg,
+        curve: SectionCurve {
+            start_mm: seg.start_mm,
+            end_mm: seg.end_mm,
+            // The fit's y is the clock's −right, its z the up.
+            centre_up_mm: x.params[1],
+            centre_right_mm: -x.params[0],
+            mean_radius_mm: x.params[2],
+            cos2_mm: a2,
+            sin2_mm: b2,
+        },
     })
 }
 

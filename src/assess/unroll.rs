@@ -142,8 +142,8 @@ pub(crate) fn pipe_points(
             if !(s >= 0.0 && s < length) {
                 return None;
             }
+            let dev = r - frame.surface_radius_mm(s, clock);
             let nominal = frame.nominal_radius_mm(s);
-            let dev = r - nominal;
             (dev.abs() <= max_deviation_fraction * nominal).then_some(PipePoint {
                 index,
                 s,

@@ -2,9 +2,9 @@
 //! motion → pipe model → output files. Each stage is called through its module's public API.
 use crate::assess::{
     assess_states, find_defects, fit_centreline, fit_pipe_profiles, measure_block, section_ovality,
-    unroll, BlockConfig, CentrelineConfig, CentrelineModel, Defect, DefectConfig, Ovality,
-    OvalityConfig, PipeFitConfig, PipeFrame, PipeModel, Segment, StateAssessment, StateConfig,
-    StraightFrame, UnrollConfig, UnrolledSurface,
+    significant_curves, unroll, BlockConfig, CentrelineConfig, CentrelineModel, Defect,
+    DefectConfig, OvalSurfaceFrame, Ovality, OvalityConfig, PipeFitConfig, PipeFrame, PipeModel,
+    Segment, StateAssessment, StateConfig, StraightFrame, UnrollConfig, UnrolledSurface,
 };
 use crate::calib::CalibrationFile;
 use crate::camera::CameraModel;
@@ -725,11 +725,39 @@ fn assess_surface(
             };
         }
     };
+    // A first reading with the defects still in, to know which sections to search about
+    // their own cross-sections; the reported one leaves the defects found out.
+    let first_ovality = section_ovality(&above_sand, frame, &unrolled, segments, &[], &cfg.ovality)
+        .unwrap_or_else(|e| {
+            warnings.push(format!("ovality not measured: {e}"));
+            Vec::new()
+        });
+    // Out-of-round sections are searched about their fitted cross-sections, so their flanks
+    // do not pose as growths or dents.
+    let curves = significant_curves(&first_ovality, &cfg.ovality);
+    let oval_frame = OvalSurfaceFrame::new(frame, curves.clone());
+    let base_frame = frame;
+    let round_unrolled = unrolled;
+    let oval_unrolled = if curves.is_empty() {
+        None
+    } else {
+        unroll(&above_sand, &oval_frame, &cfg.unroll)
+            .map_err(|e| {
+                warnings.push(format!(
+                    "out-of-round sections not unrolled about their cross-sections: {e}"
+                ))
+            })
+            .ok()
+    };
+    let (frame, unrolled): (&dyn PipeFrame, &UnrolledSurface) = match &oval_unrolled {
+        Some(u) => (&oval_frame, u),
+        None => (base_frame, &round_unrolled),
+    };
     let defects = match find_defects(
         &above_sand,
         Some(&above_sand_sight),
         frame,
-        &unrolled,
+        unrolled,
         &cfg.defects,
     ) {
         Ok(f) => {
@@ -744,13 +772,21 @@ fn assess_surface(
             Vec::new()
         }
     };
-    let ovality = section_ovality(&above_sand, frame, &unrolled, segments, &cfg.ovality)
-        .unwrap_or_else(|e| {
-            warnings.push(format!("ovality not measured: {e}"));
-            Vec::new()
-        });
+    let ovality = if first_ovality.is_empty() || defects.is_empty() {
+        first_ovality
+    } else {
+        section_ovality(
+            &above_sand,
+            base_frame,
+            &round_unrolled,
+            segments,
+            &defects,
+            &cfg.ovality,
+        )
+        .unwrap_or(first_ovality)
+    };
     SurfaceFindings {
-        unrolled: Some(unrolled),
+        unrolled: Some(oval_unrolled.unwrap_or(round_unrolled)),
         defects,
         ovality,
         why_no_surface: String::new(),
