@@ -439,6 +439,22 @@ const SEGMENT_COLUMNS: &[Column] = &[
         heading: "span length (mm)",
         keys: &["span_length_mm"],
     },
+    Column {
+        heading: "out of round (mm)",
+        keys: &["out_of_roundness_mm"],
+    },
+    Column {
+        heading: "± (mm)",
+        keys: &["out_of_roundness_sigma_mm"],
+    },
+    Column {
+        heading: "ovality (% OD)",
+        keys: &["ovality_pct"],
+    },
+    Column {
+        heading: "major axis (deg)",
+        keys: &["major_axis_clock_deg"],
+    },
 ];
 
 const STREAM_COLUMNS: &[Column] = &[
@@ -1552,7 +1568,8 @@ mod tests {
             "pipe": {"segments": [
                 {"kind": "section", "start_mm": 0.0, "end_mm": 250.0, "length_mm": 250.0,
                  "diameter_mm": 305.1, "state": "suspended", "gap_mm": 42.5,
-                 "span_length_mm": 180.0, "ovality_pct": 0.4}
+                 "span_length_mm": 180.0, "wall_loss_pct": 0.4,
+                 "out_of_roundness_mm": 0.6}
             ]},
             "mode": {"chosen": "rotation", "why": "servo moved 23.4 deg, platform still"}
         });
@@ -1573,8 +1590,9 @@ mod tests {
             ">suspended<",
             ">42.500<",
             ">180<",
-            "<th>ovality_pct</th>",
+            "<th>wall_loss_pct</th>",
             ">0.4000<",
+            "<th>out of round (mm)</th>",
         ] {
             assert!(page.contains(text), "{text} in {page}");
         }
