@@ -281,7 +281,14 @@ fn fit_oval_curve(points: &[(f64, f64)], radius_mm: f64) -> Option<CurveFit> {
             break;
         }
     }
-    if !x.iter().all(|v| v.is_finite()) {
+    // A cross-section far from the model's (the centre off by half the radius, a mean radius
+    // off by a fifth, a harmonic a quarter of the radius) is no section of this pipe: a
+    // degenerate arc, not an ovality to report.
+    let plausible = x.iter().all(|v| v.is_finite())
+        && x[0].hypot(x[1]) < 0.5 * radius_mm
+        && (x[2] - radius_mm).abs() < 0.2 * radius_mm
+        && x[3].hypot(x[4]) < 0.25 * radius_mm;
+    if !plausible {
         return None;
     }
     let rss: f64 = points.iter().map(|&p| curve_residual(&x, p).powi(2)).sum();
