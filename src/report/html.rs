@@ -188,6 +188,7 @@ body{font-family:system-ui,'Segoe UI',Roboto,'DejaVu Sans',Arial,sans-serif;colo
 h1{font-size:1.6rem;margin-bottom:.2rem}h2{font-size:1.25rem;border-bottom:2px solid #345;
  padding-bottom:.15rem;margin-top:1.8rem}h3{font-size:1rem;margin-bottom:.3rem}
 table{border-collapse:collapse;margin:.4rem 0;font-size:.88rem}
+.wide{overflow-x:auto;max-width:100%}
 th,td{border:1px solid #aab;padding:.2rem .5rem;text-align:left;vertical-align:top}
 th{background:#e8ecf2}td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 td.key{font-weight:600;white-space:nowrap}code{word-break:break-all;font-size:.85rem}
@@ -440,11 +441,19 @@ const SEGMENT_COLUMNS: &[Column] = &[
         keys: &["span_length_mm"],
     },
     Column {
+        heading: "embedment (mm)",
+        keys: &["embedment_mm"],
+    },
+    Column {
+        heading: "embedment σ (mm)",
+        keys: &["embedment_sigma_mm"],
+    },
+    Column {
         heading: "out of round (mm)",
         keys: &["out_of_roundness_mm"],
     },
     Column {
-        heading: "± (mm)",
+        heading: "out of round σ (mm)",
         keys: &["out_of_roundness_sigma_mm"],
     },
     Column {
@@ -454,6 +463,10 @@ const SEGMENT_COLUMNS: &[Column] = &[
     Column {
         heading: "major axis (deg)",
         keys: &["major_axis_clock_deg"],
+    },
+    Column {
+        heading: "seen arc (deg)",
+        keys: &["ovality_arc_deg"],
     },
 ];
 
@@ -549,7 +562,8 @@ fn table(page: &mut String, rows: &[Value], columns: &[Column], empty: &str) {
             }
         }
     }
-    page.push_str("<table><tr>");
+    // Wide tables scroll inside the page instead of running past its edge.
+    page.push_str("<div class=\"wide\"><table><tr>");
     for c in columns {
         let _ = write!(page, "<th>{}</th>", c.heading);
     }
@@ -576,7 +590,7 @@ fn table(page: &mut String, rows: &[Value], columns: &[Column], empty: &str) {
         }
         page.push_str("</tr>\n");
     }
-    page.push_str("</table>\n");
+    page.push_str("</table></div>\n");
 }
 
 fn cell(page: &mut String, v: Option<&Value>) {
