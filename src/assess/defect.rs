@@ -24,7 +24,7 @@ use std::collections::{HashSet, VecDeque};
 use nalgebra::{Point3, SMatrix, SVector};
 use serde::Serialize;
 
-use super::frame::PipeFrame;
+use super::frame::{wrap180, PipeFrame};
 use super::median_mut;
 use super::unroll::{pipe_points, PipePoint, UnrolledSurface};
 use crate::error::{Error, Result};
@@ -607,16 +607,6 @@ struct Ctx<'a> {
     /// Where each point was seen from (the camera's centre), world frame, m.
     sight: Option<&'a [Point3<f64>]>,
     frame: &'a dyn PipeFrame,
-}
-
-/// Signed angle difference wrapped to (−180, 180].
-fn wrap180(d: f64) -> f64 {
-    let w = d.rem_euclid(360.0);
-    if w > 180.0 {
-        w - 360.0
-    } else {
-        w
-    }
 }
 
 /// A point near a region: axial offset and arc offset from the region's reference (mm), and

@@ -59,6 +59,17 @@ impl StraightFrame {
     }
 }
 
+/// An angle (deg) wrapped to (−180, 180]: clock angles signed about the top, so the seen top
+/// arc is one piece with 0° in the middle.
+pub fn wrap180(deg: f64) -> f64 {
+    let w = deg.rem_euclid(360.0);
+    if w > 180.0 {
+        w - 360.0
+    } else {
+        w
+    }
+}
+
 /// Clock angle in [0, 360) of a radial offset given by its up and right components.
 pub fn clock_deg(up: f64, right: f64) -> f64 {
     right.atan2(up).to_degrees().rem_euclid(360.0)

@@ -18,7 +18,7 @@ use nalgebra::{Point3, SMatrix, SVector};
 use serde::Serialize;
 
 use super::defect::Defect;
-use super::frame::{PipeFrame, SectionCurve};
+use super::frame::{wrap180, PipeFrame, SectionCurve};
 use super::median_mut;
 use super::unroll::{pipe_points, PipePoint, UnrolledSurface};
 use super::{Segment, SegmentKind};
@@ -150,12 +150,6 @@ pub fn section_ovality(
         .collect())
 }
 
-/// Signed clock angle in (−180, 180] rad, so the seen top arc is contiguous.
-fn signed_clock_rad(deg: f64) -> f64 {
-    let d = deg.rem_euclid(360.0);
-    (if d > 180.0 { d - 360.0 } else { d }).to_radians()
-}
-
 fn fit_section(
     pts: &[PipePoint],
     frame: &dyn PipeFrame,
@@ -179,7 +173,7 @@ fn fit_section(
             continue;
         }
         let r = s.row_of(p.clock);
-        rows[r].0.push(signed_clock_rad(p.clock));
+        rows[r].0.push(wrap180(p.clock).to_radians());
         rows[r]
             .1
             .push(frame.surface_radius_mm(p.s, p.clock) + p.dev);

@@ -1,5 +1,6 @@
 //! The stage sequence of `reconstruct`: log → frames → stripe → triangulation → world frame via
 //! motion → pipe model → output files. Each stage is called through its module's public API.
+use crate::assess::frame::wrap180;
 use crate::assess::{
     assess_states, find_defects, fit_centreline, fit_pipe_profiles, measure_block, section_ovality,
     significant_curves, unroll, BlockConfig, CentrelineConfig, CentrelineModel, Defect,
@@ -793,15 +794,6 @@ fn assess_surface(
     }
 }
 
-/// Signed clock angle in (−180, 180]: the seen top arc is one piece with 0° in the middle.
-fn signed_clock(c: f64) -> f64 {
-    if c > 180.0 {
-        c - 360.0
-    } else {
-        c
-    }
-}
-
 /// The unrolled surface for report.html: rows reordered to signed clock angles (top in the
 /// middle) and cut to the rows that hold data.
 fn height_map(u: &UnrolledSurface) -> report::HeightMap {
@@ -815,7 +807,7 @@ fn height_map(u: &UnrolledSurface) -> report::HeightMap {
                 .iter()
                 .any(|v| v.is_finite())
         })
-        .map(|(r, &c)| (signed_clock(c), r))
+        .map(|(r, &c)| (wrap180(c), r))
         .collect();
     rows.sort_by(|a, b| a.0.total_cmp(&b.0));
     report::HeightMap {
@@ -831,7 +823,7 @@ fn height_map(u: &UnrolledSurface) -> report::HeightMap {
 
 fn defect_outline(d: &Defect) -> report::DefectOutline {
     let [c0, c1] = d.outline_clock_deg;
-    let (mut a, b) = (signed_clock(c0), signed_clock(c1));
+    let (mut a, b) = (wrap180(c0), wrap180(c1));
     if a > b {
         a -= 360.0;
     }
