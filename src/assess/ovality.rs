@@ -46,6 +46,9 @@ pub struct OvalityConfig {
     /// outline is where the deviation passes the detection threshold; the rim's foot lies a
     /// little beyond).
     pub defect_margin_mm: f64,
+    /// The section is also fitted in this many axial blocks, whose scatter bounds the
+    /// standard error from below. Default 4 (40 mm blocks of a 160 mm section).
+    pub sigma_blocks: usize,
 }
 
 impl Default for OvalityConfig {
@@ -56,6 +59,7 @@ impl Default for OvalityConfig {
             min_rows: 12,
             significant_sigmas: 3.0,
             defect_margin_mm: 2.0,
+            sigma_blocks: 4,
         }
     }
 }
@@ -150,16 +154,18 @@ pub fn section_ovality(
         .collect())
 }
 
-fn fit_section(
+/// One point of the cross-section per clock row, from the section's points with axial
+/// position in `[from_mm, to_mm]`, and the seen arc (deg); `None` when too few rows or too short
+/// an arc qualify.
+fn cross_section(
     pts: &[PipePoint],
     frame: &dyn PipeFrame,
     s: &UnrolledSurface,
-    seg: &Segment,
+    (from_mm, to_mm): (f64, f64),
     cfg: &OvalityConfig,
-) -> Option<Ovality> {
-    let in_section =
-        |c: usize| !s.excluded[c] && s.axial_mm[c] >= seg.start_mm && s.axial_mm[c] <= seg.end_mm;
-    let cols = (0..s.cols()).filter(|&c| in_section(c)).count();
+) -> Option<(Vec<(f64, f64)>, f64)> {
+    let in_range = |c: usize| !s.excluded[c] && s.axial_mm[c] >= from_mm && s.axial_mm[c] <= to_mm;
+    let cols = (0..s.cols()).filter(|&c| in_range(c)).count();
     if cols == 0 {
         return None;
     }
@@ -169,7 +175,7 @@ fn fit_section(
     let mut rows: Vec<(Vec<f64>, Vec<f64>)> = vec![(Vec::new(), Vec::new()); s.rows()];
     for p in pts {
         let Some(c) = s.col_of(p.s) else { continue };
-        if !in_section(c) {
+        if !in_range(c) {
             continue;
         }
         let r = s.row_of(p.clock);
@@ -182,7 +188,7 @@ fn fit_section(
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for (r, (clocks, radii)) in rows.iter_mut().enumerate() {
         let covered = (0..s.cols())
-            .filter(|&c| in_section(c) && s.count[s.idx(r, c)] > 0)
+            .filter(|&c| in_range(c) && s.count[s.idx(r, c)] > 0)
             .count();
         if clocks.is_empty() || (covered as f64) < cfg.min_row_coverage * cols as f64 {
             continue;
@@ -193,13 +199,19 @@ fn fit_section(
         lo = lo.min(t);
         hi = hi.max(t);
     }
-    if section.len() < cfg.min_rows.max(6) {
-        return None;
-    }
     let arc_deg = (hi - lo).to_degrees();
-    if arc_deg < cfg.min_arc_deg {
-        return None;
-    }
+    (section.len() >= cfg.min_rows.max(6) && arc_deg >= cfg.min_arc_deg)
+        .then_some((section, arc_deg))
+}
+
+fn fit_section(
+    pts: &[PipePoint],
+    frame: &dyn PipeFrame,
+    s: &UnrolledSurface,
+    seg: &Segment,
+    cfg: &OvalityConfig,
+) -> Option<Ovality> {
+    let (section, arc_deg) = cross_section(pts, frame, s, (seg.start_mm, seg.end_mm), cfg)?;
     let x = fit_oval_curve(&section, s.section_radius_mm)?;
     let (a2, b2) = (x.params[3], x.params[4]);
     let amp = a2.hypot(b2);
@@ -210,10 +222,35 @@ fn fit_section(
     } else {
         0.5 * (c[(3, 3)] + c[(4, 4)])
     };
+    // The residuals see the noise only. The same fit on axial blocks of the section also sees
+    // what varies along it (the reconstruction's shape errors, the motion's): the standard
+    // error of the blocks' amplitudes along the full fit's direction, when it is larger.
+    let k = cfg.sigma_blocks.max(1);
+    let block_mm = (seg.end_mm - seg.start_mm) / k as f64;
+    let along: Vec<f64> = (0..k)
+        .filter_map(|i| {
+            let from = seg.start_mm + i as f64 * block_mm;
+            let (pts_k, _) = cross_section(pts, frame, s, (from, from + block_mm), cfg)?;
+            let f = fit_oval_curve(&pts_k, s.section_radius_mm)?;
+            let (ak, bk) = (f.params[3], f.params[4]);
+            Some(if amp > 1e-9 {
+                (ak * a2 + bk * b2) / amp
+            } else {
+                ak.hypot(bk)
+            })
+        })
+        .collect();
+    let var_blocks = if along.len() >= 3 {
+        let n = along.len() as f64;
+        let mean = along.iter().sum::<f64>() / n;
+        along.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) / n
+    } else {
+        0.0
+    };
     let oor = 4.0 * amp;
     Some(Ovality {
         out_of_roundness_mm: oor,
-        out_of_roundness_sigma_mm: 4.0 * var_amp.max(0.0).sqrt(),
+        out_of_roundness_sigma_mm: 4.0 * var_amp.max(var_blocks).max(0.0).sqrt(),
         ovality_pct: 100.0 * oor / seg.diameter_mm,
         major_axis_clock_deg: (0.5 * b2.atan2(a2).to_degrees()).rem_euclid(180.0),
         arc_deg,
