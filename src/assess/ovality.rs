@@ -1,19 +1,17 @@
 //! Out-of-roundness of each pipe section from the unrolled surface.
 //!
-//! An ovalised tube's radius varies around it as r(θ) ≈ r̄ + ¼·(D_max − D_min)·cos 2(θ − φ).
-//! The unrolled deviations are measured from the fitted model, whose axis and radius have
-//! already absorbed whatever of that shape a cylinder can take on the seen arc, so the section's
-//! deviation around the clock is fitted with the harmonics 0, 1 and 2 together: the constant
-//! and the first harmonic stand for the model's radius and axis errors (a centre offset e reads
-//! as e·cos(θ − ψ) to first order), the second harmonic is the ovality. On a short arc about the
-//! top cos 2θ is nearly 4·cos θ − 3, i.e. a radius change plus a vertical shift; what separates
-//! them is 2·(1 − cos θ)², which the flanks carry. The seen arc therefore sets how well ovality
-//! can be observed, and the reported uncertainty grows as it shrinks; below `min_arc_deg` no
-//! ovality is reported.
+//! An ovalised tube's radius about its own centre is r̄ + a·cos 2θ + b·sin 2θ (the first even
+//! harmonic; an ellipse to first order), so D_max − D_min = 4·√(a² + b²). Each clock row of a
+//! section gives one point of its cross-section: the median radius and the median clock angle
+//! of the row's points (defects found on it left out), so a defect does not pose as ovality.
+//! The curve is fitted exactly, its centre free: the model's axis and radius have already
+//! absorbed whatever of the shape a cylinder can take on the seen arc, and linearising the
+//! centre's offset instead leaves second-order terms the short arc amplifies.
 //!
-//! Each clock row of a section contributes one point of the cross-section, the median radius
-//! of its points over the section's columns, so a defect covering less than half the
-//! section's length does not pose as ovality. The curve is fitted exactly, centre free.
+//! On a short arc about the top cos 2θ is nearly 4·cos θ − 3, i.e. a radius change plus a
+//! vertical shift; what separates them is 2·(1 − cos θ)², which the flanks carry. The seen arc
+//! therefore sets how well ovality can be observed, and the reported uncertainty grows as it
+//! shrinks; below `min_arc_deg` no ovality is reported.
 use nalgebra::{Point3, SMatrix, SVector};
 use serde::Serialize;
 
