@@ -127,11 +127,11 @@ pub fn section_ovality(
         )));
     }
     let margin = cfg.defect_margin_mm;
+    let arc = (margin / surface.section_radius_mm).to_degrees();
     let in_defect = |p: &PipePoint| {
         defects.iter().any(|d| {
             let [a0, a1] = d.outline_axial_mm;
             let [c0, c1] = d.outline_clock_deg;
-            let arc = (margin / surface.section_radius_mm).to_degrees();
             // Clockwise from c0 to c1, as the outline gives it.
             let span = (c1 - c0).rem_euclid(360.0) + 2.0 * arc;
             p.s >= a0 - margin

@@ -8,6 +8,7 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::Serialize;
 
+use crate::assess::frame::wrap180;
 use crate::report::SegmentReport;
 use crate::sim::truth::{DefectTruth, SegmentTruth};
 
@@ -101,16 +102,11 @@ pub(crate) fn compare_ovality(
                 sigma_mm: m.out_of_roundness_sigma_mm,
                 error_mm: m.out_of_roundness_mm.map(|v| v - truth_mm),
                 truth_major_axis_clock_deg: t.major_axis_clock_deg,
-                major_axis_error_deg: m.major_axis_clock_deg.zip(t.major_axis_clock_deg).map(
-                    |(m, t)| {
-                        let d = (m - t).rem_euclid(180.0);
-                        if d > 90.0 {
-                            d - 180.0
-                        } else {
-                            d
-                        }
-                    },
-                ),
+                // An axis is a line: its angles wrap at 180°.
+                major_axis_error_deg: m
+                    .major_axis_clock_deg
+                    .zip(t.major_axis_clock_deg)
+                    .map(|(m, t)| 0.5 * wrap180(2.0 * (m - t))),
             })
         })
         .collect()

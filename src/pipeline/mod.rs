@@ -736,23 +736,22 @@ fn assess_surface(
     // Out-of-round sections are searched about their fitted cross-sections, so their flanks
     // do not pose as growths or dents.
     let curves = significant_curves(&first_ovality, &cfg.ovality);
-    let oval_frame = OvalSurfaceFrame::new(frame, curves.clone());
     let base_frame = frame;
     let round_unrolled = unrolled;
-    let oval_unrolled = if curves.is_empty() {
-        None
-    } else {
-        unroll(&above_sand, &oval_frame, &cfg.unroll)
+    let oval_frame = (!curves.is_empty()).then(|| OvalSurfaceFrame::new(frame, curves));
+    let oval_unrolled = oval_frame.as_ref().and_then(|f| {
+        unroll(&above_sand, f, &cfg.unroll)
             .map_err(|e| {
                 warnings.push(format!(
                     "out-of-round sections not unrolled about their cross-sections: {e}"
                 ))
             })
             .ok()
-    };
-    let (frame, unrolled): (&dyn PipeFrame, &UnrolledSurface) = match &oval_unrolled {
-        Some(u) => (&oval_frame, u),
-        None => (base_frame, &round_unrolled),
+    });
+    let (frame, unrolled): (&dyn PipeFrame, &UnrolledSurface) = match (&oval_frame, &oval_unrolled)
+    {
+        (Some(f), Some(u)) => (f, u),
+        _ => (base_frame, &round_unrolled),
     };
     let defects = match find_defects(
         &above_sand,

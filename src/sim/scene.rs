@@ -215,6 +215,21 @@ pub struct OvalitySpec {
     pub major_axis_clock_deg: f64,
 }
 
+impl OvalitySpec {
+    /// ¼ (D_max − D_min): the radius's swing about its mean, m.
+    pub fn amplitude_m(&self) -> f64 {
+        0.25 * self.out_of_roundness_m.abs()
+    }
+
+    /// The radius's departure from the mean at clock θ (rad), and its ∂/∂θ, m.
+    #[inline]
+    pub fn radius_offset_m(&self, theta: f64) -> (f64, f64) {
+        let amp = self.amplitude_m();
+        let (sin, cos) = (2.0 * (theta - self.major_axis_clock_deg.to_radians())).sin_cos();
+        (amp * cos, -2.0 * amp * sin)
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PipeSpec {
     /// The axis point at the pipe start (sim world), m.
@@ -300,30 +315,31 @@ struct Piece {
     lipschitz: f64,
     /// Leakage openings through this piece's wall (indices into `Scene::holes`).
     holes: Vec<usize>,
-    /// ¼ (D_max − D_min) of an ovalised section, m (0: round).
-    oval_amp: f64,
-    /// Clock angle of the major axis, rad.
-    oval_axis: f64,
+    /// An ovalised section's out-of-roundness (`None`: round).
+    ovality: Option<OvalitySpec>,
 }
 
 impl Piece {
     /// The radius without defects at clock θ, and its ∂/∂θ.
     #[inline]
     fn base_radius(&self, theta: f64) -> (f64, f64) {
-        if self.oval_amp == 0.0 {
-            return (self.radius, 0.0);
+        match &self.ovality {
+            Some(o) => {
+                let (offset, slope) = o.radius_offset_m(theta);
+                (self.radius + offset, slope)
+            }
+            None => (self.radius, 0.0),
         }
-        let (sin, cos) = (2.0 * (theta - self.oval_axis)).sin_cos();
-        (
-            self.radius + self.oval_amp * cos,
-            -2.0 * self.oval_amp * sin,
-        )
+    }
+
+    fn oval_amplitude(&self) -> f64 {
+        self.ovality.map_or(0.0, |o| o.amplitude_m())
     }
 
     /// Whether the surface departs from the cylinder ρ = radius (defects or ovality), so rays
     /// must march it.
     fn displaced(&self) -> bool {
-        !self.defects.is_empty() || self.oval_amp != 0.0
+        !self.defects.is_empty() || self.ovality.is_some()
     }
 }
 
@@ -685,18 +701,16 @@ impl Scene {
                 r_hi: s.radius_m,
                 lipschitz: 1.0,
                 holes: Vec::new(),
-                oval_amp: 0.0,
-                oval_axis: 0.0,
+                ovality: s.ovality.filter(|o| o.out_of_roundness_m != 0.0),
             })
             .collect();
-        for (p, s) in pieces.iter_mut().zip(&pipe.segments) {
-            if let Some(o) = s.ovality {
-                p.oval_amp = 0.25 * o.out_of_roundness_m.abs();
-                p.oval_axis = o.major_axis_clock_deg.to_radians();
-                p.r_lo -= p.oval_amp;
-                p.r_hi += p.oval_amp;
+        for p in pieces.iter_mut() {
+            let amp = p.oval_amplitude();
+            if amp > 0.0 {
+                p.r_lo -= amp;
+                p.r_hi += amp;
                 // |∂r/∂θ|/ρ ≤ 2·amp/r_lo.
-                p.lipschitz += 2.0 * p.oval_amp / p.r_lo.max(1e-6);
+                p.lipschitz += 2.0 * amp / p.r_lo.max(1e-6);
             }
         }
         let length = pieces.last().map(|p| p.x1).unwrap_or(0.0);
@@ -755,7 +769,7 @@ impl Scene {
         }
         for (i, w) in pieces.windows(2).enumerate() {
             let (a, b) = (w[0].radius, w[1].radius);
-            if (a - b).abs() > 1e-12 || w[0].oval_amp != w[1].oval_amp {
+            if (a - b).abs() > 1e-12 || w[0].oval_amplitude() != w[1].oval_amplitude() {
                 let (inner, outer) = if a <= b { (i, i + 1) } else { (i + 1, i) };
                 faces.push(Face {
                     x: w[0].x1,
@@ -1220,7 +1234,7 @@ impl Scene {
         s0: f64,
         s1: f64,
     ) -> bool {
-        if piece.oval_amp != 0.0 {
+        if piece.ovality.is_some() {
             return true;
         }
         let pa = o + d * s0;

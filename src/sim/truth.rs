@@ -268,12 +268,9 @@ pub fn segment_truths(scene: &Scene) -> Vec<SegmentTruth> {
         .iter()
         .map(|s| {
             let mid = scene.axis_point(s.start_m + 0.5 * s.length_m);
-            // r(θ) = r + ¼·oor·cos 2(θ − φ) at the bottom, θ = 180°.
             let bottom_radius = s.radius_m
-                + s.ovality.map_or(0.0, |o| {
-                    0.25 * o.out_of_roundness_m.abs()
-                        * (2.0 * (180.0 - o.major_axis_clock_deg).to_radians()).cos()
-                });
+                + s.ovality
+                    .map_or(0.0, |o| o.radius_offset_m(std::f64::consts::PI).0);
             let bottom = mid.z - bottom_radius;
             let sand = relief::mean_seabed_under_axis(scene, s.start_m, s.start_m + s.length_m);
             let embedment_mm = mm(sand - bottom);
