@@ -22,9 +22,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal, Uniform};
 use rayon::prelude::*;
 use uwsld::assess::{
-    find_defects, fit_pipe, section_ovality, significant_curves, unroll, Defect, DefectConfig,
-    DefectFindings, DefectKind, OvalSurfaceFrame, OvalityConfig, PipeFitConfig, PipeModel,
-    SegmentKind, StraightFrame, UnrollConfig, UnrolledSurface,
+    find_defects, fit_pipe, refit_axis_about_round_sections, section_ovality, significant_curves,
+    unroll, Defect, DefectConfig, DefectFindings, DefectKind, OvalSurfaceFrame, OvalityConfig,
+    PipeFitConfig, PipeModel, SegmentKind, StraightFrame, UnrollConfig, UnrolledSurface,
 };
 use uwsld::sim::scene::{
     self, material, DefectSpec, OvalitySpec, PipeSpec, Scene, SceneSpec, SeabedSpec, SegmentSpec,
@@ -640,6 +640,44 @@ fn each_sections_out_of_roundness_is_measured_and_ovality_is_no_defect() {
         "ovality taken for defects: {:#?}",
         run.findings.defects
     );
+}
+
+/// Out-of-round sections do not pull the axis off the round one: ovality-a's pipe (section 1
+/// round, 2 flattened by 1 mm, 3 out of round by 0.5 mm at 30°) seen over ±65° from above.
+/// About the axis of all three, the round section reads too large; about the round section's
+/// own, its diameter is within 0.05 mm and the axis within 0.05 mm of the truth.
+#[test]
+fn out_of_round_sections_do_not_pull_the_axis_off_the_round_ones() {
+    let mut s = three_sections_between_flanges();
+    s.ovality = vec![None, None, oval(1.0, 90.0), None, oval(0.5, 30.0)];
+    s.seed = 9;
+    let scene = s.scene();
+    let points = s.cloud(&scene);
+    let cfg = PipeFitConfig::default();
+    let first = fit_pipe(&points, &cfg).expect("fit");
+    let (refit, out_of_round) = refit_axis_about_round_sections(
+        &points,
+        None,
+        &first,
+        &cfg,
+        &UnrollConfig::default(),
+        &OvalityConfig::default(),
+    )
+    .expect("refit")
+    .expect("two sections are out of round and one is round");
+    assert_eq!(out_of_round, vec![2, 4], "segments found out of round");
+    let round_diameter = |m: &PipeModel| m.segments[0].diameter_mm;
+    let (dr0, off0) = model_errors(&scene, &first, R50);
+    let (dr, off) = model_errors(&scene, &refit, R50);
+    eprintln!(
+        "about all sections: section 1 diameter {:.3} mm, cylinder radius error {dr0:+.3} mm, \
+         axis off by {off0:.3} mm; about the round one: {:.3} mm, {dr:+.3} mm, {off:.3} mm",
+        round_diameter(&first),
+        round_diameter(&refit)
+    );
+    assert!((round_diameter(&refit) - 2e3 * R50).abs() <= 0.05);
+    assert!(dr.abs() <= 0.05 && off <= 0.05);
+    assert!(refit.warnings.iter().any(|w| w.contains("out of round")));
 }
 
 #[test]

@@ -146,6 +146,20 @@ pub struct PipeFitConfig {
     /// its top that shows; the cylinder extended beyond the pipe's ends meets sand lower round
     /// its sides unless the sand stands above 0.85 OD there.
     pub shell_top_clock_deg: f64,
+    /// When out-of-round sections leave the round ones to carry the axis
+    /// ([`refit_axis_about_round_sections`]), points this close to a round section's ends do
+    /// not steer it. Default 3 mm: the faces and shadows of the flanges beside it. The flanges
+    /// themselves steer nothing then: with the oval sections left out, a 10 mm flange of OD 80
+    /// beside a 120 mm section of OD 50 was enough to draw the fit to a 56 mm cylinder 20 mm
+    /// off the axis.
+    pub round_axis_end_margin_mm: f64,
+    /// That refit is taken only when it moves some round section's diameter by more than
+    /// this. Default 0.1 mm, twice the diameter error on the round-pipe scenarios: it rests on
+    /// fewer points and a shorter lever than the common fit, and on a cloud whose sections
+    /// read out of round for another reason (pipeline-a-variable with the fused poses: two
+    /// round sections at 3–4 σ, the third moved 0.04 mm) it only moved the ends (length
+    /// −0.073 → −0.131 %) and added false alarms. On ovality-a it moves section 1 by 0.33 mm.
+    pub round_axis_min_change_mm: f64,
 }
 
 impl Default for PipeFitConfig {
@@ -182,6 +196,8 @@ impl Default for PipeFitConfig {
             profile_full_fraction: 0.5,
             profile_min_points: 3,
             shell_top_clock_deg: 45.0,
+            round_axis_end_margin_mm: 3.0,
+            round_axis_min_change_mm: 0.1,
         }
     }
 }
@@ -265,7 +281,7 @@ pub struct PipeModel {
 /// any input; the cost is a few linear passes plus one sort of the pipe points (≈ 0.1 s for
 /// 1 M points on two cores).
 pub fn fit_pipe(points: &[Point3<f64>], cfg: &PipeFitConfig) -> Result<PipeModel> {
-    fit(points, None, cfg)
+    fit(points, None, None, cfg)
 }
 
 /// [`fit_pipe`] for a scanner's cloud whose points carry the camera frame (the profile) they
@@ -286,22 +302,133 @@ pub fn fit_pipe_profiles(
             frames.len()
         )));
     }
-    fit(points, Some(frames), cfg)
+    fit(points, Some(frames), None, cfg)
 }
 
-fn fit(points: &[Point3<f64>], frames: Option<&[u32]>, cfg: &PipeFitConfig) -> Result<PipeModel> {
+/// [`fit_pipe`] (`frames` None) or [`fit_pipe_profiles`] with the cylinder (axis and radius)
+/// fitted only to the pipe points marked in `axis_from`; the seabed, the ends and the segments
+/// come from every point as before. For a pipe some of whose sections are out of round
+/// ([`refit_axis_about_round_sections`]). When fewer than `min_pipe_points` candidates are
+/// marked, every candidate steers the fit.
+///
+/// Errors: as [`fit_pipe_profiles`]; [`Error::Usage`] when `axis_from` (or `frames`) and
+/// `points` differ in length.
+pub fn fit_pipe_with_axis_from(
+    points: &[Point3<f64>],
+    frames: Option<&[u32]>,
+    axis_from: &[bool],
+    cfg: &PipeFitConfig,
+) -> Result<PipeModel> {
+    if frames.is_some_and(|f| f.len() != points.len()) || axis_from.len() != points.len() {
+        return Err(Error::Usage(format!(
+            "fit_pipe_with_axis_from: {} points but {} frame indices and {} axis marks",
+            points.len(),
+            frames.map_or(points.len(), <[u32]>::len),
+            axis_from.len()
+        )));
+    }
+    fit(points, frames, Some(axis_from), cfg)
+}
+
+/// The pipe refitted with its axis taken from the round sections alone, when some of its
+/// sections are significantly out of round ([`Ovality::is_significant`], read about `model`'s
+/// axis with nothing left out) and at least one measured section is not, and the refit moves
+/// some round section's diameter by more than `cfg.round_axis_min_change_mm`; `None`
+/// otherwise (nothing to mend, no round section to take the axis from, or no measurable
+/// pull). With it, the indices of the out-of-round sections in `model.segments`.
+///
+/// Why: the cylinder fit assumes round sections. Over the top arc a scanner sees, a section
+/// flattened by 1 mm looks like a larger one whose axis lies lower; ovality-a's round section 1
+/// read 50.348 mm in diameter against 50.010 mm on the same pipe without the out-of-round
+/// sections. The axis of a straight pipe is one line, so the round sections carry it.
+///
+/// Errors: those of [`fit_pipe_with_axis_from`], [`unroll`] and [`section_ovality`].
+pub fn refit_axis_about_round_sections(
+    points: &[Point3<f64>],
+    frames: Option<&[u32]>,
+    model: &PipeModel,
+    cfg: &PipeFitConfig,
+    unroll_cfg: &UnrollConfig,
+    ovality_cfg: &OvalityConfig,
+) -> Result<Option<(PipeModel, Vec<usize>)>> {
+    let frame = StraightFrame::new(model);
+    let surface = unroll(points, &frame, unroll_cfg)?;
+    let ovality = section_ovality(points, &frame, &surface, &model.segments, &[], ovality_cfg)?;
+    let out_of_round: Vec<usize> = ovality
+        .iter()
+        .enumerate()
+        .filter(|(_, o)| o.is_some_and(|o| o.is_significant(ovality_cfg)))
+        .map(|(i, _)| i)
+        .collect();
+    let round_seen = ovality
+        .iter()
+        .any(|o| o.is_some_and(|o| !o.is_significant(ovality_cfg)));
+    if out_of_round.is_empty() || !round_seen {
+        return Ok(None);
+    }
+    let margin = cfg.round_axis_end_margin_mm;
+    let round: Vec<(f64, f64)> = model
+        .segments
+        .iter()
+        .enumerate()
+        .filter(|(i, seg)| seg.kind == SegmentKind::Section && !out_of_round.contains(i))
+        .map(|(_, seg)| (seg.start_mm + margin, seg.end_mm - margin))
+        .collect();
+    let axis_from: Vec<bool> = points
+        .iter()
+        .map(|p| {
+            frame
+                .to_pipe(p)
+                .is_some_and(|(s, _, _)| round.iter().any(|&(a, b)| s >= a && s <= b))
+        })
+        .collect();
+    let mut refit = fit_pipe_with_axis_from(points, frames, &axis_from, cfg)?;
+    // How far the refit moves each round section's diameter (its segment holding the
+    // section's middle).
+    let moved = model
+        .segments
+        .iter()
+        .enumerate()
+        .filter(|(i, seg)| seg.kind == SegmentKind::Section && !out_of_round.contains(i))
+        .filter_map(|(_, seg)| {
+            let mid = 0.5 * (seg.start_mm + seg.end_mm);
+            refit
+                .segments
+                .iter()
+                .find(|r| r.kind == SegmentKind::Section && r.start_mm <= mid && mid <= r.end_mm)
+                .map(|r| (r.diameter_mm - seg.diameter_mm).abs())
+        })
+        .fold(0.0, f64::max);
+    if moved <= cfg.round_axis_min_change_mm {
+        return Ok(None);
+    }
+    let named: Vec<String> = out_of_round
+        .iter()
+        .map(|&i| {
+            let o = ovality[i].map_or(f64::NAN, |o| o.out_of_roundness_mm);
+            format!("segment {} ({o:.2} mm)", i + 1)
+        })
+        .collect();
+    refit.warnings.push(format!(
+        "out of round: {}; the pipe axis is fitted to the round sections alone",
+        named.join(", ")
+    ));
+    Ok(Some((refit, out_of_round)))
+}
+
+fn fit(
+    points: &[Point3<f64>],
+    frames: Option<&[u32]>,
+    axis_from: Option<&[bool]>,
+    cfg: &PipeFitConfig,
+) -> Result<PipeModel> {
     check_config(cfg)?;
     let mut warnings = Vec::new();
     let finite = |p: &Point3<f64>| p.x.is_finite() && p.y.is_finite() && p.z.is_finite();
-    let pts: Vec<Point3<f64>> = points.iter().filter(|p| finite(p)).copied().collect();
-    let pts_frames: Option<Vec<u32>> = frames.map(|f| {
-        points
-            .iter()
-            .zip(f)
-            .filter(|(p, _)| finite(p))
-            .map(|(_, &i)| i)
-            .collect()
-    });
+    let is_finite: Vec<bool> = points.iter().map(finite).collect();
+    let pts: Vec<Point3<f64>> = kept(points, &is_finite);
+    let pts_frames: Option<Vec<u32>> = frames.map(|f| kept(f, &is_finite));
+    let pts_axis_from: Option<Vec<bool>> = axis_from.map(|f| kept(f, &is_finite));
     if pts.len() < points.len() {
         warnings.push(format!(
             "{} non-finite points skipped",
@@ -324,19 +451,9 @@ fn fit(points: &[Point3<f64>], frames: Option<&[u32]>, cfg: &PipeFitConfig) -> R
             .map(|p| p.z - seabed.height_at(p.x, p.y) > clearance)
             .collect()
     };
-    let mut cand: Vec<Point3<f64>> = pts
-        .iter()
-        .zip(&above)
-        .filter(|(_, a)| **a)
-        .map(|(p, _)| *p)
-        .collect();
-    let mut cand_frames: Option<Vec<u32>> = pts_frames.as_ref().map(|f| {
-        f.iter()
-            .zip(&above)
-            .filter(|(_, a)| **a)
-            .map(|(i, _)| *i)
-            .collect()
-    });
+    let mut cand: Vec<Point3<f64>> = kept(&pts, &above);
+    let mut cand_frames: Option<Vec<u32>> = pts_frames.as_ref().map(|f| kept(f, &above));
+    let mut cand_axis_from: Option<Vec<bool>> = pts_axis_from.as_ref().map(|f| kept(f, &above));
     // A cloud already cropped to the pipe has no seabed: its "seabed" fit lands on the pipe's
     // flanks with a large scatter, and nothing stands clear of it. Then the whole cloud is the
     // pipe (the cylinder fit's own robustness and inlier test still apply).
@@ -349,6 +466,7 @@ fn fit(points: &[Point3<f64>], frames: Option<&[u32]>, cfg: &PipeFitConfig) -> R
         ));
         cand = pts.clone();
         cand_frames = pts_frames.clone();
+        cand_axis_from = pts_axis_from.clone();
     }
     if cand.is_empty() {
         return Err(no_pipe(n, 0, clearance_mm, ""));
@@ -362,9 +480,13 @@ fn fit(points: &[Point3<f64>], frames: Option<&[u32]>, cfg: &PipeFitConfig) -> R
         ));
     }
 
-    let cyl = cylinder::fit_cylinder(&cand, cfg)
+    let steering: Option<Vec<Point3<f64>>> = cand_axis_from
+        .map(|marks| kept(&cand, &marks))
+        .filter(|s| s.len() >= cfg.min_pipe_points);
+    let fit_set = steering.as_deref().unwrap_or(&cand);
+    let cyl = cylinder::fit_cylinder(fit_set, cfg)
         .ok_or_else(|| no_pipe(n, cand.len(), clearance_mm, ", and no cylinder fits them"))?;
-    if (cyl.inliers as f64) < cfg.min_inlier_fraction * cand.len() as f64
+    if (cyl.inliers as f64) < cfg.min_inlier_fraction * fit_set.len() as f64
         || cyl.inliers < cfg.min_pipe_points
     {
         return Err(no_pipe(
@@ -447,6 +569,16 @@ fn fit(points: &[Point3<f64>], frames: Option<&[u32]>, cfg: &PipeFitConfig) -> R
     })
 }
 
+/// The items whose mark is set.
+fn kept<T: Copy>(items: &[T], marks: &[bool]) -> Vec<T> {
+    items
+        .iter()
+        .zip(marks)
+        .filter(|(_, &m)| m)
+        .map(|(x, _)| *x)
+        .collect()
+}
+
 /// Indices of the points below the clearance that lie on the fitted cylinder's top
 /// (within `shell_top_clock_deg` of it and within five robust sigmas of its radius, at least
 /// `surface_band_mm`).
@@ -524,6 +656,8 @@ fn check_config(cfg: &PipeFitConfig) -> Result<()> {
         ("flange_min_length_mm", cfg.flange_min_length_mm),
         ("edge_margin_mm", cfg.edge_margin_mm),
         ("end_rim_mm", cfg.end_rim_mm),
+        ("round_axis_end_margin_mm", cfg.round_axis_end_margin_mm),
+        ("round_axis_min_change_mm", cfg.round_axis_min_change_mm),
         ("shell_min_factor", cfg.shell_min_factor),
         ("min_inlier_fraction", cfg.min_inlier_fraction),
         ("end_min_density_fraction", cfg.end_min_density_fraction),

@@ -2,10 +2,11 @@
 //! motion → pipe model → output files. Each stage is called through its module's public API.
 use crate::assess::frame::wrap180;
 use crate::assess::{
-    assess_states, find_defects, fit_centreline, fit_pipe_profiles, measure_block, section_ovality,
-    significant_curves, unroll, BlockConfig, CentrelineConfig, CentrelineModel, Defect,
-    DefectConfig, OvalSurfaceFrame, Ovality, OvalityConfig, PipeFitConfig, PipeFrame, PipeModel,
-    Segment, StateAssessment, StateConfig, StraightFrame, UnrollConfig, UnrolledSurface,
+    assess_states, find_defects, fit_centreline, fit_pipe_profiles, measure_block,
+    refit_axis_about_round_sections, section_ovality, significant_curves, unroll, BlockConfig,
+    CentrelineConfig, CentrelineModel, Defect, DefectConfig, OvalSurfaceFrame, Ovality,
+    OvalityConfig, PipeFitConfig, PipeFrame, PipeModel, Segment, StateAssessment, StateConfig,
+    StraightFrame, UnrollConfig, UnrolledSurface,
 };
 use crate::calib::CalibrationFile;
 use crate::camera::CameraModel;
@@ -477,6 +478,37 @@ pub fn reconstruct(
             }
         }
     });
+    // A straight pipe's axis is one line: out-of-round sections would pull it off the round
+    // ones, so it is refitted to those.
+    let pipe = match (&centreline, pipe) {
+        (None, Some(m)) => match refit_axis_about_round_sections(
+            &world,
+            Some(&frames),
+            &m,
+            &cfg.pipe,
+            &cfg.unroll,
+            &cfg.ovality,
+        ) {
+            Ok(Some((refit, _))) => {
+                warnings.extend(
+                    refit
+                        .warnings
+                        .iter()
+                        .filter(|w| !m.warnings.contains(w))
+                        .cloned(),
+                );
+                Some(refit)
+            }
+            Ok(None) => Some(m),
+            Err(e) => {
+                warnings.push(format!(
+                    "pipe axis not refitted about the round sections: {e}"
+                ));
+                Some(m)
+            }
+        },
+        (_, pipe) => pipe,
+    };
     let straight_frame = pipe.as_ref().map(StraightFrame::new);
     // One frame for every surface stage: the centreline when the pipe bends, else the axis.
     let frame: Option<&dyn PipeFrame> = match (&centreline, &straight_frame) {
