@@ -1140,6 +1140,35 @@ fn a_growths_far_flank_hidden_from_the_scanner_is_placed_from_the_line_of_sight(
     assert_all_within_targets_on(&scene, &s.defects, &seen, R110);
 }
 
+/// Pipeline-a-defects' A4 on the top: a flat-topped growth 30 × 35 × 5 mm with a 1.2 mm rim at
+/// clock 0 on OD 50 (80° of arc), seen from 0.3 m above the axis. Both clock walls face away
+/// from the scanner and the growth hides the surface beyond them; a top point a little under
+/// the plateau beside one gap passed for a wall point, and the crossing was interpolated
+/// across the whole gap. No wall of a defect is wider than the narrowest room any of its
+/// crossings leaves, so the clock crossings are bounded by the axial ones.
+#[test]
+fn a_growth_on_the_top_with_both_clock_walls_hidden_keeps_its_width() {
+    let mut s = Scan::base(vec![section(0.12, R50)]);
+    s.defects = vec![DefectSpec::flat(
+        "A4",
+        scene::DefectKind::Attachment,
+        0.060,
+        0.0,
+        0.030,
+        0.035,
+        5.0e-3,
+        1.2e-3,
+    )];
+    s.across_step_m = 0.25e-3;
+    s.profile_step_m = 0.3e-3;
+    s.seed = 5;
+    let scene = s.scene();
+    let (points, origins): (Vec<Point3<f64>>, Vec<Point3<f64>>) =
+        s.cloud_seen_from(&scene).into_iter().unzip();
+    let run = assess_seen_from(&points, Some(&origins));
+    assert_all_within_targets_on(&scene, &s.defects, &run, R50);
+}
+
 /// A section flattened by 1 mm (2 % of OD 50, major axis across) between two round ones,
 /// which set the pipe's cylinder: against it the flattened section's flanks stand up to
 /// 0.5 mm proud of its top (on the rendered `ovality-a` run the round search reported a

@@ -630,6 +630,9 @@ struct Edge {
     /// A crossing no point showed, placed in a gap: the higher side's last point and the
     /// lower side's first one.
     hidden: Option<HiddenGap>,
+    /// A crossing interpolated across a gap from a growth's top point that reads below the
+    /// plateau (taken for a point on the wall): the gap and that point's value.
+    wall_seen: Option<(HiddenGap, f64)>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -744,18 +747,57 @@ impl Ctx<'_> {
         Some((s - s0, wrap180(clock - c0).to_radians() * radius))
     }
 
+    /// How wide a wall the data leave room for at crossing `e` on the `dir` side of a strip:
+    /// a hidden one's gap; at a seen one, from the last point still on the plateau to the
+    /// first on the surface beyond (the same two bounds, with the wall's own points between
+    /// them). `None` when the crossing was not found.
+    fn wall_room(
+        &self,
+        e: &Edge,
+        dir: f64,
+        strip: &[Local],
+        axial: bool,
+        peak: f64,
+    ) -> Option<f64> {
+        let coord = |p: &Local| if axial { p.x } else { p.y };
+        let clear = 3.0 * self.noise;
+        if let Some(g) = e.hidden {
+            return Some((g.low - g.high).abs());
+        }
+        if !e.found {
+            return None;
+        }
+        let plateau = strip
+            .iter()
+            .filter(|p| dir * (coord(p) - e.pos) < 0.0 && p.v >= peak - clear)
+            .map(|p| dir * coord(p))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let surface = strip
+            .iter()
+            .filter(|p| dir * (coord(p) - e.pos) > 0.0 && p.v <= clear)
+            .map(|p| dir * coord(p))
+            .fold(f64::INFINITY, f64::min);
+        let room = surface - plateau;
+        room.is_finite().then_some(room)
+    }
+
     /// Re-places the two crossings of one direction that no point showed (`hidden_crossing`'s
-    /// gap middles) from what hid them. The wall of a gap is taken as wide as the room the
-    /// data leave for the pair's narrower wall (a wall seen edge-on leaves a gap about its own
-    /// width; a seen one lies between the plateau's last point and the surface's first). Where the line
-    /// of sight from a gap's first point on the lower side (the surface beyond a growth, a
-    /// dent's floor) passes over the gap, whatever hid the gap stood below that line: the
-    /// wall's upper corner lies between the higher side's last point and where the line
-    /// reaches the higher side's level, and its foot at or before that first point; the
-    /// crossing is half a wall beyond the corner's middle. With a single gap in the pair the
+    /// gap middles) from what hid them. `wall` (None when a crossing of the pair was not found)
+    /// bounds the wall's width: the narrowest room the data leave at any of the defect's four
+    /// crossings (a wall seen edge-on leaves a gap about its own width; a seen one lies between
+    /// the plateau's last point and the surface's first), the walls of one defect being taken
+    /// alike. Where the line of sight from a gap's first point on the lower side (the surface
+    /// beyond a growth, a dent's floor) passes over the gap, whatever hid the gap stood below
+    /// that line: the wall's upper corner lies between the higher side's last point and where
+    /// the line reaches the higher side's level, and its foot at or before that first point;
+    /// the crossing is half a wall beyond the corner's middle. With a single gap in the pair the
     /// line still bounds the crossing: at most where the line has risen to half maximum, and
     /// the middle of [last point, that bound] is taken. Gaps the line does not pass over keep
-    /// their middles.
+    /// their middles. A growth's crossing interpolated from a top point under the plateau
+    /// across a gap wider than twice the wall is mostly shadow, not wall: from that point, half
+    /// maximum lies at most its share of the wall above half maximum further on (A4 on the top
+    /// of OD 50, both clock walls hidden under a 5 mm overhang: a 5.7 mm gap interpolated put
+    /// the width 3.75 mm out).
     fn place_hidden_pair(
         &self,
         pair: [Edge; 2],
@@ -763,36 +805,9 @@ impl Ctx<'_> {
         axial: bool,
         (half, peak, sign): (f64, f64, f64),
         frame: (f64, f64, f64),
+        wall: Option<f64>,
     ) -> [Edge; 2] {
         let coord = |p: &Local| if axial { p.x } else { p.y };
-        // How wide a wall the data leave room for at each crossing: a hidden one's gap; at a
-        // seen one, from the last point still on the plateau to the first on the surface
-        // beyond (the same two bounds, with the wall's own points between them).
-        let clear = 3.0 * self.noise;
-        let wall_room = |e: &Edge, dir: f64| -> Option<f64> {
-            if let Some(g) = e.hidden {
-                return Some((g.low - g.high).abs());
-            }
-            if !e.found {
-                return None;
-            }
-            let plateau = strip
-                .iter()
-                .filter(|p| dir * (coord(p) - e.pos) < 0.0 && p.v >= peak - clear)
-                .map(|p| dir * coord(p))
-                .fold(f64::NEG_INFINITY, f64::max);
-            let surface = strip
-                .iter()
-                .filter(|p| dir * (coord(p) - e.pos) > 0.0 && p.v <= clear)
-                .map(|p| dir * coord(p))
-                .fold(f64::INFINITY, f64::min);
-            let room = surface - plateau;
-            room.is_finite().then_some(room)
-        };
-        let wall = match (wall_room(&pair[0], -1.0), wall_room(&pair[1], 1.0)) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            _ => None,
-        };
         // The line of sight from the gap's lower-side point, where it stands at `level` off the
         // nominal surface: its distance from the higher side's last point toward the gap.
         let sight_at = |g: &HiddenGap, level: f64| -> Option<f64> {
@@ -802,6 +817,20 @@ impl Ctx<'_> {
             Some(((if axial { x } else { y }) - g.high) * toward)
         };
         pair.map(|edge| {
+            if let (Some((g, v_in)), Some(w)) = (edge.wall_seen, wall) {
+                // From a point on a wall no wider than `w`, half maximum lies at most the
+                // rest of the wall's share above it further on.
+                let toward = (g.low - g.high).signum();
+                let reach = ((v_in - half) / peak).clamp(0.0, 1.0) * w;
+                let gap = (g.low - g.high).abs();
+                if gap > 2.0 * w && reach < (edge.pos - g.high) * toward {
+                    return Edge {
+                        pos: g.high + toward * reach,
+                        sigma: reach / 12f64.sqrt(),
+                        ..edge
+                    };
+                }
+            }
             let Some(g) = edge.hidden else {
                 return edge;
             };
@@ -932,6 +961,7 @@ impl Ctx<'_> {
             sigma: 0.0,
             found: false,
             hidden: None,
+            wall_seen: None,
         });
         // Passes 1–2 place the extents (the second on strips centred by the first); then the
         // peak is refitted on the central part of the half-maximum footprint, where a smooth
@@ -994,9 +1024,20 @@ impl Ctx<'_> {
             let local_frame = (s0, c0, radius);
             let levels = (half, peak, sign);
             let [e0, e1, e2, e3] = edges;
-            let [e0, e1] = self.place_hidden_pair([e0, e1], &along_pts, true, levels, local_frame);
+            // A defect's walls are taken alike: none wider than the narrowest room any of its
+            // crossings leaves. A pair with a crossing not found keeps its own gaps' middles.
+            let rooms = [
+                self.wall_room(&e0, -1.0, &along_pts, true, peak),
+                self.wall_room(&e1, 1.0, &along_pts, true, peak),
+                self.wall_room(&e2, -1.0, &across_pts, false, peak),
+                self.wall_room(&e3, 1.0, &across_pts, false, peak),
+            ];
+            let narrowest = rooms.iter().flatten().copied().reduce(f64::min);
+            let wall = |a: usize| rooms[a].and(rooms[a + 1]).and(narrowest);
+            let [e0, e1] =
+                self.place_hidden_pair([e0, e1], &along_pts, true, levels, local_frame, wall(0));
             let [e2, e3] =
-                self.place_hidden_pair([e2, e3], &across_pts, false, levels, local_frame);
+                self.place_hidden_pair([e2, e3], &across_pts, false, levels, local_frame, wall(2));
             edges = [e0, e1, e2, e3];
             xc = 0.5 * (edges[0].pos + edges[1].pos);
             yc = 0.5 * (edges[2].pos + edges[3].pos);
@@ -1240,6 +1281,7 @@ fn half_max_edge(
         sigma: 0.0,
         found: false,
         hidden: None,
+        wall_seen: None,
     };
     if rough.len() < 3 {
         return hidden_crossing(&side, dir, half, peak, outermost, rim).unwrap_or(not_found);
@@ -1287,6 +1329,7 @@ fn half_max_edge(
         sigma,
         found: beyond,
         hidden: None,
+        wall_seen: None,
     }
 }
 
@@ -1392,10 +1435,17 @@ fn hidden_crossing(
         (outermost, inner, next, next_v)
     };
     let gap = (next - outermost).abs();
-    let (pos, hidden) = if on_wall(inner, next_v) {
+    let (pos, hidden, wall_seen) = if on_wall(inner, next_v) {
         (
             outermost + (inner - half) / (inner - next_v) * (next - outermost),
             None,
+            rim.raised.then_some((
+                HiddenGap {
+                    high: outermost,
+                    low: next,
+                },
+                inner,
+            )),
         )
     } else {
         let (high, low) = if rim.raised {
@@ -1403,13 +1453,18 @@ fn hidden_crossing(
         } else {
             (next, outermost)
         };
-        (0.5 * (outermost + next), Some(HiddenGap { high, low }))
+        (
+            0.5 * (outermost + next),
+            Some(HiddenGap { high, low }),
+            None,
+        )
     };
     Some(Edge {
         pos,
         sigma: gap / 12f64.sqrt(),
         found: true,
         hidden,
+        wall_seen,
     })
 }
 
