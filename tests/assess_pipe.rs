@@ -419,6 +419,48 @@ fn flanged_pipe_dense_stripes() {
     assert!(model.warnings.is_empty(), "warnings: {:?}", model.warnings);
 }
 
+/// The same cloud gives the same model to the last bit however many threads fit it. Rayon's
+/// parallel reduce pairs partial sums as the threads split the work, so the cylinder's normal
+/// equations differed in their last bits between runs, and through the thresholds after them
+/// curved-b's reported lengths moved by 0.002 mm from one run to the next.
+#[test]
+fn the_pipe_model_does_not_depend_on_the_thread_count() {
+    let scene = Scene::new(3.0, 1.0);
+    let pts = scan(
+        &scene,
+        &ScanSpec {
+            stripe_step: 0.001,
+            rays: 240,
+            noise: 0.0002,
+            outlier_fraction: 0.01,
+            with_pipe: true,
+            seed: 4,
+        },
+    );
+    let fit_with = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("thread pool")
+            .install(|| fit_pipe(&pts, &PipeFitConfig::default()).expect("fit"))
+    };
+    let one = fit_with(1);
+    for threads in [2, 3, 5] {
+        let many = fit_with(threads);
+        assert_eq!(
+            one.diameter_mm.to_bits(),
+            many.diameter_mm.to_bits(),
+            "{threads} threads"
+        );
+        // Through JSON: empty profile bins hold NaN, which no float equals.
+        assert_eq!(
+            serde_json::to_string(&one).expect("json"),
+            serde_json::to_string(&many).expect("json"),
+            "{threads} threads"
+        );
+    }
+}
+
 #[test]
 fn flanged_pipe_sparse_stripes_with_outliers() {
     let scene = Scene::new(3.0, 1.0);

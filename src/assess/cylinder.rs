@@ -181,7 +181,11 @@ fn gn_step(pts: &[Point3<f64>], s: &mut State, c: f64) -> Option<f64> {
             }
             acc
         })
-        .reduce(zero, |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2, a.3 + b.3));
+        // The chunks' sums are added in order: rayon's own reduce pairs them as the threads
+        // happen to split the work, and the last bits, then the fit, differed run to run.
+        .collect::<Vec<Acc>>()
+        .into_iter()
+        .fold(zero(), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2, a.3 + b.3));
     if wsum < 5.0 {
         return None;
     }
@@ -259,7 +263,9 @@ pub(crate) fn fit_cylinder(cand: &[Point3<f64>], cfg: &PipeFitConfig) -> Option<
                 (0, 0.0)
             }
         })
-        .reduce(|| (0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+        .collect::<Vec<_>>()
+        .into_iter()
+        .fold((0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
     Some(Cylinder {
         point: s.p,
         direction: s.d,
