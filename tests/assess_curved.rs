@@ -5,8 +5,10 @@
 use nalgebra::{Point3, Vector3};
 use rayon::prelude::*;
 use uwsld::assess::{
-    fit_centreline, fit_pipe_profiles, CentrelineConfig, PipeFitConfig, PipeFrame, SegmentKind,
+    find_defects, fit_centreline, fit_pipe_profiles, unroll, CentrelineConfig, DefectConfig,
+    PipeFitConfig, PipeFrame, SegmentKind, StraightFrame, UnrollConfig,
 };
+use uwsld::sim::curved::{BendPiece, BendSpec};
 use uwsld::sim::{plan, Plan, Scene, SimOptions};
 
 fn plan_of(scenario: &str) -> Plan {
@@ -222,6 +224,60 @@ fn a_straight_pipe_is_left_to_the_straight_fit() {
         "a straight pipe taken as curved: {:?}",
         got.map(|m| m.max_deviation_from_chord_mm)
     );
+}
+
+/// Pipeline A bent by a 39 m radius (sagitta 0.8 mm over its 0.5 m; the fused poses bend
+/// pipeline-a-defects' cloud by about 0.6 mm). Unrolled about its chord, the surface stands off
+/// by more than the defect search's 0.25 mm floor where the flanks run off the chord; the
+/// default configuration takes the centreline, about which the surface stays within it, and
+/// the defect-free pipe shows no defect.
+#[test]
+fn a_gently_bent_pipe_is_unrolled_about_its_centreline() {
+    let p = plan_of("pipeline-a");
+    let mut spec = p.scene.spec().clone();
+    let pipe = spec.pipe.as_mut().expect("pipe");
+    pipe.bend = Some(BendSpec {
+        pieces: vec![BendPiece {
+            length_m: 0.6,
+            curvature_per_m: 8.0 * 0.8e-3 / 0.5f64.powi(2),
+        }],
+    });
+    let scene = Scene::new(&spec);
+    let [lo, hi] = scene.pipe_axial_extent();
+    let y = p.traj.position(p.t_first).y;
+    let (pts, frames) = scan(&scene, y, [lo - 0.03, hi + 0.03], 0.3e-3, 0.08e-3);
+    let straight = fit_pipe_profiles(&pts, &frames, &PipeFitConfig::default()).unwrap();
+    // The 99th percentile of the sections' cell deviations.
+    let p99 = |s: &uwsld::assess::UnrolledSurface| {
+        let cols = s.axial_mm.len();
+        let mut v: Vec<f64> = s
+            .deviation_mm
+            .iter()
+            .enumerate()
+            .filter(|(i, d)| d.is_finite() && !s.excluded[i % cols])
+            .map(|(_, d)| d.abs())
+            .collect();
+        v.sort_by(f64::total_cmp);
+        v[(0.99 * (v.len() - 1) as f64) as usize]
+    };
+    let about_chord = StraightFrame::new(&straight);
+    let chord_p99 = p99(&unroll(&pts, &about_chord, &UnrollConfig::default()).unwrap());
+    let centreline = fit_centreline(&pts, Some(&frames), &straight, &CentrelineConfig::default())
+        .unwrap()
+        .expect("a pipe 0.8 mm off its chord is taken as curved");
+    let surface = unroll(&pts, &centreline, &UnrollConfig::default()).unwrap();
+    let found = find_defects(&pts, None, &centreline, &surface, &DefectConfig::default()).unwrap();
+    eprintln!(
+        "deviation from the chord {:.3} mm; 99th percentile of |cell deviation| about the \
+         chord {chord_p99:.3} mm, about the centreline {:.3} mm; {} defects",
+        centreline.max_deviation_from_chord_mm,
+        p99(&surface),
+        found.defects.len()
+    );
+    assert!(chord_p99 > 0.25, "the bend no longer shows about the chord");
+    assert!(p99(&surface) < 0.25);
+    assert!(found.refused.is_none(), "{:?}", found.refused);
+    assert!(found.defects.is_empty(), "{:#?}", found.defects);
 }
 
 #[test]

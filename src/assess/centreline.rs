@@ -30,9 +30,14 @@ use crate::error::{Error, Result};
 #[derive(Debug, Clone, PartialEq)]
 pub struct CentrelineConfig {
     /// The pipe counts as curved when its fitted centreline strays further than this from its
-    /// chord, mm. Default 3: a circular arc of sagitta d over a chord c is 8d²/3c longer than
-    /// the chord, 0.05 mm (0.01 %) for d = 3 mm over 0.5 m, below any length target, while a
-    /// straight pipe's slice centres scatter by ~0.05 mm, far below it.
+    /// chord, mm. Default 0.4. A straight frame off the pipe by d puts up to d of false
+    /// deviation on the unrolled surface, and the defect search flags 0.25 mm: on
+    /// pipeline-a-defects reconstructed with the fused poses, whose cloud sags 0.6 mm over the
+    /// last section, the straight frame (at the former 3 mm) gave 3 false alarms and 1.9 mm of
+    /// false out-of-roundness, the centreline none and 0.05 mm. Every rendered scenario at the
+    /// known speed stays straight even at 0.25 mm (their slice centres scatter by ~0.05 mm).
+    /// The length hardly cares: an arc of sagitta d over a chord c is 8d²/3c longer than the
+    /// chord (0.05 mm for d = 3 mm over 0.5 m).
     pub min_chord_deviation_mm: f64,
     /// Length of a slice along the pipe, mm. Default 10: holds ~30 profiles of a 0.3 mm-spaced
     /// scan, and a 1 m bend turns only 0.6° over it.
@@ -83,7 +88,7 @@ pub struct CentrelineConfig {
 impl Default for CentrelineConfig {
     fn default() -> Self {
         Self {
-            min_chord_deviation_mm: 3.0,
+            min_chord_deviation_mm: 0.4,
             slice_mm: 10.0,
             slice_step_mm: 5.0,
             min_slice_points: 30,
