@@ -402,15 +402,12 @@ pub fn refit_axis_about_round_sections(
     if moved <= cfg.round_axis_min_change_mm {
         return Ok(None);
     }
-    let named: Vec<String> = out_of_round
-        .iter()
-        .map(|&i| {
-            let o = ovality[i].map_or(f64::NAN, |o| o.out_of_roundness_mm);
-            format!("segment {} ({o:.2} mm)", i + 1)
-        })
-        .collect();
+    // Named without figures: the reported out-of-roundness is read again about the new axis,
+    // with the defects left out.
+    let named: Vec<String> = out_of_round.iter().map(|i| (i + 1).to_string()).collect();
     refit.warnings.push(format!(
-        "out of round: {}; the pipe axis is fitted to the round sections alone",
+        "segment(s) {} out of round (see the segment table): the pipe axis is fitted to the \
+         round sections alone",
         named.join(", ")
     ));
     Ok(Some((refit, out_of_round)))
