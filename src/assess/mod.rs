@@ -366,31 +366,30 @@ pub fn refit_axis_about_round_sections(
     if out_of_round.is_empty() || !round_seen {
         return Ok(None);
     }
-    let margin = cfg.round_axis_end_margin_mm;
-    let round: Vec<(f64, f64)> = model
+    let round: Vec<&Segment> = model
         .segments
         .iter()
         .enumerate()
         .filter(|(i, seg)| seg.kind == SegmentKind::Section && !out_of_round.contains(i))
-        .map(|(_, seg)| (seg.start_mm + margin, seg.end_mm - margin))
+        .map(|(_, seg)| seg)
         .collect();
+    let margin = cfg.round_axis_end_margin_mm;
     let axis_from: Vec<bool> = points
         .iter()
         .map(|p| {
-            frame
-                .to_pipe(p)
-                .is_some_and(|(s, _, _)| round.iter().any(|&(a, b)| s >= a && s <= b))
+            frame.to_pipe(p).is_some_and(|(s, _, _)| {
+                round
+                    .iter()
+                    .any(|seg| s >= seg.start_mm + margin && s <= seg.end_mm - margin)
+            })
         })
         .collect();
     let mut refit = fit_pipe_with_axis_from(points, frames, &axis_from, cfg)?;
     // How far the refit moves each round section's diameter (its segment holding the
     // section's middle).
-    let moved = model
-        .segments
+    let moved = round
         .iter()
-        .enumerate()
-        .filter(|(i, seg)| seg.kind == SegmentKind::Section && !out_of_round.contains(i))
-        .filter_map(|(_, seg)| {
+        .filter_map(|seg| {
             let mid = 0.5 * (seg.start_mm + seg.end_mm);
             refit
                 .segments
