@@ -576,6 +576,17 @@ fn three_sections_between_flanges() -> Scan {
     ])
 }
 
+/// [`three_sections_between_flanges`] with its segments ovalised as given, cast with `seed`:
+/// the scene and its cloud.
+fn ovalised_scan(ovality: Vec<Option<OvalitySpec>>, seed: u64) -> (Scene, Vec<Point3<f64>>) {
+    let mut s = three_sections_between_flanges();
+    s.ovality = ovality;
+    s.seed = seed;
+    let scene = s.scene();
+    let points = s.cloud(&scene);
+    (scene, points)
+}
+
 /// An out-of-roundness of `mm` (D_max − D_min) with its major axis at `axis_deg`.
 fn oval(mm: f64, axis_deg: f64) -> Option<OvalitySpec> {
     Some(OvalitySpec {
@@ -590,11 +601,7 @@ fn oval(mm: f64, axis_deg: f64) -> Option<OvalitySpec> {
 /// within 5°, and the ovality poses as no defect.
 #[test]
 fn each_sections_out_of_roundness_is_measured_and_ovality_is_no_defect() {
-    let mut s = three_sections_between_flanges();
-    s.ovality = vec![None, None, oval(1.0, 0.0), None, oval(0.6, 45.0)];
-    s.seed = 7;
-    let scene = s.scene();
-    let points = s.cloud(&scene);
+    let (_, points) = ovalised_scan(vec![None, None, oval(1.0, 0.0), None, oval(0.6, 45.0)], 7);
     let run = assess(&points);
     let found = section_ovality(
         &points,
@@ -648,11 +655,8 @@ fn each_sections_out_of_roundness_is_measured_and_ovality_is_no_defect() {
 /// own, its diameter is within 0.05 mm and the axis within 0.05 mm of the truth.
 #[test]
 fn out_of_round_sections_do_not_pull_the_axis_off_the_round_ones() {
-    let mut s = three_sections_between_flanges();
-    s.ovality = vec![None, None, oval(1.0, 90.0), None, oval(0.5, 30.0)];
-    s.seed = 9;
-    let scene = s.scene();
-    let points = s.cloud(&scene);
+    let (scene, points) =
+        ovalised_scan(vec![None, None, oval(1.0, 90.0), None, oval(0.5, 30.0)], 9);
     let cfg = PipeFitConfig::default();
     let first = fit_pipe(&points, &cfg).expect("fit");
     let (refit, out_of_round) = refit_axis_about_round_sections(
@@ -1177,11 +1181,7 @@ fn a_growth_on_the_top_with_both_clock_walls_hidden_keeps_its_width() {
 /// is found.
 #[test]
 fn a_flattened_sections_flanks_are_no_growth_about_its_fitted_cross_section() {
-    let mut s = three_sections_between_flanges();
-    s.ovality = vec![None, None, oval(1.0, 90.0), None, None];
-    s.seed = 3;
-    let scene = s.scene();
-    let points = s.cloud(&scene);
+    let (_, points) = ovalised_scan(vec![None, None, oval(1.0, 90.0), None, None], 3);
     let run = assess(&points);
     let round = StraightFrame::new(&run.model);
     let cfg = OvalityConfig::default();

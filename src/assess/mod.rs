@@ -351,6 +351,15 @@ pub fn refit_axis_about_round_sections(
     unroll_cfg: &UnrollConfig,
     ovality_cfg: &OvalityConfig,
 ) -> Result<Option<(PipeModel, Vec<usize>)>> {
+    // One section cannot be both the round one and an out-of-round one: no need to look.
+    let sections = model
+        .segments
+        .iter()
+        .filter(|seg| seg.kind == SegmentKind::Section)
+        .count();
+    if sections < 2 {
+        return Ok(None);
+    }
     let frame = StraightFrame::new(model);
     let surface = unroll(points, &frame, unroll_cfg)?;
     let ovality = section_ovality(points, &frame, &surface, &model.segments, &[], ovality_cfg)?;
