@@ -1237,3 +1237,68 @@ fn a_flattened_sections_flanks_are_no_growth_about_its_fitted_cross_section() {
     );
     assert!(after < 0.1, "{after:.3} mm");
 }
+
+/// B1's −axial edge on the rendered pipeline-b-defects: the profile whose sheet straddled the
+/// opening's edge from the surface side is missing there (the part of the sheet that fell into
+/// the hole made a second peak in each column, which the stripe rejects as a reflection), and
+/// the next one, just inside, read 1.0–1.35 mm deep (its tail lit the edge). Counting points
+/// took the missing profile for hole: the edge came out 0.35 mm outward. A cast B1 (OD 60,
+/// 5 mm wall, 15 × 13 mm at −15°, profiles 0.3 mm apart) gets the same at both axial edges,
+/// with a sheet 0.3 mm thick: columns on the surface within that of the edge along the axis
+/// are lost, those over the hole within it read 1.2 mm deep. A lost profile lay on the surface
+/// or over the hole alike; taking it for hole makes the opening up to two spacings too long.
+#[test]
+fn a_profile_lost_where_the_sheet_straddles_an_openings_edge_is_not_taken_for_hole() {
+    const SHEET_M: f64 = 0.3e-3;
+    let r = 0.030;
+    let mut s = Scan::base(vec![section(0.16, r)]);
+    s.across_step_m = 0.3e-3;
+    s.profile_step_m = 0.3e-3;
+    s.noise_m = 0.05e-3;
+    let hole = Hole {
+        axial_m: 0.080,
+        clock_deg: -15.0,
+        length_m: 0.015,
+        width_m: 0.013,
+        wall_m: 0.005,
+    };
+    s.holes = vec![hole.clone()];
+    let scene = s.scene();
+    let mut points = Vec::new();
+    let mut origins = Vec::new();
+    for (p, o) in s.cloud_seen_from(&scene) {
+        // Where the ray met the outer surface (through the opening it went on).
+        let (lp, lo) = (scene.to_local(&p), scene.to_local(&o));
+        let d = lp - lo;
+        let (a, b, c) = (
+            d.yz().norm_squared(),
+            2.0 * lo.yz().dot(&d.yz()),
+            lo.yz().norm_squared() - r * r,
+        );
+        let t = (-b - (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a);
+        let hit = lo + d * t;
+        let clock = Scene::clock_angle(hit.y, hit.z).to_degrees();
+        let at = |dx: f64| in_hole(&hole, &(hit + Vector3::new(dx, 0.0, 0.0)), clock);
+        let near_edge = at(-SHEET_M) != at(0.0) || at(SHEET_M) != at(0.0);
+        let p = match (near_edge, at(0.0)) {
+            (true, false) => continue,
+            (true, true) => {
+                let radial = Vector3::new(0.0, hit.y, hit.z).normalize();
+                scene.from_local(&(hit - radial * 1.2e-3))
+            }
+            _ => p,
+        };
+        points.push(p);
+        origins.push(o);
+    }
+    let run = assess_seen_from(&points, Some(&origins));
+    let f = &run.findings;
+    let t = hole_truth(&hole, "B1");
+    let d = matching(&f.defects, &t).unwrap_or_else(|| panic!("opening not found: {f:#?}"));
+    let (dl, dw, _) = report(&t, d, start_offset_mm(&scene, &run.model));
+    assert!(
+        dl.abs() <= 0.2 && dw.abs() <= 0.3,
+        "opening {dl:.3} × {dw:.3}"
+    );
+    assert_eq!(f.defects.len(), 1, "{:#?}", f.defects);
+}

@@ -19,7 +19,7 @@
 //! - an opening's edges are placed by counting points: with ρ points per mm in a strip beside
 //!   the hole, and N points between a reference position on the surface and the hole centre,
 //!   the edge is N/ρ from the reference. Symmetric noise blurs the edge but does not move it.
-use std::collections::{HashSet, VecDeque};
+use std::collections::{HashMap, HashSet, VecDeque};
 
 use nalgebra::{Point3, SMatrix, SVector};
 use serde::Serialize;
@@ -80,6 +80,13 @@ pub struct DefectConfig {
     /// locate a crossing coarsely; the line fit then uses the points within that position
     /// range. Default 0.2.
     pub edge_band_fraction: f64,
+    /// Half-width along the axis of the strip through an opening's centre whose points place
+    /// its edges round the pipe (at least half a cell), when the frames are known (each
+    /// profile is then counted on its own; without them the strip is `strip_half_mm`). Default
+    /// 1 mm: 6–7 profiles at the simulated runs' 0.3 mm, averaged (one profile's count scatters
+    /// by ±0.15 mm with where its points fall), while an elliptic opening 15 mm long narrows
+    /// by only 0.04 mm on average over the strip.
+    pub opening_across_half_mm: f64,
     /// Margin around a region's cells within which its points are gathered. Default 3 mm.
     pub window_margin_mm: f64,
     /// The margin is at least this many times the region's peak displacement. A growth seen
@@ -123,6 +130,7 @@ impl Default for DefectConfig {
             peak_fit_fraction: 0.8,
             peak_core_fraction: 0.4,
             strip_half_mm: 0.4,
+            opening_across_half_mm: 1.0,
             edge_band_fraction: 0.2,
             window_margin_mm: 3.0,
             window_margin_peaks: 2.5,
@@ -856,6 +864,108 @@ impl Ctx<'_> {
         })
     }
 
+    /// The profiles (frames) crossing the strip `|y − yc| ≤ half` along an opening, from all
+    /// the points gathered round it: where each one's sheet meets the surface (local axial mm)
+    /// and how many of its points in the strip lie on the surface and off it. The points of a
+    /// frame share its camera centre; the sheet meets the surface at a fixed offset from the
+    /// camera along the track (a rigid rig), taken as the strip's surface points' median, so
+    /// a profile is placed even where it showed nothing in the strip or only points off the
+    /// surface, which a tilted sheet shifts along the axis. `None` without sight origins or
+    /// with too few surface points in the strip.
+    fn strip_profiles(
+        &self,
+        gathered: &[Local],
+        (s0, yc, half): (f64, f64, f64),
+        on_surface: f64,
+    ) -> Option<Vec<Profile>> {
+        let sight = self.sight?;
+        let mut id_of: HashMap<[u64; 3], usize> = HashMap::new();
+        let mut profiles: Vec<Profile> = Vec::new();
+        let mut offsets = Vec::new();
+        for p in gathered {
+            let key = self.profile_key(p.index)?;
+            let id = match id_of.get(&key) {
+                Some(&id) => id,
+                None => {
+                    let (camera_s, _, _) = self.frame.to_pipe(&sight[p.index])?;
+                    profiles.push(Profile {
+                        at: camera_s - s0,
+                        surface: 0,
+                        off: 0,
+                    });
+                    id_of.insert(key, profiles.len() - 1);
+                    profiles.len() - 1
+                }
+            };
+            if (p.y - yc).abs() > half {
+                continue;
+            }
+            let profile = &mut profiles[id];
+            if p.v.abs() <= on_surface {
+                profile.surface += 1;
+                offsets.push(p.x - profile.at);
+            } else {
+                profile.off += 1;
+            }
+        }
+        if offsets.len() < 10 {
+            return None;
+        }
+        let offset = median_mut(&mut offsets);
+        for p in &mut profiles {
+            p.at += offset;
+        }
+        Some(profiles)
+    }
+
+    /// The frame a point came from, by its camera centre (shared by the frame's points).
+    fn profile_key(&self, index: usize) -> Option<[u64; 3]> {
+        let c = self.sight?[index];
+        Some([c.x.to_bits(), c.y.to_bits(), c.z.to_bits()])
+    }
+
+    /// An opening's edge around the pipe on the `dir` side, from its surface points `local`
+    /// within `half` of `xc` along the axis (`across`: their arc positions): counted along
+    /// each profile on its own and averaged, when the frames are known. A strip across the
+    /// track holds a varying number of profiles along its length (a yawed track, a tilted
+    /// sheet that moves a profile along the axis with the height of the surface it falls on:
+    /// pipeline-b-defects' B1 has different frames in the strip on its two sides), so one
+    /// density for the strip miscounts; along one profile the points are evenly spaced.
+    fn across_edge(
+        &self,
+        local: &[Local],
+        across: &[f64],
+        (xc, yc, half): (f64, f64, f64),
+        coarse: f64,
+        dir: f64,
+    ) -> Option<(f64, f64)> {
+        if self.sight.is_none() {
+            return count_edge(across, yc, coarse, dir, self.noise);
+        }
+        let mut by_profile: HashMap<[u64; 3], Vec<f64>> = HashMap::new();
+        for p in local.iter().filter(|p| (p.x - xc).abs() <= half) {
+            by_profile
+                .entry(self.profile_key(p.index)?)
+                .or_default()
+                .push(p.y);
+        }
+        let edges: Vec<(f64, f64)> = by_profile
+            .values()
+            .filter_map(|ys| count_edge(ys, yc, coarse, dir, self.noise))
+            .collect();
+        if edges.is_empty() {
+            return count_edge(across, yc, coarse, dir, self.noise);
+        }
+        let n = edges.len() as f64;
+        let mean = edges.iter().map(|e| e.0).sum::<f64>() / n;
+        // The profiles' edges scatter by each one's own count: their spread, or each one's
+        // sigma when a single profile gives no spread.
+        let spread =
+            (edges.iter().map(|e| (e.0 - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+        let own = edges.iter().map(|e| e.1).sum::<f64>() / n;
+        Some((mean, spread.max(own) / n.sqrt()))
+    }
+
     fn touches_edge(&self, cells: &[usize]) -> bool {
         cells.iter().any(|&i| self.grid.on_edge(i))
     }
@@ -1117,10 +1227,11 @@ impl Ctx<'_> {
         // Surface points only: the bore of the hole and anything seen through it would count
         // as surface and pull the edges inward.
         let on_surface = (5.0 * self.noise).max(cfg.threshold_floor_mm);
-        let local: Vec<Local> = self
-            .gather(s0, c0, radius, bb, margin, -1.0)
-            .into_iter()
+        let gathered = self.gather(s0, c0, radius, bb, margin, -1.0);
+        let local: Vec<Local> = gathered
+            .iter()
             .filter(|p| p.v.abs() <= on_surface)
+            .copied()
             .collect();
         let strip = cfg
             .strip_half_mm
@@ -1133,16 +1244,34 @@ impl Ctx<'_> {
                 .filter(|p| (p.y - yc).abs() <= strip)
                 .map(|p| p.x)
                 .collect();
+            // Pooled, a wider strip holds more profiles' worth of varying membership; only
+            // counted per profile is it worth widening.
+            let across_half = if self.sight.is_some() {
+                cfg.opening_across_half_mm.max(s.axial_step_mm)
+            } else {
+                strip.max(s.axial_step_mm)
+            };
             let across: Vec<f64> = local
                 .iter()
-                .filter(|p| (p.x - xc).abs() <= strip.max(s.axial_step_mm))
+                .filter(|p| (p.x - xc).abs() <= across_half)
                 .map(|p| p.y)
                 .collect();
+            // A lost profile's share is given back to the surface.
+            let profiles = self.strip_profiles(&gathered, (s0, yc, strip), on_surface);
+            let axial_edge = |coarse: f64, dir: f64| {
+                let (edge, sigma) = count_edge(&along, xc, coarse, dir, self.noise)?;
+                let Some(p) = profiles.as_deref() else {
+                    return Some((edge, sigma));
+                };
+                let (lost, spacing) = lost_profiles(p, xc, dir);
+                let unknown = lost as f64 * spacing;
+                Some((edge - dir * unknown, sigma.hypot(unknown / 12f64.sqrt())))
+            };
             edges = [
-                count_edge(&along, xc, bb[0], -1.0, self.noise)?,
-                count_edge(&along, xc, bb[1], 1.0, self.noise)?,
-                count_edge(&across, yc, bb[2], -1.0, self.noise)?,
-                count_edge(&across, yc, bb[3], 1.0, self.noise)?,
+                axial_edge(bb[0], -1.0)?,
+                axial_edge(bb[1], 1.0)?,
+                self.across_edge(&local, &across, (xc, yc, across_half), bb[2], -1.0)?,
+                self.across_edge(&local, &across, (xc, yc, across_half), bb[3], 1.0)?,
             ];
             xc = 0.5 * (edges[0].0 + edges[1].0);
             yc = 0.5 * (edges[2].0 + edges[3].0);
@@ -1491,6 +1620,56 @@ fn line_fit(pts: &[(f64, f64)], c0: f64) -> Option<(f64, f64, f64, f64, f64)> {
     Some((alpha, beta, res / (nf - 2.0), sxx, nf))
 }
 
+/// A profile (frame) crossing an opening's axial strip: where its sheet meets the surface
+/// (local axial mm) and its points in the strip on the surface and off it.
+#[derive(Debug, Clone, Copy)]
+struct Profile {
+    at: f64,
+    surface: usize,
+    off: usize,
+}
+
+/// The profiles lost at an opening's edge on the `dir` side of `centre`: coming in from the
+/// surface, those with no point in the strip between the last profile with a point on the
+/// surface and the first with points only off it (a sheet straddling the edge from inside,
+/// its tail on the edge read deep or proud, or fallen into the hole), when that one follows
+/// within `LOST_REACH` spacings. The sheet is about a spacing thick; the profile straddling the
+/// edge from the surface side sees the surface with its centre and the hole with its tail, two
+/// peaks in each column, and the stripe rejects them as a reflection (B1's −axial edge on the
+/// rendered pipeline-b-defects: the profile 0.2 mm before the edge missing, the one 0.1 mm
+/// past it 1.0–1.35 mm deep). So the profile lay on the surface; counting points takes it
+/// for hole, and the edge comes out a spacing outward. With no profile off the surface close
+/// after the last surface one, the empty profiles beyond are the hole itself: none lost.
+/// (lost profiles, spacing mm)
+fn lost_profiles(profiles: &[Profile], centre: f64, dir: f64) -> (usize, f64) {
+    const LOST_REACH: f64 = 2.5;
+    let mut at: Vec<f64> = profiles.iter().map(|p| p.at).collect();
+    at.sort_unstable_by(f64::total_cmp);
+    let mut steps: Vec<f64> = at.windows(2).map(|w| w[1] - w[0]).collect();
+    let spacing = median_mut(&mut steps);
+    if !spacing.is_finite() || spacing <= 0.0 {
+        return (0, 0.0);
+    }
+    let mut side: Vec<&Profile> = profiles
+        .iter()
+        .filter(|p| dir * (p.at - centre) > 0.0)
+        .collect();
+    side.sort_unstable_by(|a, b| (dir * b.at).total_cmp(&(dir * a.at)));
+    let (mut last_surface, mut empty) = (None, 0);
+    for p in side {
+        if p.surface > 0 {
+            last_surface = Some(p.at);
+            empty = 0;
+        } else if p.off > 0 {
+            let near = last_surface.is_some_and(|l| dir * (l - p.at) <= LOST_REACH * spacing);
+            return (if near { empty } else { 0 }, spacing);
+        } else if last_surface.is_some() {
+            empty += 1;
+        }
+    }
+    (0, spacing)
+}
+
 /// An opening's edge on the `dir` side of its centre by counting: `coarse` is the gap's
 /// cell-level edge; the reference sits on the surface beyond it, the plateau density is taken
 /// beyond that, and the edge is the reference moved toward the centre by the count of points
@@ -1527,6 +1706,7 @@ fn check_config(cfg: &DefectConfig) -> Result<()> {
         ("threshold_sigmas", cfg.threshold_sigmas),
         ("seed_sigmas", cfg.seed_sigmas),
         ("strip_half_mm", cfg.strip_half_mm),
+        ("opening_across_half_mm", cfg.opening_across_half_mm),
         ("edge_band_fraction", cfg.edge_band_fraction),
         ("peak_fit_fraction", cfg.peak_fit_fraction),
         ("peak_core_fraction", cfg.peak_core_fraction),
