@@ -1302,3 +1302,61 @@ fn a_profile_lost_where_the_sheet_straddles_an_openings_edge_is_not_taken_for_ho
     );
     assert_eq!(f.defects.len(), 1, "{:#?}", f.defects);
 }
+
+/// seabed-states-a (rendered): one frame read 0.3–0.5 mm deep over a 12 mm arc, a 0.22 mm
+/// long "dent" that no second profile saw. A defect stands beyond the threshold in at least
+/// two frames' points (`DefectConfig::min_frames`). A cast plain pipe with one profile sunk
+/// 1.2 mm over 12 mm of arc (deeper than on the rendered run: a 0.5 mm cell holds one or two
+/// profiles, and the streak must clear the cell medians' threshold) reports nothing, and the
+/// same cloud with the rule off (1) reports dents along that profile.
+#[test]
+fn one_frame_read_deep_is_no_dent() {
+    let mut s = Scan::base(vec![section(0.12, R50)]);
+    s.noise_m = 0.05e-3;
+    s.profile_step_m = 0.3e-3;
+    s.across_step_m = 0.25e-3;
+    let scene = s.scene();
+    let seen = s.cloud_seen_from(&scene);
+    // The profile nearest the middle of the pipe, over ±6 mm of arc round the top.
+    let middle = seen
+        .iter()
+        .min_by(|a, b| {
+            let da = (scene.to_local(&a.0).x - 0.06).abs();
+            let db = (scene.to_local(&b.0).x - 0.06).abs();
+            da.total_cmp(&db)
+        })
+        .map(|(_, o)| *o)
+        .expect("points");
+    let (points, origins): (Vec<Point3<f64>>, Vec<Point3<f64>>) = seen
+        .into_iter()
+        .map(|(p, o)| {
+            let l = scene.to_local(&p);
+            let clock = Scene::clock_angle(l.y, l.z);
+            if o == middle && (clock * R50).abs() <= 6.0e-3 {
+                let radial = Vector3::new(0.0, l.y, l.z).normalize();
+                (scene.from_local(&(l - radial * 1.2e-3)), o)
+            } else {
+                (p, o)
+            }
+        })
+        .unzip();
+    let model = fit_pipe(&points, &PipeFitConfig::default()).expect("pipe fit");
+    let frame = StraightFrame::new(&model);
+    let surface = unroll(&points, &frame, &UnrollConfig::default()).expect("unroll");
+    let found = |min_frames: usize| {
+        let cfg = DefectConfig {
+            min_frames,
+            ..DefectConfig::default()
+        };
+        find_defects(&points, Some(&origins), &frame, &surface, &cfg)
+            .expect("defects")
+            .defects
+    };
+    let kept = found(DefectConfig::default().min_frames);
+    assert!(kept.is_empty(), "{kept:#?}");
+    let one = found(1);
+    assert!(
+        !one.is_empty() && one.iter().all(|d| d.kind == DefectKind::Depression),
+        "{one:#?}"
+    );
+}

@@ -87,6 +87,11 @@ pub struct DefectConfig {
     /// by ±0.15 mm with where its points fall), while an elliptic opening 15 mm long narrows
     /// by only 0.04 mm on average over the strip.
     pub opening_across_half_mm: f64,
+    /// A dent or growth must stand beyond the threshold in the points of at least this many
+    /// frames (told apart by their camera centres; not checked without them). Default 2: one
+    /// frame read 0.3–0.5 mm deep over a 12 mm arc on seabed-states-a, a 0.22 mm long "dent"
+    /// no second profile saw, while the smallest defect worth a report spans tens of profiles.
+    pub min_frames: usize,
     /// Margin around a region's cells within which its points are gathered. Default 3 mm.
     pub window_margin_mm: f64,
     /// The margin is at least this many times the region's peak displacement. A growth seen
@@ -131,6 +136,7 @@ impl Default for DefectConfig {
             peak_core_fraction: 0.4,
             strip_half_mm: 0.4,
             opening_across_half_mm: 1.0,
+            min_frames: 2,
             edge_band_fraction: 0.2,
             window_margin_mm: 3.0,
             window_margin_peaks: 2.5,
@@ -431,6 +437,9 @@ pub fn find_defects(
             .iter()
             .any(|&i| sign * surface.deviation_mm[i] > seed(i))
         {
+            continue;
+        }
+        if ctx.frames_beyond(&dominant, sign, &thr) < cfg.min_frames {
             continue;
         }
         if let Some(d) = ctx.measure_bump(&cells, sign) {
@@ -918,6 +927,27 @@ impl Ctx<'_> {
         Some(profiles)
     }
 
+    /// How many frames (told apart by camera centre) have points beyond the threshold `thr`
+    /// of their cell, on the `sign` side, in `cells`. `usize::MAX` without sight origins: the
+    /// frames are not known.
+    fn frames_beyond(&self, cells: &[usize], sign: f64, thr: &dyn Fn(usize) -> f64) -> usize {
+        if self.sight.is_none() {
+            return usize::MAX;
+        }
+        let cells: HashSet<usize> = cells.iter().copied().collect();
+        let frames: HashSet<[u64; 3]> = self
+            .pts
+            .iter()
+            .filter_map(|p| {
+                let i = self.cell_of(p.s, p.clock)?;
+                (cells.contains(&i) && sign * p.dev > thr(i))
+                    .then(|| self.profile_key(p.index))
+                    .flatten()
+            })
+            .collect();
+        frames.len()
+    }
+
     /// The frame a point came from, by its camera centre (shared by the frame's points).
     fn profile_key(&self, index: usize) -> Option<[u64; 3]> {
         let c = self.sight?[index];
@@ -930,7 +960,8 @@ impl Ctx<'_> {
     /// track holds a varying number of profiles along its length (a yawed track, a tilted
     /// sheet that moves a profile along the axis with the height of the surface it falls on:
     /// pipeline-b-defects' B1 has different frames in the strip on its two sides), so one
-    /// density for the strip miscounts; along one profile the points are evenly spaced.
+    /// density for the strip miscounts; along one profile the points are evenly spaced. A
+    /// still camera (rotation mode) gives every point one centre, and the strip is pooled.
     fn across_edge(
         &self,
         local: &[Local],

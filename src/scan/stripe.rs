@@ -115,20 +115,21 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
     // 50 DN under the tops on either side), the bright side alone would reject the column. On
     // the block that lost the last 3–25 columns of a top at its side edges.
     let mut second = vec![f32::MIN; w];
-    for (r, row) in px.chunks_exact(w).take(h).enumerate() {
-        let above = r.checked_sub(gap).map(|a| &px[a * w..(a + 1) * w]);
-        let below = (r + gap < h).then(|| &px[(r + gap) * w..(r + gap + 1) * w]);
+    // Within `gap` rows of the top or bottom there is one side only, and a step in ambient
+    // light there passes for a peak: on pipeline-b-defects at 1280×960 the bright flange rim in
+    // the last rows under its dark face stood 41 DN "above" the face and threw away the dim
+    // stripe on the pipe's flank in the same columns (177 columns a frame; a false opening).
+    for (r, row) in px.chunks_exact(w).take(h).enumerate().skip(gap) {
+        if r + gap >= h {
+            break;
+        }
+        let above = &px[(r - gap) * w..(r - gap + 1) * w];
+        let below = &px[(r + gap) * w..(r + gap + 1) * w];
         for (c, ((s, &br), &v)) in second.iter_mut().zip(&best_row).zip(row).enumerate() {
             if (r as u32).abs_diff(br) as usize <= gap {
                 continue;
             }
-            let local = match (above, below) {
-                (Some(a), Some(b)) => a[c].max(b[c]),
-                (Some(a), None) => a[c],
-                (None, Some(b)) => b[c],
-                (None, None) => 0.0,
-            };
-            let prominence = v - local;
+            let prominence = v - above[c].max(below[c]);
             if prominence > *s {
                 *s = prominence;
             }
@@ -327,6 +328,32 @@ mod tests {
         let (pts, rej) = extract_stripe(&f, &StripeConfig::default());
         assert_eq!(rej.reflection, 0, "{rej:?}");
         assert_eq!(pts.len(), w - 4);
+    }
+
+    #[test]
+    fn a_bright_band_at_the_image_border_is_no_reflection() {
+        // As on pipeline-b-defects at 1280×960: a dim stripe (40 DN over 20) on the pipe's
+        // flank, and in the last rows of the image a flange rim 50 DN brighter than its dark
+        // face above. Within `gap` rows of the border the rim has no second side to stand
+        // above; measured against the face alone it passed for a peak and threw the stripe
+        // away in every such column.
+        let (w, h) = (30, 80);
+        let mut f = frame_with_stripe(w, h, |_| 30.0, 1.2);
+        for c in 0..w {
+            for r in 0..h {
+                let v = &mut f.pixels[r * w + c];
+                *v = 20.0 + (*v - 20.0) * 40.0 / 180.0;
+                if r >= h - 4 {
+                    *v = 55.0;
+                } else if r >= h - 16 {
+                    *v = 5.0;
+                }
+            }
+        }
+        let (pts, rej) = extract_stripe(&f, &StripeConfig::default());
+        assert_eq!(rej.reflection, 0, "{rej:?}");
+        assert_eq!(pts.len(), w - 4);
+        assert!(pts.iter().all(|p| (p.v - 30.0).abs() < 0.05), "{pts:?}");
     }
 
     #[test]
