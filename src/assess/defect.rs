@@ -439,7 +439,7 @@ pub fn find_defects(
         {
             continue;
         }
-        if ctx.frames_beyond(&dominant, sign, &thr) < cfg.min_frames {
+        if !ctx.seen_by_frames(&dominant, sign, &thr, cfg.min_frames) {
             continue;
         }
         if let Some(d) = ctx.measure_bump(&cells, sign) {
@@ -927,25 +927,47 @@ impl Ctx<'_> {
         Some(profiles)
     }
 
-    /// How many frames (told apart by camera centre) have points beyond the threshold `thr`
-    /// of their cell, on the `sign` side, in `cells`. `usize::MAX` without sight origins: the
-    /// frames are not known.
-    fn frames_beyond(&self, cells: &[usize], sign: f64, thr: &dyn Fn(usize) -> f64) -> usize {
-        if self.sight.is_none() {
-            return usize::MAX;
+    /// Whether at least `enough` frames (told apart by camera centre) have points beyond the
+    /// threshold `thr` of their cell, on the `sign` side, in `cells`. True without sight
+    /// origins: the frames are not known. Only the points within the cells' axial span are
+    /// looked at (they are sorted by axial position).
+    fn seen_by_frames(
+        &self,
+        cells: &[usize],
+        sign: f64,
+        thr: &dyn Fn(usize) -> f64,
+        enough: usize,
+    ) -> bool {
+        if self.sight.is_none() || enough == 0 {
+            return true;
         }
-        let cells: HashSet<usize> = cells.iter().copied().collect();
-        let frames: HashSet<[u64; 3]> = self
-            .pts
+        let s = self.surface;
+        let cols = s.cols();
+        let (lo, hi) = cells
             .iter()
-            .filter_map(|p| {
-                let i = self.cell_of(p.s, p.clock)?;
-                (cells.contains(&i) && sign * p.dev > thr(i))
-                    .then(|| self.profile_key(p.index))
-                    .flatten()
-            })
-            .collect();
-        frames.len()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &i| {
+                let x = s.axial_mm[i % cols];
+                (lo.min(x), hi.max(x))
+            });
+        let half = 0.5 * s.axial_step_mm;
+        let first = self.pts.partition_point(|p| p.s < lo - half);
+        let last = self.pts.partition_point(|p| p.s <= hi + half);
+        let cells: HashSet<usize> = cells.iter().copied().collect();
+        let mut frames: HashSet<[u64; 3]> = HashSet::new();
+        for p in &self.pts[first..last.max(first)] {
+            let Some(i) = self.cell_of(p.s, p.clock) else {
+                continue;
+            };
+            if cells.contains(&i) && sign * p.dev > thr(i) {
+                if let Some(key) = self.profile_key(p.index) {
+                    frames.insert(key);
+                    if frames.len() >= enough {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
     }
 
     /// The frame a point came from, by its camera centre (shared by the frame's points).
