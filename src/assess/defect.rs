@@ -19,6 +19,10 @@
 //! - an opening's edges are placed by counting points: with ρ points per mm in a strip beside
 //!   the hole, and N points between a reference position on the surface and the hole centre,
 //!   the edge is N/ρ from the reference. Symmetric noise blurs the edge but does not move it.
+//!   When the frames are known (each point's camera centre), the edges round the pipe are
+//!   counted along each profile and averaged, and along the axis a profile lost where the
+//!   sheet straddled the edge is counted as surface;
+//! - a dent or growth must stand out in the points of at least two frames.
 use std::collections::{HashMap, HashSet, VecDeque};
 
 use nalgebra::{Point3, SMatrix, SVector};
