@@ -55,6 +55,9 @@ struct Scan {
     /// Yaw of the pipe axis from world x.
     yaw_deg: f64,
     dropouts: bool,
+    /// Sigma of an offset along the rays common to all the points of one profile (each
+    /// frame's pose and laser plane are a little off; 0: none).
+    profile_jitter_m: f64,
     seed: u64,
     /// Out-of-roundness of each segment by index (missing: round).
     ovality: Vec<Option<OvalitySpec>>,
@@ -101,6 +104,7 @@ impl Scan {
             seen_deg: 65.0,
             yaw_deg: 2.0,
             dropouts: true,
+            profile_jitter_m: 0.0,
             seed: 1,
             ovality: Vec::new(),
         }
@@ -190,6 +194,14 @@ impl Scan {
             .flat_map_iter(|k| {
                 let mut rng = ChaCha8Rng::seed_from_u64(self.seed * 1_000_003 + k as u64);
                 let gauss = Normal::new(0.0, self.noise_m.max(1e-12)).expect("sigma");
+                // Drawn only when asked for, so that every other scan keeps its noise.
+                let jitter = if self.profile_jitter_m > 0.0 {
+                    Normal::new(0.0, self.profile_jitter_m)
+                        .expect("sigma")
+                        .sample(&mut rng)
+                } else {
+                    0.0
+                };
                 let x = x0 + k as f64 * self.profile_step_m;
                 let origin = scanner_above(scene, x);
                 // A few profiles lose a run of columns (glare, a dropped stripe segment).
@@ -235,7 +247,7 @@ impl Scan {
                             }
                         }
                     }
-                    out.push((p + ray * gauss.sample(&mut rng), origin));
+                    out.push((p + ray * (gauss.sample(&mut rng) + jitter), origin));
                 }
                 out
             })
@@ -1171,6 +1183,50 @@ fn a_growth_on_the_top_with_both_clock_walls_hidden_keeps_its_width() {
         s.cloud_seen_from(&scene).into_iter().unzip();
     let run = assess_seen_from(&points, Some(&origins));
     assert_all_within_targets_on(&scene, &s.defects, &run, R50);
+}
+
+/// B3 of pipeline B (33 × 31 × 5 mm at −10° on OD 60) with every wall lost: the clock walls
+/// under the overhang, the axial ones removed (in the rendered runs the tilted sheet's shadow
+/// and straddled profiles lose them), so each of its four rooms is a hidden gap, wider than the
+/// wall. Taking the narrowest gap for the wall put the width 0.75 mm out; a gap only bounds
+/// the wall, and half of it is expected. Each profile is also a little off along its rays
+/// (0.08 mm), so the top scatters more than the pipe's cells do, and the fan of rays across
+/// the track falls in step with the unrolled rows: a row seen in every column stood between
+/// rows seen in few, and the seen band grown from it alone held nothing (the growth went
+/// unreported).
+#[test]
+fn a_growth_whose_walls_are_all_hidden_keeps_its_width_on_a_scattered_top() {
+    let mut s = Scan::base(vec![section(0.12, 0.030)]);
+    s.defects = vec![DefectSpec::flat(
+        "B3",
+        scene::DefectKind::Attachment,
+        0.060,
+        -10.0,
+        0.033,
+        0.031,
+        5.0e-3,
+        1.2e-3,
+    )];
+    s.across_step_m = 0.46e-3;
+    s.profile_step_m = 0.3e-3;
+    s.noise_m = 0.05e-3;
+    s.profile_jitter_m = 0.08e-3;
+    s.seed = 7;
+    let scene = s.scene();
+    let peak = 5.0e-3;
+    // The axial walls are lost as well (the tilted sheet's shadow and straddled profiles in
+    // the rendered runs): every point between 10 % and 90 % of the peak goes.
+    let (points, origins): (Vec<Point3<f64>>, Vec<Point3<f64>>) = s
+        .cloud_seen_from(&scene)
+        .into_iter()
+        .filter(|(p, _)| {
+            let l = scene.to_local(p);
+            let dev = scene.pipe_radius(l.x, Scene::clock_angle(l.y, l.z)) - 0.030;
+            (l.x - 0.060).abs() > 0.033 || dev < 0.1 * peak || dev > 0.9 * peak
+        })
+        .unzip();
+    let run = assess_seen_from(&points, Some(&origins));
+    assert_all_within_targets_on(&scene, &s.defects, &run, 0.030);
 }
 
 /// A section flattened by 1 mm (2 % of OD 50, major axis across) between two round ones,

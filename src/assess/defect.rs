@@ -270,13 +270,20 @@ pub fn find_defects(
             n as f64 / usable.len() as f64
         })
         .collect();
+    // A regular fan of rays across the track aliases against the rows: rows with every column
+    // seen alternate with rows seen in few, and a band grown from one of them stopped at once
+    // (a cast 5 mm growth on OD 60 at 0.46 mm across-track spacing went unreported). So a row
+    // is judged with its two neighbours' mean when choosing where to start, and the band
+    // steps over a single low row between two seen ones.
+    let around =
+        |r: usize| (coverage[(r + rows - 1) % rows] + coverage[r] + coverage[(r + 1) % rows]) / 3.0;
     let best = (0..rows)
-        .max_by(|&a, &b| coverage[a].total_cmp(&coverage[b]))
+        .max_by(|&a, &b| around(a).total_cmp(&around(b)))
         .unwrap_or(0);
     if coverage[best] <= 0.0 {
         return refuse("no point on the pipe's sections".into());
     }
-    let in_band = seen_band(&coverage, best, cfg.band_min_coverage * coverage[best]);
+    let in_band = seen_band(&coverage, best, cfg.band_min_coverage * around(best));
 
     let arc_step = surface.clock_step_deg.to_radians() * surface.section_radius_mm;
     let cell_area = surface.axial_step_mm * arc_step;
@@ -469,17 +476,24 @@ pub fn find_defects(
 }
 
 /// The contiguous run of rows around `best` (wrapping round the clock) whose coverage is at
-/// least `min`.
+/// least `min`, stepping over a single row below it between two that reach it.
 fn seen_band(coverage: &[f64], best: usize, min: f64) -> Vec<bool> {
     let rows = coverage.len();
     let mut band = vec![false; rows];
     band[best] = true;
     for dir in [1isize, -1] {
+        let step = |r: usize| (r as isize + dir).rem_euclid(rows as isize) as usize;
         let mut r = best;
         for _ in 1..rows {
-            r = (r as isize + dir).rem_euclid(rows as isize) as usize;
-            if band[r] || coverage[r] < min {
+            r = step(r);
+            if band[r] {
                 break;
+            }
+            if coverage[r] < min {
+                let next = step(r);
+                if band[next] || coverage[next] < min {
+                    break;
+                }
             }
             band[r] = true;
         }
@@ -641,6 +655,36 @@ struct Local {
     index: usize,
 }
 
+/// The room the data leave for a defect's wall at one crossing.
+#[derive(Debug, Clone, Copy)]
+struct WallRoom {
+    width: f64,
+    /// Points on the wall were seen: the room is the wall's steep part between the plateau's
+    /// last point and the surface's first. A hidden crossing's gap only bounds the wall.
+    seen: bool,
+}
+
+impl WallRoom {
+    /// The wall's width the room implies: a seen wall's room, or half a gap (the middle of a
+    /// wall anywhere from 0 to the whole gap wide; a gap is the wall and its shadow or lost
+    /// profiles beside it).
+    fn expected_wall(&self) -> f64 {
+        if self.seen {
+            self.width
+        } else {
+            0.5 * self.width
+        }
+    }
+}
+
+/// What the data say about the width of a defect's walls (taken alike): at most `bound` (the
+/// narrowest room), `expected` the narrowest [`WallRoom::expected_wall`].
+#[derive(Debug, Clone, Copy)]
+struct Wall {
+    bound: f64,
+    expected: f64,
+}
+
 /// Where a half-maximum crossing lies along one direction from the centre.
 #[derive(Debug, Clone, Copy)]
 struct Edge {
@@ -778,19 +822,22 @@ impl Ctx<'_> {
         dir: f64,
         strip: &[Local],
         axial: bool,
-        peak: f64,
-    ) -> Option<f64> {
+        (peak, plateau_noise): (f64, f64),
+    ) -> Option<WallRoom> {
         let coord = |p: &Local| if axial { p.x } else { p.y };
         let clear = 3.0 * self.noise;
         if let Some(g) = e.hidden {
-            return Some((g.low - g.high).abs());
+            return Some(WallRoom {
+                width: (g.low - g.high).abs(),
+                seen: false,
+            });
         }
         if !e.found {
             return None;
         }
         let plateau = strip
             .iter()
-            .filter(|p| dir * (coord(p) - e.pos) < 0.0 && p.v >= peak - clear)
+            .filter(|p| dir * (coord(p) - e.pos) < 0.0 && p.v >= peak - 3.0 * plateau_noise)
             .map(|p| dir * coord(p))
             .fold(f64::NEG_INFINITY, f64::max);
         let surface = strip
@@ -798,8 +845,8 @@ impl Ctx<'_> {
             .filter(|p| dir * (coord(p) - e.pos) > 0.0 && p.v <= clear)
             .map(|p| dir * coord(p))
             .fold(f64::INFINITY, f64::min);
-        let room = surface - plateau;
-        room.is_finite().then_some(room)
+        let width = surface - plateau;
+        width.is_finite().then_some(WallRoom { width, seen: true })
     }
 
     /// Re-places the two crossings of one direction that no point showed (`hidden_crossing`'s
@@ -826,7 +873,7 @@ impl Ctx<'_> {
         axial: bool,
         (half, peak, sign): (f64, f64, f64),
         frame: (f64, f64, f64),
-        wall: Option<f64>,
+        wall: Option<Wall>,
     ) -> [Edge; 2] {
         let coord = |p: &Local| if axial { p.x } else { p.y };
         // The line of sight from the gap's lower-side point, where it stands at `level` off the
@@ -842,9 +889,9 @@ impl Ctx<'_> {
                 // From a point on a wall no wider than `w`, half maximum lies at most the
                 // rest of the wall's share above it further on.
                 let toward = (g.low - g.high).signum();
-                let reach = ((v_in - half) / peak).clamp(0.0, 1.0) * w;
+                let reach = ((v_in - half) / peak).clamp(0.0, 1.0) * w.expected;
                 let gap = (g.low - g.high).abs();
-                if gap > 2.0 * w && reach < (edge.pos - g.high) * toward {
+                if gap > 2.0 * w.bound && reach < (edge.pos - g.high) * toward {
                     return Edge {
                         pos: g.high + toward * reach,
                         sigma: reach / 12f64.sqrt(),
@@ -864,9 +911,11 @@ impl Ctx<'_> {
             };
             let top_level = if sign > 0.0 { peak } else { 0.0 };
             match wall {
-                Some(w) if w < gap => match sight_at(&g, top_level) {
-                    Some(t) if t > 0.0 && t < gap - w => placed(t + 0.5 * w, w),
-                    _ => placed(0.5 * gap, gap - w),
+                Some(w) if w.bound < gap => match sight_at(&g, top_level) {
+                    Some(t) if t > 0.0 && t < gap - w.expected => {
+                        placed(t + 0.5 * w.expected, w.expected)
+                    }
+                    _ => placed(0.5 * gap, gap - w.bound),
                 },
                 Some(_) => edge,
                 None => match sight_at(&g, sign * half) {
@@ -1136,6 +1185,10 @@ impl Ctx<'_> {
         // above 80 % of the peak cell, overshoots a flat top with a steep rim by ~3 %), and
         // pass 3 redoes the extents at the refitted half maximum.
         let (mut peak, mut peak_sigma) = (peak, peak_sigma);
+        // A growth's top scatters more than the pipe round it (0.10 mm per point against
+        // 0.03 mm on B3 and A4: range, incidence); what is "under the plateau" is judged by the
+        // top's own scatter once the core refit has measured it.
+        let mut plateau_noise = self.noise;
         for pass in 0..3 {
             if pass == 2 {
                 let (ax, ay) = (
@@ -1151,10 +1204,11 @@ impl Ctx<'_> {
                     })
                     .map(|p| (p.x, p.y, p.v))
                     .collect();
-                if let Some((v, sd)) = quadratic_at(&core, xc, yc) {
+                if let Some((v, sd, scatter)) = quadratic_at(&core, xc, yc) {
                     if v > 0.7 * peak && v < 1.3 * peak {
                         peak = v;
                         peak_sigma = sd;
+                        plateau_noise = plateau_noise.max(scatter);
                     }
                 }
             }
@@ -1176,6 +1230,7 @@ impl Ctx<'_> {
             let axial_rim = Rim {
                 raised: sign > 0.0,
                 noise: self.noise,
+                plateau_noise,
                 straddle_trim_mm: cfg.straddle_trim_spacings * profile_spacing(&along),
             };
             let arc_rim = Rim {
@@ -1194,13 +1249,19 @@ impl Ctx<'_> {
             // A defect's walls are taken alike: none wider than the narrowest room any of its
             // crossings leaves. A pair with a crossing not found keeps its own gaps' middles.
             let rooms = [
-                self.wall_room(&e0, -1.0, &along_pts, true, peak),
-                self.wall_room(&e1, 1.0, &along_pts, true, peak),
-                self.wall_room(&e2, -1.0, &across_pts, false, peak),
-                self.wall_room(&e3, 1.0, &across_pts, false, peak),
+                self.wall_room(&e0, -1.0, &along_pts, true, (peak, plateau_noise)),
+                self.wall_room(&e1, 1.0, &along_pts, true, (peak, plateau_noise)),
+                self.wall_room(&e2, -1.0, &across_pts, false, (peak, plateau_noise)),
+                self.wall_room(&e3, 1.0, &across_pts, false, (peak, plateau_noise)),
             ];
-            let narrowest = rooms.iter().flatten().copied().reduce(f64::min);
-            let wall = |a: usize| rooms[a].and(rooms[a + 1]).and(narrowest);
+            let seen_rooms = rooms.iter().flatten();
+            let wall_width = seen_rooms
+                .clone()
+                .map(|r| r.width)
+                .reduce(f64::min)
+                .zip(seen_rooms.map(WallRoom::expected_wall).reduce(f64::min))
+                .map(|(bound, expected)| Wall { bound, expected });
+            let wall = |a: usize| rooms[a].and(rooms[a + 1]).and(wall_width);
             let [e0, e1] =
                 self.place_hidden_pair([e0, e1], &along_pts, true, levels, local_frame, wall(0));
             let [e2, e3] =
@@ -1398,13 +1459,19 @@ fn quad_fit(pts: &[(f64, f64, f64)]) -> Option<(SVector<f64, 6>, SMatrix<f64, 6,
     Some((c, inv, ss / (pts.len() - 6) as f64))
 }
 
-/// Value (and its one sigma) at (x, y) of the quadratic surface fitted to the points.
-fn quadratic_at(pts: &[(f64, f64, f64)], x: f64, y: f64) -> Option<(f64, f64)> {
+/// Value (and its one sigma) at (x, y) of the quadratic surface fitted to the points, and the
+/// points' robust scatter about it (1.4826 · MAD of the residuals).
+fn quadratic_at(pts: &[(f64, f64, f64)], x: f64, y: f64) -> Option<(f64, f64, f64)> {
     let (c, inv, var) = quad_fit(pts)?;
     let f = quad_basis(x, y);
     let value = c.dot(&f);
     let sigma = (var * (f.transpose() * inv * f)[(0, 0)]).max(0.0).sqrt();
-    value.is_finite().then_some((value, sigma))
+    let mut residuals: Vec<f64> = pts
+        .iter()
+        .map(|&(px, py, v)| (v - c.dot(&quad_basis(px, py))).abs())
+        .collect();
+    let scatter = 1.4826 * median_mut(&mut residuals);
+    value.is_finite().then_some((value, sigma, scatter))
 }
 
 /// Vertex of the quadratic surface fitted to the points, with the one-sigma uncertainty of
@@ -1429,7 +1496,7 @@ fn peak_fit(pts: &[(f64, f64, f64)]) -> Option<PeakFit> {
     if x < xmin || x > xmax || y < ymin || y > ymax {
         return None;
     }
-    let (value, sigma) = quadratic_at(pts, x, y)?;
+    let (value, sigma, _) = quadratic_at(pts, x, y)?;
     Some(PeakFit { value, x, y, sigma })
 }
 
@@ -1525,7 +1592,10 @@ struct Rim {
     /// The defect side is the higher one (an attachment); for a depression the surrounding
     /// surface is.
     raised: bool,
+    /// Per-point noise of the surface round the defect.
     noise: f64,
+    /// Per-point noise of a growth's top (at least `noise`).
+    plateau_noise: f64,
     /// Points this close to a straddled gap's ends do not bracket it (0: keep them all).
     straddle_trim_mm: f64,
 }
@@ -1595,7 +1665,7 @@ fn hidden_crossing(
     let on_wall = |inner: f64, next_v: f64| {
         inner > next_v
             && if rim.raised {
-                inner < peak - clear
+                inner < peak - 3.0 * rim.plateau_noise
             } else {
                 next_v > clear
             }
