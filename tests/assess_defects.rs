@@ -1099,9 +1099,11 @@ fn strays_above_a_growths_edge_do_not_take_its_peak() {
     // attachment-a's T2 (40 × 30 × 4 mm, flat top, 1.2 mm rim, at 20° on OD 110): a patch of
     // points 2.5 mm above the top just inside its back edge was taken for the peak (+62 %),
     // and the extents, measured through it, came out 3 mm short and 9.5 mm narrow. The same
-    // patch (1.5 mm × 2 mm) is added to a cast cloud.
+    // patch (1.5 mm × 2 mm) is added to a cast cloud. On this seed (one of four in eight) the
+    // patch filled 20 of the 25 cells of a fixed 5 × 5 neighbourhood and took the peak again.
     let r = 0.055;
     let mut s = Scan::base(vec![section(0.12, r)]);
+    s.seed = 2;
     s.across_step_m = 0.3e-3;
     s.defects = vec![attachment_a_t2("T2")];
     let scene = s.scene();

@@ -851,21 +851,21 @@ impl Ctx<'_> {
 
     /// Re-places the two crossings of one direction that no point showed (`hidden_crossing`'s
     /// gap middles) from what hid them. `wall` (None when a crossing of the pair was not found)
-    /// bounds the wall's width: the narrowest room the data leave at any of the defect's four
-    /// crossings (a wall seen edge-on leaves a gap about its own width; a seen one lies between
-    /// the plateau's last point and the surface's first), the walls of one defect being taken
-    /// alike. Where the line of sight from a gap's first point on the lower side (the surface
-    /// beyond a growth, a dent's floor) passes over the gap, whatever hid the gap stood below
-    /// that line: the wall's upper corner lies between the higher side's last point and where
-    /// the line reaches the higher side's level, and its foot at or before that first point;
-    /// the crossing is half a wall beyond the corner's middle. With a single gap in the pair the
-    /// line still bounds the crossing: at most where the line has risen to half maximum, and
-    /// the middle of [last point, that bound] is taken. Gaps the line does not pass over keep
-    /// their middles. A growth's crossing interpolated from a top point under the plateau
-    /// across a gap wider than twice the wall is mostly shadow, not wall: from that point, half
-    /// maximum lies at most its share of the wall above half maximum further on (A4 on the top
-    /// of OD 50, both clock walls hidden under a 5 mm overhang: a 5.7 mm gap interpolated put
-    /// the width 3.75 mm out).
+    /// is what the defect's four crossings say of its walls, taken alike: bounded by the
+    /// narrowest room the data leave, and expected as wide as the narrowest seen wall or half
+    /// the narrowest hidden gap ([`WallRoom::expected_wall`]). Where the line of sight from a
+    /// gap's first point on the lower side (the surface beyond a growth, a dent's floor) passes
+    /// over the gap, whatever hid the gap stood below that line: the wall's upper corner lies
+    /// between the higher side's last point and where the line reaches the higher side's
+    /// level, and its foot at or before that first point; the crossing is half the expected
+    /// wall beyond the corner. With a single gap in the pair the line still bounds the
+    /// crossing: at most where the line has risen to half maximum, and the middle of [last
+    /// point, that bound] is taken. Gaps the line does not pass over keep their middles. A
+    /// growth's crossing interpolated from a top point under the plateau across a gap wider
+    /// than twice the wall's bound is mostly shadow, not wall: from that point, half maximum
+    /// lies its share of the expected wall above half maximum further on (A4 on the top of OD
+    /// 50, both clock walls hidden under a 5 mm overhang: a 5.7 mm gap interpolated put the
+    /// width 3.75 mm out).
     fn place_hidden_pair(
         &self,
         pair: [Edge; 2],
@@ -1090,9 +1090,9 @@ impl Ctx<'_> {
     /// is the highest within 1 cell of that one; the highest overall when no cell has enough
     /// neighbours.
     fn peak_cell(&self, cells: &[usize], sign: f64) -> Option<usize> {
-        const REACH: isize = 2;
         let s = self.surface;
         let (rows, cols) = (s.rows() as isize, s.cols() as isize);
+        let reach = peak_reach(cells, cols);
         let member: HashSet<usize> = cells.iter().copied().collect();
         let value = |i: usize| sign * s.deviation_mm[i];
         let around = |i: usize, reach: isize| -> Vec<usize> {
@@ -1112,10 +1112,10 @@ impl Ctx<'_> {
             }
             out
         };
-        let needed = ((2 * REACH + 1) * (2 * REACH + 1) / 2 + 1) as usize;
+        let needed = ((2 * reach + 1) * (2 * reach + 1) / 2 + 1) as usize;
         let mut best: Option<(f64, usize)> = None;
         for &i in cells {
-            let mut v: Vec<f64> = around(i, REACH).into_iter().map(value).collect();
+            let mut v: Vec<f64> = around(i, reach).into_iter().map(value).collect();
             if v.len() < needed {
                 continue;
             }
@@ -1247,19 +1247,20 @@ impl Ctx<'_> {
             let levels = (half, peak, sign);
             let [e0, e1, e2, e3] = edges;
             // A defect's walls are taken alike: none wider than the narrowest room any of its
-            // crossings leaves. A pair with a crossing not found keeps its own gaps' middles.
+            // crossings leaves, and as wide as the narrowest seen one or half the narrowest
+            // hidden gap. A pair with a crossing not found keeps its own gaps' middles.
             let rooms = [
                 self.wall_room(&e0, -1.0, &along_pts, true, (peak, plateau_noise)),
                 self.wall_room(&e1, 1.0, &along_pts, true, (peak, plateau_noise)),
                 self.wall_room(&e2, -1.0, &across_pts, false, (peak, plateau_noise)),
                 self.wall_room(&e3, 1.0, &across_pts, false, (peak, plateau_noise)),
             ];
-            let seen_rooms = rooms.iter().flatten();
-            let wall_width = seen_rooms
+            let found_rooms = rooms.iter().flatten();
+            let wall_width = found_rooms
                 .clone()
                 .map(|r| r.width)
                 .reduce(f64::min)
-                .zip(seen_rooms.map(WallRoom::expected_wall).reduce(f64::min))
+                .zip(found_rooms.map(WallRoom::expected_wall).reduce(f64::min))
                 .map(|(bound, expected)| Wall { bound, expected });
             let wall = |a: usize| rooms[a].and(rooms[a + 1]).and(wall_width);
             let [e0, e1] =
@@ -1431,6 +1432,20 @@ struct PeakFit {
     x: f64,
     y: f64,
     sigma: f64,
+}
+
+/// How many cells either way the peak cell's neighbourhood reaches: an eighth of the region's
+/// narrower extent, at least 2 (5 × 5). A patch of strays above a growth's top covered 20 of
+/// the 25 cells of a fixed 5 × 5 neighbourhood and took the peak (T2 of attachment-a, cast:
+/// +62 % on four noise seeds of eight); the peak is the region's, sought at its own scale.
+fn peak_reach(cells: &[usize], cols: isize) -> isize {
+    let (mut r0, mut r1, mut c0, mut c1) = (isize::MAX, isize::MIN, isize::MAX, isize::MIN);
+    for &i in cells {
+        let (r, c) = (i as isize / cols, i as isize % cols);
+        (r0, r1, c0, c1) = (r0.min(r), r1.max(r), c0.min(c), c1.max(c));
+    }
+    let extent = (r1 - r0 + 1).min(c1 - c0 + 1).max(0);
+    (extent / 8).max(2)
 }
 
 fn quad_basis(x: f64, y: f64) -> SVector<f64, 6> {
