@@ -1158,6 +1158,27 @@ fn a_growths_far_flank_hidden_from_the_scanner_is_placed_from_the_line_of_sight(
     assert_all_within_targets_on(&scene, &s.defects, &seen, R110);
 }
 
+/// The same growth on another noise realization (seed 7's stream with one more draw per
+/// profile, the 1e-12 m jitter moving nothing): the last top point before the far gap is the
+/// corner that hid it, and the line of sight from the first point beyond reaches the top's
+/// level 0.4 µm before it. That was taken as the line not passing over the gap, and the gap's
+/// middle put the width +1.43 mm out; within the point's noise the corner is the point.
+#[test]
+fn a_line_of_sight_grazing_the_last_top_point_places_the_corner_there() {
+    const R110: f64 = 0.055;
+    let mut s = Scan::base(vec![section(0.12, R110)]);
+    s.defects = vec![attachment_a_t2("S1")];
+    s.across_step_m = 0.25e-3;
+    s.profile_step_m = 0.3e-3;
+    s.seed = 7;
+    s.profile_jitter_m = 1e-12;
+    let scene = s.scene();
+    let (points, origins): (Vec<Point3<f64>>, Vec<Point3<f64>>) =
+        s.cloud_seen_from(&scene).into_iter().unzip();
+    let seen = assess_seen_from(&points, Some(&origins));
+    assert_all_within_targets_on(&scene, &s.defects, &seen, R110);
+}
+
 /// Pipeline-a-defects' A4 on the top: a flat-topped growth 30 × 35 × 5 mm with a 1.2 mm rim at
 /// clock 0 on OD 50 (80° of arc), seen from 0.3 m above the axis. Both clock walls face away
 /// from the scanner and the growth hides the surface beyond them; a top point a little under

@@ -871,7 +871,7 @@ impl Ctx<'_> {
         pair: [Edge; 2],
         strip: &[Local],
         axial: bool,
-        (half, peak, sign): (f64, f64, f64),
+        (half, peak, sign, level_noise): (f64, f64, f64, f64),
         frame: (f64, f64, f64),
         wall: Option<Wall>,
     ) -> [Edge; 2] {
@@ -912,8 +912,13 @@ impl Ctx<'_> {
             let top_level = if sign > 0.0 { peak } else { 0.0 };
             match wall {
                 Some(w) if w.bound < gap => match sight_at(&g, top_level) {
-                    Some(t) if t > 0.0 && t < gap - w.expected => {
-                        placed(t + 0.5 * w.expected, w.expected)
+                    // A line reaching the level a little before the last point passed within
+                    // that point's noise of it: the point itself was the corner that hid
+                    // the gap (3 sigma of height, at the line's slope over the gap).
+                    Some(t)
+                        if t > -3.0 * level_noise * (gap - t) / peak && t < gap - w.expected =>
+                    {
+                        placed(t.max(0.0) + 0.5 * w.expected, w.expected)
                     }
                     _ => placed(0.5 * gap, gap - w.bound),
                 },
@@ -1244,7 +1249,13 @@ impl Ctx<'_> {
                 half_max_edge(&across, yc, 1.0, half, peak, &arc_rim, cfg),
             ];
             let local_frame = (s0, c0, radius);
-            let levels = (half, peak, sign);
+            // The higher side's noise: a growth's top, or the surface round a dent.
+            let level_noise = if sign > 0.0 {
+                plateau_noise
+            } else {
+                self.noise
+            };
+            let levels = (half, peak, sign, level_noise);
             let [e0, e1, e2, e3] = edges;
             // A defect's walls are taken alike: none wider than the narrowest room any of its
             // crossings leaves, and as wide as the narrowest seen one or half the narrowest
