@@ -1131,18 +1131,27 @@ fn strays_above_a_growths_edge_do_not_take_its_peak() {
     assert_eq!(f.defects.len(), 1, "{:#?}", f.defects);
 }
 
+const R110: f64 = 0.055;
+
+/// Attachment-a's T2 (as S1) on OD 110, scanned at 0.25 mm across the track and 0.3 mm between
+/// profiles, seed 7, with the given per-profile jitter.
+fn attachment_a_t2_scan(profile_jitter_m: f64) -> Scan {
+    let mut s = Scan::base(vec![section(0.12, R110)]);
+    s.defects = vec![attachment_a_t2("S1")];
+    s.across_step_m = 0.25e-3;
+    s.profile_step_m = 0.3e-3;
+    s.seed = 7;
+    s.profile_jitter_m = profile_jitter_m;
+    s
+}
+
 #[test]
 fn a_growths_far_flank_hidden_from_the_scanner_is_placed_from_the_line_of_sight() {
     // Attachment-a's T2: a flat-topped growth 40 × 30 × 4 mm at 20° on OD 110, seen from
     // 0.3 m above the axis. Its far flank (35.6° round) faces away: the growth hides the
     // surface beyond it for ~4.5 mm, and the middle of that gap put the edge 1.3 mm out in the
     // simulated run. The scanner of each ray is passed, so the gap is read from what hid it.
-    const R110: f64 = 0.055;
-    let mut s = Scan::base(vec![section(0.12, R110)]);
-    s.defects = vec![attachment_a_t2("S1")];
-    s.across_step_m = 0.25e-3;
-    s.profile_step_m = 0.3e-3;
-    s.seed = 7;
+    let s = attachment_a_t2_scan(0.0);
     let scene = s.scene();
     let (points, origins): (Vec<Point3<f64>>, Vec<Point3<f64>>) =
         s.cloud_seen_from(&scene).into_iter().unzip();
@@ -1165,13 +1174,7 @@ fn a_growths_far_flank_hidden_from_the_scanner_is_placed_from_the_line_of_sight(
 /// middle put the width +1.43 mm out; within the point's noise the corner is the point.
 #[test]
 fn a_line_of_sight_grazing_the_last_top_point_places_the_corner_there() {
-    const R110: f64 = 0.055;
-    let mut s = Scan::base(vec![section(0.12, R110)]);
-    s.defects = vec![attachment_a_t2("S1")];
-    s.across_step_m = 0.25e-3;
-    s.profile_step_m = 0.3e-3;
-    s.seed = 7;
-    s.profile_jitter_m = 1e-12;
+    let s = attachment_a_t2_scan(1e-12);
     let scene = s.scene();
     let (points, origins): (Vec<Point3<f64>>, Vec<Point3<f64>>) =
         s.cloud_seen_from(&scene).into_iter().unzip();
