@@ -1097,7 +1097,7 @@ impl Ctx<'_> {
     fn peak_cell(&self, cells: &[usize], sign: f64) -> Option<usize> {
         let s = self.surface;
         let (rows, cols) = (s.rows() as isize, s.cols() as isize);
-        let reach = peak_reach(cells, cols);
+        let reach = peak_reach(cells, s.cols());
         let member: HashSet<usize> = cells.iter().copied().collect();
         let value = |i: usize| sign * s.deviation_mm[i];
         let around = |i: usize, reach: isize| -> Vec<usize> {
@@ -1449,14 +1449,12 @@ struct PeakFit {
 /// narrower extent, at least 2 (5 × 5). A patch of strays above a growth's top covered 20 of
 /// the 25 cells of a fixed 5 × 5 neighbourhood and took the peak (T2 of attachment-a, cast:
 /// +62 % on four noise seeds of eight); the peak is the region's, sought at its own scale.
-fn peak_reach(cells: &[usize], cols: isize) -> isize {
-    let (mut r0, mut r1, mut c0, mut c1) = (isize::MAX, isize::MIN, isize::MAX, isize::MIN);
-    for &i in cells {
-        let (r, c) = (i as isize / cols, i as isize % cols);
-        (r0, r1, c0, c1) = (r0.min(r), r1.max(r), c0.min(c), c1.max(c));
-    }
-    let extent = (r1 - r0 + 1).min(c1 - c0 + 1).max(0);
-    (extent / 8).max(2)
+/// Extents are counted as the rows and columns the region occupies, so that one straddling
+/// clock 0 (where the rows wrap) is not taken as reaching round the whole pipe.
+fn peak_reach(cells: &[usize], cols: usize) -> isize {
+    let rows: HashSet<usize> = cells.iter().map(|&i| i / cols).collect();
+    let columns: HashSet<usize> = cells.iter().map(|&i| i % cols).collect();
+    (rows.len().min(columns.len()) as isize / 8).max(2)
 }
 
 fn quad_basis(x: f64, y: f64) -> SVector<f64, 6> {
