@@ -1209,11 +1209,12 @@ impl Ctx<'_> {
                     })
                     .map(|p| (p.x, p.y, p.v))
                     .collect();
-                if let Some((v, sd, scatter)) = quadratic_at(&core, xc, yc) {
+                let refit = QuadFit::of(&core).and_then(|f| Some((f.at(xc, yc)?, f)));
+                if let Some(((v, sd), fit)) = refit {
                     if v > 0.7 * peak && v < 1.3 * peak {
                         peak = v;
                         peak_sigma = sd;
-                        plateau_noise = plateau_noise.max(scatter);
+                        plateau_noise = plateau_noise.max(fit.scatter(&core));
                     }
                 }
             }
@@ -1461,48 +1462,66 @@ fn quad_basis(x: f64, y: f64) -> SVector<f64, 6> {
     SVector::<f64, 6>::from([1.0, x, y, x * x, x * y, y * y])
 }
 
-/// Least-squares quadratic surface v = c₀ + c₁x + c₂y + c₃x² + c₄xy + c₅y²: coefficients,
-/// inverse normal matrix and residual variance. `None` below 12 points or when singular.
-fn quad_fit(pts: &[(f64, f64, f64)]) -> Option<(SVector<f64, 6>, SMatrix<f64, 6, 6>, f64)> {
-    if pts.len() < 12 {
-        return None;
-    }
-    let mut n = SMatrix::<f64, 6, 6>::zeros();
-    let mut b = SVector::<f64, 6>::zeros();
-    for &(x, y, v) in pts {
-        let f = quad_basis(x, y);
-        n += f * f.transpose();
-        b += f * v;
-    }
-    let inv = n.try_inverse()?;
-    let c = inv * b;
-    let ss: f64 = pts
-        .iter()
-        .map(|&(px, py, v)| (v - c.dot(&quad_basis(px, py))).powi(2))
-        .sum();
-    Some((c, inv, ss / (pts.len() - 6) as f64))
+/// A least-squares quadratic surface v = c₀ + c₁x + c₂y + c₃x² + c₄xy + c₅y².
+struct QuadFit {
+    coef: SVector<f64, 6>,
+    /// Inverse of the normal matrix.
+    inv: SMatrix<f64, 6, 6>,
+    residual_var: f64,
 }
 
-/// Value (and its one sigma) at (x, y) of the quadratic surface fitted to the points, and the
-/// points' robust scatter about it (1.4826 · MAD of the residuals).
-fn quadratic_at(pts: &[(f64, f64, f64)], x: f64, y: f64) -> Option<(f64, f64, f64)> {
-    let (c, inv, var) = quad_fit(pts)?;
-    let f = quad_basis(x, y);
-    let value = c.dot(&f);
-    let sigma = (var * (f.transpose() * inv * f)[(0, 0)]).max(0.0).sqrt();
-    let mut residuals: Vec<f64> = pts
-        .iter()
-        .map(|&(px, py, v)| (v - c.dot(&quad_basis(px, py))).abs())
-        .collect();
-    let scatter = 1.4826 * median_mut(&mut residuals);
-    value.is_finite().then_some((value, sigma, scatter))
+impl QuadFit {
+    /// `None` below 12 points or when singular.
+    fn of(pts: &[(f64, f64, f64)]) -> Option<QuadFit> {
+        if pts.len() < 12 {
+            return None;
+        }
+        let mut n = SMatrix::<f64, 6, 6>::zeros();
+        let mut b = SVector::<f64, 6>::zeros();
+        for &(x, y, v) in pts {
+            let f = quad_basis(x, y);
+            n += f * f.transpose();
+            b += f * v;
+        }
+        let inv = n.try_inverse()?;
+        let coef = inv * b;
+        let ss: f64 = pts
+            .iter()
+            .map(|&(px, py, v)| (v - coef.dot(&quad_basis(px, py))).powi(2))
+            .sum();
+        Some(QuadFit {
+            coef,
+            inv,
+            residual_var: ss / (pts.len() - 6) as f64,
+        })
+    }
+
+    /// Value and its one sigma at (x, y).
+    fn at(&self, x: f64, y: f64) -> Option<(f64, f64)> {
+        let f = quad_basis(x, y);
+        let value = self.coef.dot(&f);
+        let sigma = (self.residual_var * (f.transpose() * self.inv * f)[(0, 0)])
+            .max(0.0)
+            .sqrt();
+        value.is_finite().then_some((value, sigma))
+    }
+
+    /// The points' robust scatter about the surface (1.4826 · MAD of the residuals).
+    fn scatter(&self, pts: &[(f64, f64, f64)]) -> f64 {
+        let mut residuals: Vec<f64> = pts
+            .iter()
+            .map(|&(x, y, v)| (v - self.coef.dot(&quad_basis(x, y))).abs())
+            .collect();
+        1.4826 * median_mut(&mut residuals)
+    }
 }
 
 /// Vertex of the quadratic surface fitted to the points, with the one-sigma uncertainty of
 /// its value. `None` when there are too few points, the surface is not a cap (no maximum), or
 /// the vertex lies outside the points.
 fn peak_fit(pts: &[(f64, f64, f64)]) -> Option<PeakFit> {
-    let (c, _, _) = quad_fit(pts)?;
+    let fit = QuadFit::of(pts)?;
+    let c = &fit.coef;
     let (hxx, hxy, hyy) = (2.0 * c[3], c[4], 2.0 * c[5]);
     let det = hxx * hyy - hxy * hxy;
     if !(hxx < 0.0 && det > 0.0) {
@@ -1520,7 +1539,7 @@ fn peak_fit(pts: &[(f64, f64, f64)]) -> Option<PeakFit> {
     if x < xmin || x > xmax || y < ymin || y > ymax {
         return None;
     }
-    let (value, sigma, _) = quadratic_at(pts, x, y)?;
+    let (value, sigma) = fit.at(x, y)?;
     Some(PeakFit { value, x, y, sigma })
 }
 
