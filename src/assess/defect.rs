@@ -886,8 +886,8 @@ impl Ctx<'_> {
         };
         pair.map(|edge| {
             if let (Some((g, v_in)), Some(w)) = (edge.wall_seen, wall) {
-                // From a point on a wall no wider than `w`, half maximum lies at most the
-                // rest of the wall's share above it further on.
+                // From a point on a wall of the expected width, half maximum lies the rest of
+                // the wall's share above it further on.
                 let toward = (g.low - g.high).signum();
                 let reach = ((v_in - half) / peak).clamp(0.0, 1.0) * w.expected;
                 let gap = (g.low - g.high).abs();
