@@ -4,8 +4,10 @@
 //! states and gaps, and lengths.
 //!
 //! `cargo run --release --example assess_scenarios -- [--width W] [--height H] [--fps F]
-//! [--seed S] [--out DIR] [--only SCENARIO] [--reuse] [--true-calib]` prints markdown tables.
-//! Defaults: 640×480, 10 fps, seed 1, DIR = $TMP/uwsld-assess.
+//! [--seed S | --seeds S1,S2,…] [--out DIR] [--only SCENARIO] [--reuse] [--true-calib]` prints
+//! markdown tables, then the issue's targets counted per seed: a rule tuned on one noise
+//! realization shows up as a target met on that seed only. Defaults: 640×480, 10 fps, seed 1,
+//! DIR = $TMP/uwsld-assess (DIR/seed-S/SCENARIO with several seeds).
 use std::path::PathBuf;
 use uwsld::eval::scenario::{run_scenario, ScenarioOptions, ScenarioRun};
 use uwsld::pipeline::Mode;
@@ -28,7 +30,7 @@ struct Args {
     width: u32,
     height: u32,
     fps: f64,
-    seed: u64,
+    seeds: Vec<u64>,
     out: PathBuf,
     only: Option<String>,
     reuse: bool,
@@ -40,7 +42,7 @@ fn parse() -> Result<Args, String> {
         width: 640,
         height: 480,
         fps: 10.0,
-        seed: 1,
+        seeds: vec![1],
         out: std::env::temp_dir().join("uwsld-assess"),
         only: None,
         reuse: false,
@@ -53,7 +55,13 @@ fn parse() -> Result<Args, String> {
             "--width" => a.width = value()?.parse().map_err(|e| format!("--width: {e}"))?,
             "--height" => a.height = value()?.parse().map_err(|e| format!("--height: {e}"))?,
             "--fps" => a.fps = value()?.parse().map_err(|e| format!("--fps: {e}"))?,
-            "--seed" => a.seed = value()?.parse().map_err(|e| format!("--seed: {e}"))?,
+            "--seed" => a.seeds = vec![value()?.parse().map_err(|e| format!("--seed: {e}"))?],
+            "--seeds" => {
+                a.seeds = value()?
+                    .split(',')
+                    .map(|v| v.trim().parse().map_err(|e| format!("--seeds: {e}")))
+                    .collect::<Result<_, _>>()?
+            }
             "--out" => a.out = PathBuf::from(value()?),
             "--only" => a.only = Some(value()?),
             "--reuse" => a.reuse = true,
@@ -154,6 +162,104 @@ fn print_run(scenario: &str, r: &ScenarioRun) {
     }
 }
 
+/// Issue 6's targets over the scenarios run with one seed.
+#[derive(Default)]
+struct Targets {
+    /// Lengths and widths within 0.3 mm, of all matched.
+    dims_ok: usize,
+    dims: usize,
+    /// The dimensions over 0.3 mm: "defect L|W error".
+    dim_misses: Vec<String>,
+    /// Depths and heights of defects ≥ 3.5 mm within 5 %.
+    peaks_ok: usize,
+    peaks: usize,
+    missed: usize,
+    wrong_kind: usize,
+    false_alarms: usize,
+    states_ok: usize,
+    states: usize,
+    /// Gaps within 1 mm.
+    gaps_ok: usize,
+    gaps: usize,
+    /// The four length scenarios within 0.1 %.
+    lengths_ok: usize,
+    lengths: usize,
+    failed: Vec<String>,
+}
+
+const DIM_TARGET_MM: f64 = 0.3;
+const PEAK_TARGET_PCT: f64 = 5.0;
+const GAP_TARGET_MM: f64 = 1.0;
+const LENGTH_TARGET_PCT: f64 = 0.1;
+const LENGTH_SCENARIOS: [&str; 4] = ["leakage-a", "attachment-a", "curved-a", "curved-b"];
+
+impl Targets {
+    fn add(&mut self, scenario: &str, r: &ScenarioRun) {
+        let e = &r.evaluation;
+        let d = &e.defects;
+        self.missed += d.missed.len();
+        self.false_alarms += d.false_alarms.len();
+        for m in &d.matched {
+            self.wrong_kind += usize::from(!m.kind_correct);
+            for (axis, err) in [("L", m.length_error_mm), ("W", m.width_error_mm)] {
+                self.dims += 1;
+                if err.abs() <= DIM_TARGET_MM {
+                    self.dims_ok += 1;
+                } else {
+                    self.dim_misses
+                        .push(format!("{} {axis} {err:+.3}", m.truth_id));
+                }
+            }
+            if let (Some(t), Some(p)) = (m.size_truth_mm, m.size_relative_error_pct) {
+                if t >= 3.5 {
+                    self.peaks += 1;
+                    self.peaks_ok += usize::from(p.abs() <= PEAK_TARGET_PCT);
+                }
+            }
+        }
+        for s in &e.states {
+            self.states += 1;
+            self.states_ok += usize::from(s.correct);
+            if let Some(g) = s.gap_error_mm {
+                self.gaps += 1;
+                self.gaps_ok += usize::from(g.abs() <= GAP_TARGET_MM);
+            }
+        }
+        if let (true, Some(l)) = (LENGTH_SCENARIOS.contains(&scenario), &e.length) {
+            self.lengths += 1;
+            self.lengths_ok += usize::from(l.relative_error_pct.abs() <= LENGTH_TARGET_PCT);
+        }
+    }
+
+    fn row(&self, seed: u64) -> String {
+        let listed = |v: &[String]| {
+            if v.is_empty() {
+                "—".to_string()
+            } else {
+                v.join(", ")
+            }
+        };
+        format!(
+            "| {seed} | {}/{} | {} | {}/{} | {} / {} / {} | {}/{} | {}/{} | {}/{} | {} |",
+            self.dims_ok,
+            self.dims,
+            listed(&self.dim_misses),
+            self.peaks_ok,
+            self.peaks,
+            self.missed,
+            self.wrong_kind,
+            self.false_alarms,
+            self.states_ok,
+            self.states,
+            self.gaps_ok,
+            self.gaps,
+            self.lengths_ok,
+            self.lengths,
+            listed(&self.failed),
+        )
+    }
+}
+
 fn main() {
     let a = match parse() {
         Ok(a) => a,
@@ -162,30 +268,58 @@ fn main() {
             std::process::exit(2);
         }
     };
-    for scenario in SCENARIOS {
-        if a.only.as_deref().is_some_and(|o| o != scenario) {
-            continue;
-        }
-        eprintln!("{scenario}: simulating, calibrating, reconstructing, evaluating");
-        let o = ScenarioOptions {
-            sim: SimOptions {
-                width: Some(a.width),
-                height: Some(a.height),
-                fps: Some(a.fps),
-                ..SimOptions::named(scenario, a.seed)
-            },
-            dir: a.out.join(scenario),
-            reuse: a.reuse,
-            true_calib: a.true_calib,
+    let mut summary = Vec::new();
+    for &seed in &a.seeds {
+        let mut targets = Targets::default();
+        let root = if a.seeds.len() > 1 {
+            a.out.join(format!("seed-{seed}"))
+        } else {
+            a.out.clone()
         };
-        let run = run_scenario(&o, |truth, cfg| uwsld::pipeline::ReconstructConfig {
-            mode: Mode::Translation,
-            speed_m_s: truth.motion.speed_m_s.filter(|v| *v > 0.0),
-            ..cfg
-        });
-        match run {
-            Ok(r) => print_run(scenario, &r),
-            Err(e) => println!("\n### {scenario}\n\n- failed: {e}"),
+        for scenario in SCENARIOS {
+            if a.only.as_deref().is_some_and(|o| o != scenario) {
+                continue;
+            }
+            eprintln!(
+                "{scenario} (seed {seed}): simulating, calibrating, reconstructing, evaluating"
+            );
+            let o = ScenarioOptions {
+                sim: SimOptions {
+                    width: Some(a.width),
+                    height: Some(a.height),
+                    fps: Some(a.fps),
+                    ..SimOptions::named(scenario, seed)
+                },
+                dir: root.join(scenario),
+                reuse: a.reuse,
+                true_calib: a.true_calib,
+            };
+            let run = run_scenario(&o, |truth, cfg| uwsld::pipeline::ReconstructConfig {
+                mode: Mode::Translation,
+                speed_m_s: truth.motion.speed_m_s.filter(|v| *v > 0.0),
+                ..cfg
+            });
+            match run {
+                Ok(r) => {
+                    println!("\n## seed {seed}");
+                    print_run(scenario, &r);
+                    targets.add(scenario, &r);
+                }
+                Err(e) => {
+                    println!("\n### {scenario} (seed {seed})\n\n- failed: {e}");
+                    targets.failed.push(scenario.to_string());
+                }
+            }
         }
+        summary.push((seed, targets));
+    }
+    println!(
+        "\n## Targets per seed\n\n| seed | L, W within {DIM_TARGET_MM} mm | over | depth/height ≥ 3.5 mm within \
+         {PEAK_TARGET_PCT} % | missed / wrong kind / false alarms | states correct | gaps within \
+         {GAP_TARGET_MM} mm | lengths within {LENGTH_TARGET_PCT} % | failed |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for (seed, t) in &summary {
+        println!("{}", t.row(*seed));
     }
 }
