@@ -189,6 +189,8 @@ struct Targets {
 
 const DIM_TARGET_MM: f64 = 0.3;
 const PEAK_TARGET_PCT: f64 = 5.0;
+/// The peak target holds for defects at least this deep or tall.
+const PEAK_TARGET_FROM_MM: f64 = 3.5;
 const GAP_TARGET_MM: f64 = 1.0;
 const LENGTH_TARGET_PCT: f64 = 0.1;
 const LENGTH_SCENARIOS: [&str; 4] = ["leakage-a", "attachment-a", "curved-a", "curved-b"];
@@ -211,7 +213,7 @@ impl Targets {
                 }
             }
             if let (Some(t), Some(p)) = (m.size_truth_mm, m.size_relative_error_pct) {
-                if t >= 3.5 {
+                if t >= PEAK_TARGET_FROM_MM {
                     self.peaks += 1;
                     self.peaks_ok += usize::from(p.abs() <= PEAK_TARGET_PCT);
                 }
@@ -276,6 +278,7 @@ fn main() {
         } else {
             a.out.clone()
         };
+        println!("\n## seed {seed}");
         for scenario in SCENARIOS {
             if a.only.as_deref().is_some_and(|o| o != scenario) {
                 continue;
@@ -301,7 +304,6 @@ fn main() {
             });
             match run {
                 Ok(r) => {
-                    println!("\n## seed {seed}");
                     print_run(scenario, &r);
                     targets.add(scenario, &r);
                 }
@@ -314,7 +316,8 @@ fn main() {
         summary.push((seed, targets));
     }
     println!(
-        "\n## Targets per seed\n\n| seed | L, W within {DIM_TARGET_MM} mm | over | depth/height ≥ 3.5 mm within \
+        "\n## Targets per seed\n\n| seed | L, W within {DIM_TARGET_MM} mm | over | depth/height ≥ \
+         {PEAK_TARGET_FROM_MM} mm within \
          {PEAK_TARGET_PCT} % | missed / wrong kind / false alarms | states correct | gaps within \
          {GAP_TARGET_MM} mm | lengths within {LENGTH_TARGET_PCT} % | failed |"
     );
