@@ -165,8 +165,7 @@ fn print_run(scenario: &str, r: &ScenarioRun) {
 /// Issue 6's targets over the scenarios run with one seed.
 #[derive(Default)]
 struct Targets {
-    /// Lengths and widths within 0.3 mm, of all matched.
-    dims_ok: usize,
+    /// Lengths and widths of all matched defects.
     dims: usize,
     /// The dimensions over 0.3 mm: "defect L|W error".
     dim_misses: Vec<String>,
@@ -205,9 +204,7 @@ impl Targets {
             self.wrong_kind += usize::from(!m.kind_correct);
             for (axis, err) in [("L", m.length_error_mm), ("W", m.width_error_mm)] {
                 self.dims += 1;
-                if err.abs() <= DIM_TARGET_MM {
-                    self.dims_ok += 1;
-                } else {
+                if err.abs() > DIM_TARGET_MM {
                     self.dim_misses
                         .push(format!("{} {axis} {err:+.3}", m.truth_id));
                 }
@@ -243,7 +240,7 @@ impl Targets {
         };
         format!(
             "| {seed} | {}/{} | {} | {}/{} | {} / {} / {} | {}/{} | {}/{} | {}/{} | {} |",
-            self.dims_ok,
+            self.dims - self.dim_misses.len(),
             self.dims,
             listed(&self.dim_misses),
             self.peaks_ok,
