@@ -157,7 +157,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             println!("{}", text.join(" "));
         }
     }
-    let found = find_defects(&points, None, &frame, &surface, &DefectConfig::default())?;
+    let found = find_defects(
+        &points,
+        None,
+        None,
+        &frame,
+        &surface,
+        &DefectConfig::default(),
+    )?;
     println!(
         "\n{} defects; refused: {:?}",
         found.defects.len(),

@@ -266,7 +266,15 @@ fn a_gently_bent_pipe_is_unrolled_about_its_centreline() {
         .unwrap()
         .expect("a pipe 0.8 mm off its chord is taken as curved");
     let surface = unroll(&pts, &centreline, &UnrollConfig::default()).unwrap();
-    let found = find_defects(&pts, None, &centreline, &surface, &DefectConfig::default()).unwrap();
+    let found = find_defects(
+        &pts,
+        None,
+        None,
+        &centreline,
+        &surface,
+        &DefectConfig::default(),
+    )
+    .unwrap();
     eprintln!(
         "deviation from the chord {:.3} mm; 99th percentile of |cell deviation| about the \
          chord {chord_p99:.3} mm, about the centreline {:.3} mm; {} defects",

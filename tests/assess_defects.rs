@@ -360,11 +360,27 @@ fn assess(points: &[Point3<f64>]) -> Run {
 
 /// [`assess`], the defect stage told where each point was seen from when `sight` is given.
 fn assess_seen_from(points: &[Point3<f64>], sight: Option<&[Point3<f64>]>) -> Run {
+    assess_seen_lit(points, sight, None)
+}
+
+/// As [`assess_seen_from`], with each point's stripe brightness.
+fn assess_seen_lit(
+    points: &[Point3<f64>],
+    sight: Option<&[Point3<f64>]>,
+    brightness: Option<&[f32]>,
+) -> Run {
     let model = fit_pipe(points, &PipeFitConfig::default()).expect("pipe fit");
     let frame = StraightFrame::new(&model);
     let surface = unroll(points, &frame, &UnrollConfig::default()).expect("unroll");
-    let findings =
-        find_defects(points, sight, &frame, &surface, &DefectConfig::default()).expect("defects");
+    let findings = find_defects(
+        points,
+        sight,
+        brightness,
+        &frame,
+        &surface,
+        &DefectConfig::default(),
+    )
+    .expect("defects");
     Run {
         model,
         surface,
@@ -1287,8 +1303,15 @@ fn a_flattened_sections_flanks_are_no_growth_about_its_fitted_cross_section() {
     assert!(o.is_significant(&cfg));
     let oval = OvalSurfaceFrame::new(&round, significant_curves(&ovality, &cfg));
     let surface = unroll(&points, &oval, &UnrollConfig::default()).expect("unroll");
-    let found =
-        find_defects(&points, None, &oval, &surface, &DefectConfig::default()).expect("defects");
+    let found = find_defects(
+        &points,
+        None,
+        None,
+        &oval,
+        &surface,
+        &DefectConfig::default(),
+    )
+    .expect("defects");
     assert!(found.defects.is_empty(), "{:#?}", found.defects);
     // Range over clock rows of the rows' medians over the flattened section's middle.
     let seg = &run.model.segments[2];
@@ -1320,6 +1343,21 @@ fn a_flattened_sections_flanks_are_no_growth_about_its_fitted_cross_section() {
     assert!(after < 0.1, "{after:.3} mm");
 }
 
+/// Where the ray from `o` through the cloud point `p` met the pipe's outer surface of radius
+/// `r` (through an opening it went on): local frame, and its clock angle in degrees.
+fn outer_hit(scene: &Scene, p: &Point3<f64>, o: &Point3<f64>, r: f64) -> (Vector3<f64>, f64) {
+    let (lp, lo) = (scene.to_local(p), scene.to_local(o));
+    let d = lp - lo;
+    let (a, b, c) = (
+        d.yz().norm_squared(),
+        2.0 * lo.yz().dot(&d.yz()),
+        lo.yz().norm_squared() - r * r,
+    );
+    let t = (-b - (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a);
+    let hit = lo + d * t;
+    (hit, Scene::clock_angle(hit.y, hit.z).to_degrees())
+}
+
 /// B1's −axial edge on the rendered pipeline-b-defects: the profile whose sheet straddled the
 /// opening's edge from the surface side is missing there (the part of the sheet that fell into
 /// the hole made a second peak in each column, which the stripe rejects as a reflection), and
@@ -1349,17 +1387,7 @@ fn a_profile_lost_where_the_sheet_straddles_an_openings_edge_is_not_taken_for_ho
     let mut points = Vec::new();
     let mut origins = Vec::new();
     for (p, o) in s.cloud_seen_from(&scene) {
-        // Where the ray met the outer surface (through the opening it went on).
-        let (lp, lo) = (scene.to_local(&p), scene.to_local(&o));
-        let d = lp - lo;
-        let (a, b, c) = (
-            d.yz().norm_squared(),
-            2.0 * lo.yz().dot(&d.yz()),
-            lo.yz().norm_squared() - r * r,
-        );
-        let t = (-b - (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a);
-        let hit = lo + d * t;
-        let clock = Scene::clock_angle(hit.y, hit.z).to_degrees();
+        let (hit, clock) = outer_hit(&scene, &p, &o, r);
         let at = |dx: f64| in_hole(&hole, &(hit + Vector3::new(dx, 0.0, 0.0)), clock);
         let near_edge = at(-SHEET_M) != at(0.0) || at(SHEET_M) != at(0.0);
         let p = match (near_edge, at(0.0)) {
@@ -1383,6 +1411,138 @@ fn a_profile_lost_where_the_sheet_straddles_an_openings_edge_is_not_taken_for_ho
         "opening {dl:.3} × {dw:.3}"
     );
     assert_eq!(f.defects.len(), 1, "{:#?}", f.defects);
+}
+
+/// An opening's edges round the pipe fall between the camera's columns, which a rig moving
+/// straight puts at the same places in every profile (0.29 mm apart on the rendered
+/// pipeline-b-defects), so averaging profiles does not place them finer than that. The column
+/// at the edge is lit over the part of its footprint on the surface: on the rendered B1 the
+/// first column read 0.49–0.58 of the plateau's brightness. A cast B1 (OD 60, 15 × 13 mm at
+/// −15°, profiles and columns 0.3 mm apart) gives each point the share of its column's
+/// footprint that meets the surface, as brightness; a column lit below a quarter is not
+/// detected (the stripe's threshold), and one whose centre lies over the hole but that is lit
+/// enough reads the surface's height at its centre's ray. With the brightness the width comes
+/// out within 0.1 mm; the same cloud without it is printed beside.
+#[test]
+fn an_openings_edge_round_the_pipe_is_placed_from_how_brightly_its_column_was_lit() {
+    const STEP_M: f64 = 0.3e-3;
+    const SUBSAMPLES: usize = 16;
+    const DETECTED_FROM: f64 = 0.25;
+    let r = 0.030;
+    let mut s = Scan::base(vec![section(0.16, r)]);
+    s.noise_m = 0.05e-3;
+    let hole = Hole {
+        axial_m: 0.080,
+        clock_deg: -15.0,
+        length_m: 0.015,
+        width_m: 0.013,
+        wall_m: 0.005,
+    };
+    let scene = s.scene();
+    let spec = scene.spec().pipe.as_ref().expect("pipe scene");
+    let (x0, x1) = (spec.start[0] + 0.005, spec.start[0] + 0.155);
+    let profiles = ((x1 - x0) / STEP_M) as usize;
+    let columns = (0.9 * r / STEP_M).ceil() as i64;
+    let cloud: Vec<(Point3<f64>, Point3<f64>, f32)> = (0..profiles)
+        .into_par_iter()
+        .flat_map_iter(|k| {
+            let mut rng = ChaCha8Rng::seed_from_u64(7_000_003 + k as u64);
+            let gauss = Normal::new(0.0, s.noise_m).expect("sigma");
+            let x = x0 + k as f64 * STEP_M;
+            let origin = scanner_above(&scene, x);
+            let hit_at = |y: f64| {
+                let target = Point3::new(x, origin.y + y, origin.z - SENSOR_HEIGHT);
+                let ray = (target - origin).normalize();
+                let hit = scene.intersect(&origin, &ray, 2.0)?;
+                let l = scene.to_local(&hit.point);
+                let clock = Scene::clock_angle(l.y, l.z).to_degrees();
+                (clock.abs() <= s.seen_deg).then_some((hit.point, ray, in_hole(&hole, &l, clock)))
+            };
+            let mut out = Vec::new();
+            for j in -columns..=columns {
+                let y = j as f64 * STEP_M;
+                let Some((p, ray, _)) = hit_at(y) else {
+                    continue;
+                };
+                let on_surface = (0..SUBSAMPLES)
+                    .filter(|&i| {
+                        let dy = ((i as f64 + 0.5) / SUBSAMPLES as f64 - 0.5) * STEP_M;
+                        hit_at(y + dy).is_some_and(|h| !h.2)
+                    })
+                    .count() as f64
+                    / SUBSAMPLES as f64;
+                if on_surface < DETECTED_FROM {
+                    continue;
+                }
+                let brightness = (100.0 * on_surface) as f32;
+                out.push((p + ray * gauss.sample(&mut rng), origin, brightness));
+            }
+            out
+        })
+        .collect();
+    let points: Vec<Point3<f64>> = cloud.iter().map(|c| c.0).collect();
+    let origins: Vec<Point3<f64>> = cloud.iter().map(|c| c.1).collect();
+    let brightness: Vec<f32> = cloud.iter().map(|c| c.2).collect();
+    let t = hole_truth(&hole, "B1");
+    let measure = |lit: Option<&[f32]>| {
+        let run = assess_seen_lit(&points, Some(&origins), lit);
+        let d = matching(&run.findings.defects, &t)
+            .unwrap_or_else(|| panic!("opening not found: {:#?}", run.findings));
+        report(&t, d, start_offset_mm(&scene, &run.model))
+    };
+    let (_, dw_dark, _) = measure(None);
+    let (dl, dw, _) = measure(Some(&brightness));
+    eprintln!("width error {dw:+.3} mm from the brightness, {dw_dark:+.3} mm without it");
+    assert!(dw.abs() <= 0.1, "width {dw:.3} mm");
+    assert!(dl.abs() <= 0.2, "length {dl:.3} mm");
+}
+
+/// The sheet straddling an opening's axial edge reads off the surface on both sides of it:
+/// on the rendered leakage-a, L1's two profiles nearest each axial edge read 0.3 and 0.9–1.4 mm
+/// off, from 0.2–0.3 mm before the edge to 0.1 mm past it, over three noise seeds. A cast L1
+/// (OD 110, 20 × 16 mm, profiles 0.3 mm apart) reads its columns within 0.25 mm of an axial
+/// edge on the surface 0.3 mm deep and those within 0.15 mm past it 1.0 mm deep. Counting
+/// surface points would take the straddled profiles for hole; the edge is taken in the middle
+/// of the straddled zone, and the length comes out within 0.15 mm.
+#[test]
+fn an_openings_axial_edge_lies_in_the_middle_of_the_profiles_the_sheet_straddled() {
+    let r = 0.055;
+    let mut s = Scan::base(vec![section(0.22, r)]);
+    s.across_step_m = 0.3e-3;
+    s.profile_step_m = 0.3e-3;
+    s.noise_m = 0.03e-3;
+    let hole = Hole {
+        axial_m: 0.110,
+        clock_deg: 5.0,
+        length_m: 0.020,
+        width_m: 0.016,
+        wall_m: 0.005,
+    };
+    s.holes = vec![hole.clone()];
+    let scene = s.scene();
+    let mut points = Vec::new();
+    let mut origins = Vec::new();
+    for (p, o) in s.cloud_seen_from(&scene) {
+        let (hit, clock) = outer_hit(&scene, &p, &o, r);
+        let at = |dx: f64| in_hole(&hole, &(hit + Vector3::new(dx, 0.0, 0.0)), clock);
+        let radial = Vector3::new(0.0, hit.y, hit.z).normalize();
+        let deep = |mm: f64| scene.from_local(&(hit - radial * mm * 1e-3));
+        let p = match at(0.0) {
+            false if at(-0.25e-3) || at(0.25e-3) => deep(0.3),
+            true if !at(-0.15e-3) || !at(0.15e-3) => deep(1.0),
+            _ => p,
+        };
+        points.push(p);
+        origins.push(o);
+    }
+    let run = assess_seen_from(&points, Some(&origins));
+    let t = hole_truth(&hole, "L1");
+    let d = matching(&run.findings.defects, &t)
+        .unwrap_or_else(|| panic!("opening not found: {:#?}", run.findings));
+    let (dl, dw, _) = report(&t, d, start_offset_mm(&scene, &run.model));
+    assert!(dl.abs() <= 0.15, "length {dl:.3} mm");
+    assert!(dw.abs() <= 0.3, "width {dw:.3} mm");
+    assert_eq!(run.findings.defects.len(), 1, "{:#?}", run.findings.defects);
 }
 
 /// seabed-states-a (rendered): one frame read 0.3–0.5 mm deep over a 12 mm arc, a 0.22 mm
@@ -1430,7 +1590,7 @@ fn one_frame_read_deep_is_no_dent() {
             min_frames,
             ..DefectConfig::default()
         };
-        find_defects(&points, Some(&origins), &frame, &surface, &cfg)
+        find_defects(&points, Some(&origins), None, &frame, &surface, &cfg)
             .expect("defects")
             .defects
     };

@@ -91,6 +91,11 @@ pub struct DefectConfig {
     /// by ±0.15 mm with where its points fall), while an elliptic opening 15 mm long narrows
     /// by only 0.04 mm on average over the strip.
     pub opening_across_half_mm: f64,
+    /// A point off the surface by at most this beside an opening's axial edge is taken for
+    /// one lit by a sheet straddling the edge, not for the bore or what is seen through the
+    /// hole. Default 2.5 mm: straddled profiles read 0.3–1.5 mm off on the simulated runs,
+    /// the bore lies a wall's thickness or more inside.
+    pub opening_straddle_max_mm: f64,
     /// A dent or growth must stand beyond the threshold in the points of at least this many
     /// frames (told apart by their camera centres; not checked without them). Default 2: one
     /// frame read 0.3–0.5 mm deep over a 12 mm arc on seabed-states-a, a 0.22 mm long "dent"
@@ -140,6 +145,7 @@ impl Default for DefectConfig {
             peak_core_fraction: 0.4,
             strip_half_mm: 0.4,
             opening_across_half_mm: 1.0,
+            opening_straddle_max_mm: 2.5,
             min_frames: 2,
             edge_band_fraction: 0.2,
             window_margin_mm: 3.0,
@@ -219,14 +225,17 @@ pub struct DefectFindings {
 /// and `frame` must be those `surface` was built from. `sight`, when given, holds for each point
 /// the position it was seen from (the camera centre, world frame, metres): a crossing the
 /// defect's own shadow hides is then placed from the line of sight that grazed past it, not at
-/// the hidden gap's middle.
+/// the hidden gap's middle. `intensity`, when given, holds each point's stripe brightness
+/// (the stripe's peak, DN): an opening's edge round the pipe is then placed within the
+/// camera's column spacing from how brightly the column at the edge was lit.
 ///
 /// Errors: [`Error::Usage`] for an invalid `cfg`, a `surface` whose arrays disagree, or a
-/// `sight` of another length than `points`. A cloud
+/// `sight` or `intensity` of another length than `points`. A cloud
 /// too sparse to measure is not an error: `refused` says why.
 pub fn find_defects(
     points: &[Point3<f64>],
     sight: Option<&[Point3<f64>]>,
+    intensity: Option<&[f32]>,
     frame: &dyn PipeFrame,
     surface: &UnrolledSurface,
     cfg: &DefectConfig,
@@ -234,6 +243,11 @@ pub fn find_defects(
     if sight.is_some_and(|v| v.len() != points.len()) {
         return Err(Error::Usage(
             "find_defects: one sight origin per point is needed".into(),
+        ));
+    }
+    if intensity.is_some_and(|v| v.len() != points.len()) {
+        return Err(Error::Usage(
+            "find_defects: one intensity per point is needed".into(),
         ));
     }
     check_config(cfg)?;
@@ -337,6 +351,7 @@ pub fn find_defects(
         noise,
         world: points,
         sight,
+        intensity,
         frame,
     };
 
@@ -641,6 +656,8 @@ struct Ctx<'a> {
     world: &'a [Point3<f64>],
     /// Where each point was seen from (the camera's centre), world frame, m.
     sight: Option<&'a [Point3<f64>]>,
+    /// Each point's stripe brightness, DN.
+    intensity: Option<&'a [f32]>,
     frame: &'a dyn PipeFrame,
 }
 
@@ -959,6 +976,7 @@ impl Ctx<'_> {
                         at: camera_s - s0,
                         surface: 0,
                         off: 0,
+                        near: 0,
                     });
                     id_of.insert(key, profiles.len() - 1);
                     profiles.len() - 1
@@ -973,6 +991,9 @@ impl Ctx<'_> {
                 offsets.push(p.x - profile.at);
             } else {
                 profile.off += 1;
+                if p.v.abs() <= self.cfg.opening_straddle_max_mm {
+                    profile.near += 1;
+                }
             }
         }
         if offsets.len() < 10 {
@@ -1035,13 +1056,15 @@ impl Ctx<'_> {
     }
 
     /// An opening's edge around the pipe on the `dir` side, from its surface points `local`
-    /// within `half` of `xc` along the axis (`across`: their arc positions): counted along
-    /// each profile on its own and averaged, when the frames are known. A strip across the
-    /// track holds a varying number of profiles along its length (a yawed track, a tilted
-    /// sheet that moves a profile along the axis with the height of the surface it falls on:
-    /// pipeline-b-defects' B1 has different frames in the strip on its two sides), so one
-    /// density for the strip miscounts; along one profile the points are evenly spaced. A
-    /// still camera (rotation mode) gives every point one centre, and the strip is pooled.
+    /// within `half` of `xc` along the axis (`across`: their arc positions), taken along each
+    /// profile on its own when the frames are known ([`profile_arc_edge`]), and the median over
+    /// the profiles. A strip across the track holds a varying number of profiles along its
+    /// length (a yawed track, a tilted sheet that moves a profile along the axis with the
+    /// height of the surface it falls on: pipeline-b-defects' B1 has different frames in the
+    /// strip on its two sides), so one density for the strip miscounts, and a profile the
+    /// strip holds only part of misplaces its own edge (B1 on seed 3: one profile of seven 1.5
+    /// mm off); along one profile the points are evenly spaced. A still camera (rotation mode)
+    /// gives every point one centre, and the strip is pooled and counted.
     fn across_edge(
         &self,
         local: &[Local],
@@ -1053,28 +1076,32 @@ impl Ctx<'_> {
         if self.sight.is_none() {
             return count_edge(across, yc, coarse, dir, self.noise);
         }
-        let mut by_profile: HashMap<[u64; 3], Vec<f64>> = HashMap::new();
+        let mut by_profile: HashMap<[u64; 3], Vec<(f64, f64)>> = HashMap::new();
         for p in local.iter().filter(|p| (p.x - xc).abs() <= half) {
+            let brightness = self.intensity.map_or(f64::NAN, |v| f64::from(v[p.index]));
             by_profile
                 .entry(self.profile_key(p.index)?)
                 .or_default()
-                .push(p.y);
+                .push((p.y, brightness));
         }
         let edges: Vec<(f64, f64)> = by_profile
-            .values()
-            .filter_map(|ys| count_edge(ys, yc, coarse, dir, self.noise))
+            .values_mut()
+            .filter_map(|ys| profile_arc_edge(ys, yc, dir))
             .collect();
         if edges.is_empty() {
             return count_edge(across, yc, coarse, dir, self.noise);
         }
         let n = edges.len() as f64;
-        let mean = edges.iter().map(|e| e.0).sum::<f64>() / n;
-        // The profiles' edges scatter by each one's own count: their spread, or each one's
-        // sigma when a single profile gives no spread.
+        let mut at: Vec<f64> = edges.iter().map(|e| e.0).collect();
+        let edge = median_mut(&mut at);
+        let mut own: Vec<f64> = edges.iter().map(|e| e.1).collect();
+        let own = median_mut(&mut own);
+        // The profiles scatter by where their points fall; a rig moving straight puts every
+        // profile's points at the same places round the pipe, and then they share one
+        // quantisation, which no number of profiles averages away.
         let spread =
-            (edges.iter().map(|e| (e.0 - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
-        let own = edges.iter().map(|e| e.1).sum::<f64>() / n;
-        Some((mean, spread.max(own) / n.sqrt()))
+            (edges.iter().map(|e| (e.0 - edge).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+        Some((edge, (spread * spread / n + own * own).sqrt()))
     }
 
     fn touches_edge(&self, cells: &[usize]) -> bool {
@@ -1390,13 +1417,11 @@ impl Ctx<'_> {
             // A lost profile's share is given back to the surface.
             let profiles = self.strip_profiles(&gathered, (s0, yc, strip), on_surface);
             let axial_edge = |coarse: f64, dir: f64| {
-                let (edge, sigma) = count_edge(&along, xc, coarse, dir, self.noise)?;
-                let Some(p) = profiles.as_deref() else {
-                    return Some((edge, sigma));
-                };
-                let (lost, spacing) = lost_profiles(p, xc, dir);
-                let unknown = lost as f64 * spacing;
-                Some((edge - dir * unknown, sigma.hypot(unknown / 12f64.sqrt())))
+                let counted = count_edge(&along, xc, coarse, dir, self.noise);
+                match profiles.as_deref() {
+                    Some(p) => straddle_zone_edge(p, xc, dir).or(counted),
+                    None => counted,
+                }
             };
             edges = [
                 axial_edge(bb[0], -1.0)?,
@@ -1797,47 +1822,110 @@ struct Profile {
     at: f64,
     surface: usize,
     off: usize,
+    /// Of `off`, the points within `DefectConfig::opening_straddle_max_mm` of the surface.
+    near: usize,
 }
 
-/// The profiles lost at an opening's edge on the `dir` side of `centre`: coming in from the
-/// surface, those with no point in the strip between the last profile with a point on the
-/// surface and the first with points only off it (a sheet straddling the edge from inside,
-/// its tail on the edge read deep or proud, or fallen into the hole), when that one follows
-/// within `LOST_REACH` spacings. The sheet is about a spacing thick; the profile straddling the
-/// edge from the surface side sees the surface with its centre and the hole with its tail, two
-/// peaks in each column, and the stripe rejects them as a reflection (B1's −axial edge on the
-/// rendered pipeline-b-defects: the profile 0.2 mm before the edge missing, the one 0.1 mm
-/// past it 1.0–1.35 mm deep). So the profile lay on the surface; counting points takes it
-/// for hole, and the edge comes out a spacing outward. With no profile off the surface close
-/// after the last surface one, the empty profiles beyond are the hole itself: none lost.
-/// (lost profiles, spacing mm)
-fn lost_profiles(profiles: &[Profile], centre: f64, dir: f64) -> (usize, f64) {
-    const LOST_REACH: f64 = 2.5;
-    let mut at: Vec<f64> = profiles.iter().map(|p| p.at).collect();
-    at.sort_unstable_by(f64::total_cmp);
-    let mut steps: Vec<f64> = at.windows(2).map(|w| w[1] - w[0]).collect();
-    let spacing = median_mut(&mut steps);
-    if !spacing.is_finite() || spacing <= 0.0 {
-        return (0, 0.0);
-    }
+/// An opening's axial edge on the `dir` side of `centre` from the profiles crossing its strip.
+/// The laser sheet is about a profile spacing thick along the axis, so the profiles near the
+/// edge straddle it: part of the sheet lights the surface and part falls into the hole, and
+/// the stripe's centre in the image, pulled by the light it lost, reads off the surface (on
+/// the rendered leakage-a, L1's two profiles nearest each axial edge read 0.3 and 0.9–1.4 mm
+/// off, whichever side of the edge their centre lay, 0.2–0.3 mm before it to 0.1 after; or
+/// the straddling profile is lost altogether, two peaks in a column being taken for a
+/// reflection). Counting surface points takes those profiles for hole and puts the edge a
+/// spacing or two outward, by how the edge falls between profiles (L1's length +0.16 to
+/// +0.73 mm over three noise seeds). The straddled profiles lie on both sides of the edge: it
+/// is taken midway between the hole's outermost profile (coming out from the centre, the last
+/// one with no point within `opening_straddle_max_mm` of the surface: empty, or the bore and
+/// what lies behind it seen through the hole) and the first profile beyond it whose points
+/// all lie on the surface. Returns (edge, one sigma: the zone as a uniform spread); `None`
+/// without such a pair within the strip.
+fn straddle_zone_edge(profiles: &[Profile], centre: f64, dir: f64) -> Option<(f64, f64)> {
     let mut side: Vec<&Profile> = profiles
         .iter()
         .filter(|p| dir * (p.at - centre) > 0.0)
         .collect();
-    side.sort_unstable_by(|a, b| (dir * b.at).total_cmp(&(dir * a.at)));
-    let (mut last_surface, mut empty) = (None, 0);
-    for p in side {
-        if p.surface > 0 {
-            last_surface = Some(p.at);
-            empty = 0;
-        } else if p.off > 0 {
-            let near = last_surface.is_some_and(|l| dir * (l - p.at) <= LOST_REACH * spacing);
-            return (if near { empty } else { 0 }, spacing);
-        } else if last_surface.is_some() {
-            empty += 1;
-        }
+    side.sort_unstable_by(|a, b| (dir * a.at).total_cmp(&(dir * b.at)));
+    let on_surface = |p: &Profile| p.surface > 0 && p.off == 0;
+    // A profile on the surface holds this many points across the strip; one with fewer than
+    // half of them on or near the surface fell mostly into the hole (a scrap of its sheet on
+    // the cut face or the rim).
+    let mut full: Vec<f64> = side
+        .iter()
+        .filter(|p| on_surface(p))
+        .map(|p| p.surface as f64)
+        .collect();
+    let full = median_mut(&mut full);
+    if !full.is_finite() {
+        return None;
     }
-    (0, spacing)
+    let in_hole = |p: &Profile| ((p.surface + p.near) as f64) < 0.5 * full;
+    let zone_start = side.iter().position(|p| !in_hole(p))?;
+    let hole_end = side.get(zone_start.checked_sub(1)?)?;
+    let surface = side[zone_start..].iter().find(|p| on_surface(p))?;
+    let edge = 0.5 * (hole_end.at + surface.at);
+    Some((edge, (surface.at - hole_end.at).abs() / 12f64.sqrt()))
+}
+
+/// An opening's edge round the pipe on the `dir` side of `centre`, along one profile whose
+/// surface points are (arc position, stripe brightness or NaN) (reordered). The profile's
+/// points are evenly spaced along the stripe (one per camera column), so the edge lies within
+/// a spacing of the innermost surface point. The column at the edge is lit over the part of
+/// its footprint on the surface, and the optics blur the step over a column or two: from the
+/// hole's dark column to the surface's plateau (the median brightness of the points past the
+/// first two) the brightness rises, and the edge is where it crosses half the plateau, taken
+/// linear between the hole's column (dark: no point) and the first, or between the first and
+/// the second when the first is lit below half (B1 on the rendered pipeline-b-defects: 0.49
+/// to 0.58 of the plateau at the first column, 0.84 to 0.89 at the second). Without
+/// brightness, or with a first column lit to the plateau, that is the middle between the
+/// hole's column and the first. One sigma: the spacing as a uniform spread. An innermost
+/// point not followed by the profile's spacing is a stray and is passed over. `None` with
+/// fewer than `MIN_RUN` points on that side.
+fn profile_arc_edge(pts: &mut [(f64, f64)], centre: f64, dir: f64) -> Option<(f64, f64)> {
+    const MIN_RUN: usize = 6;
+    const STRAYS: usize = 2;
+    pts.sort_unstable_by(|a, b| (dir * a.0).total_cmp(&(dir * b.0)));
+    let first_out = pts.partition_point(|p| dir * (p.0 - centre) <= 0.0);
+    let side = &pts[first_out..];
+    for skip in 0..=STRAYS {
+        let run = side.get(skip..)?;
+        if run.len() < MIN_RUN {
+            return None;
+        }
+        let mut gaps: Vec<f64> = run[..MIN_RUN]
+            .windows(2)
+            .map(|w| dir * (w[1].0 - w[0].0))
+            .collect();
+        let spacing = median_mut(&mut gaps);
+        if spacing.is_nan() || spacing <= 0.0 {
+            return None;
+        }
+        if dir * (run[1].0 - run[0].0) > 1.5 * spacing {
+            continue;
+        }
+        let mut plateau: Vec<f64> = run[2..].iter().take(MIN_RUN).map(|p| p.1).collect();
+        let plateau = median_mut(&mut plateau);
+        let lit = |p: &(f64, f64)| {
+            let f = p.1 / plateau;
+            if f.is_finite() && f > 0.0 {
+                f.min(1.0)
+            } else {
+                1.0
+            }
+        };
+        let (f1, f2) = (lit(&run[0]), lit(&run[1]));
+        // Distance outward from the first point to half the plateau.
+        let beyond_first = if f1 >= 0.5 {
+            -(1.0 - 0.5 / f1) * spacing
+        } else if f2 > f1 {
+            ((0.5 - f1) / (f2 - f1)).min(1.0) * spacing
+        } else {
+            0.0
+        };
+        return Some((run[0].0 + dir * beyond_first, spacing / 12f64.sqrt()));
+    }
+    None
 }
 
 /// An opening's edge on the `dir` side of its centre by counting: `coarse` is the gap's
@@ -1877,6 +1965,7 @@ fn check_config(cfg: &DefectConfig) -> Result<()> {
         ("seed_sigmas", cfg.seed_sigmas),
         ("strip_half_mm", cfg.strip_half_mm),
         ("opening_across_half_mm", cfg.opening_across_half_mm),
+        ("opening_straddle_max_mm", cfg.opening_straddle_max_mm),
         ("edge_band_fraction", cfg.edge_band_fraction),
         ("peak_fit_fraction", cfg.peak_fit_fraction),
         ("peak_core_fraction", cfg.peak_core_fraction),

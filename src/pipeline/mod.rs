@@ -538,10 +538,15 @@ pub fn reconstruct(
             }
         }
     });
+    let brightness: Vec<f32> = cloud.iter().map(|c| c.intensity).collect();
+    let seen = SeenPoints {
+        world: &world,
+        sight: &seen_from,
+        brightness: &brightness,
+    };
     let surface = frame.map(|frame| {
         assess_surface(
-            &world,
-            &seen_from,
+            &seen,
             frame,
             segments.unwrap_or_default(),
             states.as_ref(),
@@ -710,26 +715,37 @@ struct SurfaceFindings {
     why_no_surface: String,
 }
 
+/// The cloud's points (world frame, m), each with where it was seen from (the camera's
+/// centre) and how brightly its stripe was lit (DN).
+struct SeenPoints<'a> {
+    world: &'a [Point3<f64>],
+    sight: &'a [Point3<f64>],
+    brightness: &'a [f32],
+}
+
 /// Unrolls the pipe's surface and finds its defects. Sand that meets a partly buried pipe
 /// would read as growth along the contact line, so points below the seabed level beside the
 /// pipe (plus the state stage's sand clearance) are left out first. Failures become warnings:
 /// the cloud and the pipe model stand without them.
 fn assess_surface(
-    world: &[Point3<f64>],
-    sight: &[Point3<f64>],
+    seen: &SeenPoints,
     frame: &dyn PipeFrame,
     segments: &[Segment],
     states: Option<&StateAssessment>,
     cfg: &ReconstructConfig,
     warnings: &mut Vec<String>,
 ) -> SurfaceFindings {
-    let (above_sand, above_sand_sight): (Vec<Point3<f64>>, Vec<Point3<f64>>) = match states {
+    let SeenPoints {
+        world,
+        sight,
+        brightness,
+    } = *seen;
+    let above_sand_index: Vec<usize> = match states {
         Some(a) if a.profile.iter().any(|b| b.level_mm.is_finite()) => {
             let bin = cfg.states.bin_mm;
-            world
-                .iter()
-                .zip(sight)
-                .filter(|(p, _)| {
+            (0..world.len())
+                .filter(|&i| {
+                    let p = &world[i];
                     let Some((s, clock, r)) = frame.to_pipe(p) else {
                         return false;
                     };
@@ -741,11 +757,13 @@ fn assess_surface(
                         .map_or(f64::NAN, |b| b.level_mm);
                     sand.is_nan() || level >= sand + cfg.states.sand_clearance_mm
                 })
-                .map(|(p, c)| (*p, *c))
-                .unzip()
+                .collect()
         }
-        _ => (world.to_vec(), sight.to_vec()),
+        _ => (0..world.len()).collect(),
     };
+    let above_sand: Vec<Point3<f64>> = above_sand_index.iter().map(|&i| world[i]).collect();
+    let above_sand_sight: Vec<Point3<f64>> = above_sand_index.iter().map(|&i| sight[i]).collect();
+    let above_sand_brightness: Vec<f32> = above_sand_index.iter().map(|&i| brightness[i]).collect();
     let unrolled = match unroll(&above_sand, frame, &cfg.unroll) {
         Ok(u) => u,
         Err(e) => {
@@ -788,6 +806,7 @@ fn assess_surface(
     let defects = match find_defects(
         &above_sand,
         Some(&above_sand_sight),
+        Some(&above_sand_brightness),
         frame,
         unrolled,
         &cfg.defects,
