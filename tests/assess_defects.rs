@@ -1343,6 +1343,17 @@ fn a_flattened_sections_flanks_are_no_growth_about_its_fitted_cross_section() {
     assert!(after < 0.1, "{after:.3} mm");
 }
 
+/// One section `len` m long of radius `r` with `hole` in it, profiles and columns 0.3 mm apart
+/// (the rendered runs' spacing).
+fn opening_scan(len: f64, r: f64, noise_m: f64, hole: &Hole) -> Scan {
+    let mut s = Scan::base(vec![section(len, r)]);
+    s.across_step_m = 0.3e-3;
+    s.profile_step_m = 0.3e-3;
+    s.noise_m = noise_m;
+    s.holes = vec![hole.clone()];
+    s
+}
+
 /// Where the ray from `o` through the cloud point `p` met the pipe's outer surface of radius
 /// `r` (through an opening it went on): local frame, and its clock angle in degrees.
 fn outer_hit(scene: &Scene, p: &Point3<f64>, o: &Point3<f64>, r: f64) -> (Vector3<f64>, f64) {
@@ -1371,10 +1382,6 @@ fn outer_hit(scene: &Scene, p: &Point3<f64>, o: &Point3<f64>, r: f64) -> (Vector
 fn a_profile_lost_where_the_sheet_straddles_an_openings_edge_is_not_taken_for_hole() {
     const SHEET_M: f64 = 0.3e-3;
     let r = 0.030;
-    let mut s = Scan::base(vec![section(0.16, r)]);
-    s.across_step_m = 0.3e-3;
-    s.profile_step_m = 0.3e-3;
-    s.noise_m = 0.05e-3;
     let hole = Hole {
         axial_m: 0.080,
         clock_deg: -15.0,
@@ -1382,7 +1389,7 @@ fn a_profile_lost_where_the_sheet_straddles_an_openings_edge_is_not_taken_for_ho
         width_m: 0.013,
         wall_m: 0.005,
     };
-    s.holes = vec![hole.clone()];
+    let s = opening_scan(0.16, r, 0.05e-3, &hole);
     let scene = s.scene();
     let mut points = Vec::new();
     let mut origins = Vec::new();
@@ -1507,10 +1514,6 @@ fn an_openings_edge_round_the_pipe_is_placed_from_how_brightly_its_column_was_li
 #[test]
 fn an_openings_axial_edge_lies_in_the_middle_of_the_profiles_the_sheet_straddled() {
     let r = 0.055;
-    let mut s = Scan::base(vec![section(0.22, r)]);
-    s.across_step_m = 0.3e-3;
-    s.profile_step_m = 0.3e-3;
-    s.noise_m = 0.03e-3;
     let hole = Hole {
         axial_m: 0.110,
         clock_deg: 5.0,
@@ -1518,7 +1521,7 @@ fn an_openings_axial_edge_lies_in_the_middle_of_the_profiles_the_sheet_straddled
         width_m: 0.016,
         wall_m: 0.005,
     };
-    s.holes = vec![hole.clone()];
+    let s = opening_scan(0.22, r, 0.03e-3, &hole);
     let scene = s.scene();
     let mut points = Vec::new();
     let mut origins = Vec::new();
