@@ -1424,7 +1424,7 @@ fn a_profile_lost_where_the_sheet_straddles_an_openings_edge_is_not_taken_for_ho
 /// straight puts at the same places in every profile (0.29 mm apart on the rendered
 /// pipeline-b-defects), so averaging profiles does not place them finer than that. The column
 /// at the edge is lit over the part of its footprint on the surface: on the rendered B1 the
-/// first column read 0.49–0.58 of the plateau's brightness. A cast B1 (OD 60, 15 × 13 mm at
+/// first column read 0.44–0.61 of the plateau's brightness. A cast B1 (OD 60, 15 × 13 mm at
 /// −15°, profiles and columns 0.3 mm apart) gives each point the share of its column's
 /// footprint that meets the surface, as brightness; a column lit below a quarter is not
 /// detected (the stripe's threshold), and one whose centre lies over the hole but that is lit

@@ -94,7 +94,7 @@ pub struct DefectConfig {
     /// A point off the surface by at most this beside an opening's axial edge is taken for
     /// one lit by a sheet straddling the edge, not for the bore or what is seen through the
     /// hole. Default 2.5 mm: straddled profiles read 0.3–1.5 mm off on the simulated runs,
-    /// the bore lies a wall's thickness or more inside.
+    /// what is seen through the hole 3.5 mm or more (L1 on leakage-a).
     pub opening_straddle_max_mm: f64,
     /// A dent or growth must stand beyond the threshold in the points of at least this many
     /// frames (told apart by their camera centres; not checked without them). Default 2: one
@@ -1876,8 +1876,8 @@ fn straddle_zone_edge(profiles: &[Profile], centre: f64, dir: f64) -> Option<(f6
 /// hole's dark column to the surface's plateau (the median brightness of the points past the
 /// first two) the brightness rises, and the edge is where it crosses half the plateau, taken
 /// linear between the hole's column (dark: no point) and the first, or between the first and
-/// the second when the first is lit below half (B1 on the rendered pipeline-b-defects: 0.49
-/// to 0.58 of the plateau at the first column, 0.84 to 0.89 at the second). Without
+/// the second when the first is lit below half (B1 on the rendered pipeline-b-defects: 0.44
+/// to 0.61 of the plateau at the first column, 0.84 to 0.89 at the second). Without
 /// brightness, or with a first column lit to the plateau, that is the middle between the
 /// hole's column and the first. One sigma: the spacing as a uniform spread. An innermost
 /// point not followed by the profile's spacing is a stray and is passed over. `None` with
