@@ -1096,11 +1096,12 @@ impl Ctx<'_> {
         let edge = median_mut(&mut at);
         let mut own: Vec<f64> = edges.iter().map(|e| e.1).collect();
         let own = median_mut(&mut own);
-        // The profiles scatter by where their points fall; a rig moving straight puts every
-        // profile's points at the same places round the pipe, and then they share one
-        // quantisation, which no number of profiles averages away.
-        let spread =
-            (edges.iter().map(|e| (e.0 - edge).powi(2)).sum::<f64>() / (n - 1.0).max(1.0)).sqrt();
+        // The profiles scatter by where their points fall (robustly: a profile the strip holds
+        // only part of is far off); a rig moving straight puts every profile's points at the
+        // same places round the pipe, and then they share one quantisation, which no number
+        // of profiles averages away.
+        let mut off: Vec<f64> = edges.iter().map(|e| (e.0 - edge).abs()).collect();
+        let spread = 1.4826 * median_mut(&mut off);
         Some((edge, (spread * spread / n + own * own).sqrt()))
     }
 
