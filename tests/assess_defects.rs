@@ -1354,19 +1354,40 @@ fn opening_scan(len: f64, r: f64, noise_m: f64, hole: &Hole) -> Scan {
     s
 }
 
-/// Where the ray from `o` through the cloud point `p` met the pipe's outer surface of radius
-/// `r` (through an opening it went on): local frame, and its clock angle in degrees.
-fn outer_hit(scene: &Scene, p: &Point3<f64>, o: &Point3<f64>, r: f64) -> (Vector3<f64>, f64) {
-    let (lp, lo) = (scene.to_local(p), scene.to_local(o));
-    let d = lp - lo;
-    let (a, b, c) = (
-        d.yz().norm_squared(),
-        2.0 * lo.yz().dot(&d.yz()),
-        lo.yz().norm_squared() - r * r,
-    );
-    let t = (-b - (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a);
-    let hit = lo + d * t;
-    (hit, Scene::clock_angle(hit.y, hit.z).to_degrees())
+/// The cast cloud of `s` through `scene` (pipe radius `r`) with (points, their scanner), each
+/// point as `read(p, over_hole, below)` has it read, or lost (None). Both look at where the
+/// point's ray met the pipe's outer surface (through `hole` it went on): `over_hole(dx)` whether
+/// that hit moved `dx` m along the axis lies over the hole, `below(mm)` the hit sunk `mm`
+/// radially.
+fn read_near_opening(
+    s: &Scan,
+    scene: &Scene,
+    hole: &Hole,
+    r: f64,
+    read: impl Fn(Point3<f64>, &dyn Fn(f64) -> bool, &dyn Fn(f64) -> Point3<f64>) -> Option<Point3<f64>>,
+) -> (Vec<Point3<f64>>, Vec<Point3<f64>>) {
+    let mut points = Vec::new();
+    let mut origins = Vec::new();
+    for (p, o) in s.cloud_seen_from(scene) {
+        let (lp, lo) = (scene.to_local(&p), scene.to_local(&o));
+        let d = lp - lo;
+        let (a, b, c) = (
+            d.yz().norm_squared(),
+            2.0 * lo.yz().dot(&d.yz()),
+            lo.yz().norm_squared() - r * r,
+        );
+        let t = (-b - (b * b - 4.0 * a * c).max(0.0).sqrt()) / (2.0 * a);
+        let hit = lo + d * t;
+        let clock = Scene::clock_angle(hit.y, hit.z).to_degrees();
+        let over_hole = |dx: f64| in_hole(hole, &(hit + Vector3::new(dx, 0.0, 0.0)), clock);
+        let radial = Vector3::new(0.0, hit.y, hit.z).normalize();
+        let below = |mm: f64| scene.from_local(&(hit - radial * mm * 1e-3));
+        if let Some(q) = read(p, &over_hole, &below) {
+            points.push(q);
+            origins.push(o);
+        }
+    }
+    (points, origins)
 }
 
 /// B1's −axial edge on the rendered pipeline-b-defects: the profile whose sheet straddled the
@@ -1391,23 +1412,14 @@ fn a_profile_lost_where_the_sheet_straddles_an_openings_edge_is_not_taken_for_ho
     };
     let s = opening_scan(0.16, r, 0.05e-3, &hole);
     let scene = s.scene();
-    let mut points = Vec::new();
-    let mut origins = Vec::new();
-    for (p, o) in s.cloud_seen_from(&scene) {
-        let (hit, clock) = outer_hit(&scene, &p, &o, r);
-        let at = |dx: f64| in_hole(&hole, &(hit + Vector3::new(dx, 0.0, 0.0)), clock);
+    let (points, origins) = read_near_opening(&s, &scene, &hole, r, |p, at, below| {
         let near_edge = at(-SHEET_M) != at(0.0) || at(SHEET_M) != at(0.0);
-        let p = match (near_edge, at(0.0)) {
-            (true, false) => continue,
-            (true, true) => {
-                let radial = Vector3::new(0.0, hit.y, hit.z).normalize();
-                scene.from_local(&(hit - radial * 1.2e-3))
-            }
-            _ => p,
-        };
-        points.push(p);
-        origins.push(o);
-    }
+        match (near_edge, at(0.0)) {
+            (true, false) => None,
+            (true, true) => Some(below(1.2)),
+            _ => Some(p),
+        }
+    });
     let run = assess_seen_from(&points, Some(&origins));
     let f = &run.findings;
     let t = hole_truth(&hole, "B1");
@@ -1523,21 +1535,13 @@ fn an_openings_axial_edge_lies_in_the_middle_of_the_profiles_the_sheet_straddled
     };
     let s = opening_scan(0.22, r, 0.03e-3, &hole);
     let scene = s.scene();
-    let mut points = Vec::new();
-    let mut origins = Vec::new();
-    for (p, o) in s.cloud_seen_from(&scene) {
-        let (hit, clock) = outer_hit(&scene, &p, &o, r);
-        let at = |dx: f64| in_hole(&hole, &(hit + Vector3::new(dx, 0.0, 0.0)), clock);
-        let radial = Vector3::new(0.0, hit.y, hit.z).normalize();
-        let deep = |mm: f64| scene.from_local(&(hit - radial * mm * 1e-3));
-        let p = match at(0.0) {
-            false if at(-0.25e-3) || at(0.25e-3) => deep(0.3),
-            true if !at(-0.15e-3) || !at(0.15e-3) => deep(1.0),
+    let (points, origins) = read_near_opening(&s, &scene, &hole, r, |p, at, below| {
+        Some(match at(0.0) {
+            false if at(-0.25e-3) || at(0.25e-3) => below(0.3),
+            true if !at(-0.15e-3) || !at(0.15e-3) => below(1.0),
             _ => p,
-        };
-        points.push(p);
-        origins.push(o);
-    }
+        })
+    });
     let run = assess_seen_from(&points, Some(&origins));
     let t = hole_truth(&hole, "L1");
     let d = matching(&run.findings.defects, &t)
