@@ -1838,9 +1838,10 @@ struct Profile {
 /// spacing or two outward, by how the edge falls between profiles (L1's length +0.16 to
 /// +0.73 mm over three noise seeds). The straddled profiles lie on both sides of the edge: it
 /// is taken midway between the hole's outermost profile (coming out from the centre, the last
-/// one with no point within `opening_straddle_max_mm` of the surface: empty, or the bore and
-/// what lies behind it seen through the hole) and the first profile beyond it whose points
-/// all lie on the surface. Returns (edge, one sigma: the zone as a uniform spread); `None`
+/// one with fewer than half a surface profile's points on or within `opening_straddle_max_mm`
+/// of the surface: empty, the bore and what lies behind it seen through the hole, or a scrap
+/// of the sheet on the cut face) and the first profile beyond it whose points all lie on the
+/// surface. Returns (edge, one sigma: the zone as a uniform spread); `None`
 /// without such a pair within the strip.
 fn straddle_zone_edge(profiles: &[Profile], centre: f64, dir: f64) -> Option<(f64, f64)> {
     let mut side: Vec<&Profile> = profiles
