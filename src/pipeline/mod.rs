@@ -538,11 +538,10 @@ pub fn reconstruct(
             }
         }
     });
-    let brightness: Vec<f32> = cloud.iter().map(|c| c.intensity).collect();
     let seen = SeenPoints {
         world: &world,
         sight: &seen_from,
-        brightness: &brightness,
+        cloud: &cloud,
     };
     let surface = frame.map(|frame| {
         assess_surface(
@@ -716,11 +715,11 @@ struct SurfaceFindings {
 }
 
 /// The cloud's points (world frame, m), each with where it was seen from (the camera's
-/// centre) and how brightly its stripe was lit (DN).
+/// centre); `cloud` holds them as measured, with how brightly each one's stripe was lit (DN).
 struct SeenPoints<'a> {
     world: &'a [Point3<f64>],
     sight: &'a [Point3<f64>],
-    brightness: &'a [f32],
+    cloud: &'a [CloudPoint],
 }
 
 /// Unrolls the pipe's surface and finds its defects. Sand that meets a partly buried pipe
@@ -738,7 +737,7 @@ fn assess_surface(
     let SeenPoints {
         world,
         sight,
-        brightness,
+        cloud,
     } = *seen;
     let above_sand_index: Vec<usize> = match states {
         Some(a) if a.profile.iter().any(|b| b.level_mm.is_finite()) => {
@@ -763,7 +762,10 @@ fn assess_surface(
     };
     let above_sand: Vec<Point3<f64>> = above_sand_index.iter().map(|&i| world[i]).collect();
     let above_sand_sight: Vec<Point3<f64>> = above_sand_index.iter().map(|&i| sight[i]).collect();
-    let above_sand_brightness: Vec<f32> = above_sand_index.iter().map(|&i| brightness[i]).collect();
+    let above_sand_brightness: Vec<f32> = above_sand_index
+        .iter()
+        .map(|&i| cloud[i].intensity)
+        .collect();
     let unrolled = match unroll(&above_sand, frame, &cfg.unroll) {
         Ok(u) => u,
         Err(e) => {
