@@ -238,41 +238,9 @@ fn scan_profiles(
         for j in 0..spec.rays {
             let g = -half_fan + 2.0 * half_fan * (j as f64 + 0.5) / spec.rays as f64;
             let d = (down * g.cos() + across * g.sin()).normalize();
-            // Sand: fixed-point iteration on the height field (gentle slopes converge fast).
-            let mut s = (SAND_Z - laser.z) / d.z;
-            for _ in 0..6 {
-                let p = laser + d * s;
-                s = (sand(p.x, p.y) - laser.z) / d.z;
-            }
-            let mut hit = laser + d * s;
-            if spec.with_pipe {
-                if let Some((sp, local, k_solid, side)) = scene.hit_pipe(&laser, &d) {
-                    if sp < s {
-                        let mut lp = local;
-                        let normal_local = if side {
-                            Vector3::new(0.0, lp.y, lp.z).normalize()
-                        } else if (lp.x - SOLIDS[k_solid].0).abs() < 1e-9 {
-                            -Vector3::x()
-                        } else {
-                            Vector3::x()
-                        };
-                        if side && SOLIDS[k_solid].2 == R_SEC {
-                            let clock = lp.y.atan2(lp.z);
-                            let off = defect_offset(lp.x, clock);
-                            lp += normal_local * off;
-                        }
-                        let world = scene.origin + scene.rot * lp.coords;
-                        let n = scene.rot * normal_local;
-                        if n.dot(&(cam - world)) <= 0.0 || scene.occluded(&world, &cam, k_solid) {
-                            continue;
-                        }
-                        hit = world;
-                    }
-                }
-            }
-            if scene.occluded(&hit, &cam, usize::MAX) && (hit.z - sand(hit.x, hit.y)).abs() < 1e-6 {
-                continue; // sand in the pipe's camera shadow
-            }
+            let Some((hit, _)) = cast(scene, &laser, &d, &cam, spec.with_pipe) else {
+                continue;
+            };
             out.push(hit + Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()) * spec.noise);
             frames.push(k as u32);
         }
@@ -292,6 +260,56 @@ fn scan_profiles(
         }
     }
     (out, frames)
+}
+
+/// The point where a ray of the sheet from `laser` along `d` lights the scene, when the camera
+/// at `cam` sees it, and the surface lit: the solid's index, or `usize::MAX` for the sand.
+fn cast(
+    scene: &Scene,
+    laser: &Point3<f64>,
+    d: &Vector3<f64>,
+    cam: &Point3<f64>,
+    with_pipe: bool,
+) -> Option<(Point3<f64>, usize)> {
+    let (laser, cam) = (*laser, *cam);
+    // Sand: fixed-point iteration on the height field (gentle slopes converge fast).
+    let mut s = (SAND_Z - laser.z) / d.z;
+    for _ in 0..6 {
+        let p = laser + d * s;
+        s = (sand(p.x, p.y) - laser.z) / d.z;
+    }
+    let mut hit = laser + d * s;
+    let mut surface = usize::MAX;
+    if with_pipe {
+        if let Some((sp, local, k_solid, side)) = scene.hit_pipe(&laser, d) {
+            if sp < s {
+                let mut lp = local;
+                let normal_local = if side {
+                    Vector3::new(0.0, lp.y, lp.z).normalize()
+                } else if (lp.x - SOLIDS[k_solid].0).abs() < 1e-9 {
+                    -Vector3::x()
+                } else {
+                    Vector3::x()
+                };
+                if side && SOLIDS[k_solid].2 == R_SEC {
+                    let clock = lp.y.atan2(lp.z);
+                    let off = defect_offset(lp.x, clock);
+                    lp += normal_local * off;
+                }
+                let world = scene.origin + scene.rot * lp.coords;
+                let n = scene.rot * normal_local;
+                if n.dot(&(cam - world)) <= 0.0 || scene.occluded(&world, &cam, k_solid) {
+                    return None;
+                }
+                hit = world;
+                surface = k_solid;
+            }
+        }
+    }
+    if scene.occluded(&hit, &cam, usize::MAX) && (hit.z - sand(hit.x, hit.y)).abs() < 1e-6 {
+        return None; // sand in the pipe's camera shadow
+    }
+    Some((hit, surface))
 }
 
 /// Truth: kinds and lengths (mm) in order.
@@ -613,6 +631,116 @@ fn sweeping_sheet_pipe_ends_from_profiles() {
         fit_pipe_profiles(&pts, &frames[1..], &cfg).is_err(),
         "mismatched frame indices must be refused"
     );
+}
+
+/// A steady pass with a sheet as thick as the profile spacing (σ 0.3 mm across the sheet, one
+/// stripe per 0.3 mm, as the simulator's sheet at 3 mm/s and 10 fps). Each ray of the fan is
+/// cast as a bundle across the sheet's thickness; the camera sees, per ray, the brightest lit
+/// surface, and the stripe finder's centre is the Gaussian-weighted mean of where it sees the
+/// bundle's hits on it, triangulated with the sheet's centre plane. Where the sheet straddles a
+/// pipe end only part of the bundle lights the pipe, and the points of those profiles come out
+/// off the surface and displaced along the sheet: the ends must still be placed within half a
+/// spacing (and a little noise) of the truth, at the end the laser lights and at the one in its
+/// shadow.
+#[test]
+fn thick_sheet_pipe_ends_from_a_steady_pass() {
+    let scene = Scene::new(3.0, 1.0);
+    let (pts, frames) = scan_thick_sheet(&scene, 0.0003, 0.0003, 0.00008, 17);
+    let cfg = PipeFitConfig::default();
+    let model = fit_pipe_profiles(&pts, &frames, &cfg).expect("fit with profiles");
+    let e = check(&model, &scene, "thick sheet, steady pass");
+    assert!(
+        e.diameter_mm.abs() <= 0.1,
+        "diameter error {}",
+        e.diameter_mm
+    );
+    let t0 = (scene.origin - model.axis.point).dot(&model.axis.direction) * 1e3;
+    let start_err = model.segments[0].start_mm - t0;
+    let end_err = model.length_mm - (t0 + 500.0);
+    eprintln!("thick sheet: start error {start_err:+.3} mm, end error {end_err:+.3} mm");
+    let limit = 0.5 * 0.3 + 0.05;
+    assert!(start_err.abs() <= limit, "start error {start_err} mm");
+    assert!(end_err.abs() <= limit, "end error {end_err} mm");
+}
+
+/// The scan of [`thick_sheet_pipe_ends_from_a_steady_pass`]: stripes `step` apart, a sheet of
+/// Gaussian thickness `sigma` (m) cast as a bundle of rays near the pipe ends (elsewhere the
+/// surface is smooth and the bundle's centre is the centre ray's hit), noise `noise`.
+fn scan_thick_sheet(
+    scene: &Scene,
+    step: f64,
+    sigma: f64,
+    noise: f64,
+    seed: u64,
+) -> (Vec<Point3<f64>>, Vec<u32>) {
+    const RAYS: usize = 300;
+    const BUNDLE: usize = 15;
+    // A ray is found when the surface it lights most holds this share of the sheet's power.
+    const DETECT_SHARE: f64 = 0.2;
+    let mut rng = Rng(seed);
+    let baseline = 0.1;
+    let alpha = (baseline / -SAND_Z).atan();
+    let turn = Rotation3::from_axis_angle(&Vector3::z_axis(), 5f64.to_radians());
+    let across = turn * Vector3::y();
+    let down = turn * Vector3::new(-alpha.sin(), 0.0, -alpha.cos());
+    let normal = down.cross(&across).normalize();
+    let half_fan = 15f64.to_radians();
+    let offsets: Vec<(f64, f64)> = (0..BUNDLE)
+        .map(|i| {
+            let x = -3.0 + 6.0 * i as f64 / (BUNDLE - 1) as f64;
+            (x * sigma, (-0.5 * x * x).exp())
+        })
+        .collect();
+    let power: f64 = offsets.iter().map(|o| o.1).sum();
+    let local_x = |p: &Point3<f64>| (scene.rot.inverse() * (p - scene.origin)).x;
+    let (mut out, mut frames) = (Vec::new(), Vec::new());
+    let stripes = (0.62 / step) as usize + 1;
+    for k in 0..stripes {
+        let xs = -0.06 + k as f64 * step;
+        let cam = Point3::new(xs, 0.0, 0.0);
+        let laser = Point3::new(xs + baseline, 0.0, 0.0);
+        // The sheet meets the pipe top ≈ 16 mm from where it meets the sand below.
+        let near_end = cast(scene, &laser, &down, &cam, false).is_some_and(|(p, _)| {
+            let x = local_x(&p);
+            x.abs() < 0.05 || (x - 0.5).abs() < 0.05
+        });
+        for j in 0..RAYS {
+            let g = -half_fan + 2.0 * half_fan * (j as f64 + 0.5) / RAYS as f64;
+            let d = (down * g.cos() + across * g.sin()).normalize();
+            let seen = if near_end {
+                // Per lit surface: power and the power-weighted sum of the sight directions.
+                let mut lit: Vec<(usize, f64, Vector3<f64>)> = Vec::new();
+                for &(off, w) in &offsets {
+                    let Some((hit, surface)) = cast(scene, &(laser + normal * off), &d, &cam, true)
+                    else {
+                        continue;
+                    };
+                    let sight = (hit - cam).normalize();
+                    match lit.iter_mut().find(|l| l.0 == surface) {
+                        Some(l) => {
+                            l.1 += w;
+                            l.2 += sight * w;
+                        }
+                        None => lit.push((surface, w, sight * w)),
+                    }
+                }
+                lit.into_iter()
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                    .filter(|l| l.1 >= DETECT_SHARE * power)
+                    .map(|l| {
+                        let v = l.2.normalize();
+                        cam + v * (normal.dot(&(laser - cam)) / normal.dot(&v))
+                    })
+            } else {
+                cast(scene, &laser, &d, &cam, true).map(|(hit, _)| hit)
+            };
+            if let Some(p) = seen {
+                out.push(p + Vector3::new(rng.gauss(), rng.gauss(), rng.gauss()) * noise);
+                frames.push(k as u32);
+            }
+        }
+    }
+    (out, frames)
 }
 
 #[test]

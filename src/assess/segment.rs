@@ -13,7 +13,9 @@
 //! That count assumes profiles evenly spaced along the axis. When the cloud carries each
 //! point's camera frame, the pipe ends are placed per profile instead ([`profile_edge`]):
 //! between the outermost profile on the pipe and the next one, one local spacing further,
-//! which holds for a sweeping sheet's uneven spacing. The flange edges keep the count: their
+//! which holds for a sweeping sheet's uneven spacing; on a steady pass, from where the sheet
+//! crossed the rim, as the profiles straddling it read off the surface ([`straddled_end`]).
+//! The flange edges keep the count: their
 //! tops hold too few points per profile at test resolutions (5–14 at 640 px on Pipeline A).
 //! A surface's points are those within a band of 5 robust sigmas of its radius, not wider: at a
 //! rim the laser sheet runs off into the shadow beyond, its thickness straddles the rim for a
@@ -686,7 +688,8 @@ fn stripe_period(shell: &Shell, coarse: f64, dir: f64, cfg: &PipeFitConfig) -> O
 /// whole one (the sheet straddling a lit rim, whose stripe stays on the rim) show the surface
 /// reaching at least to them and narrow the gap. Unlike a density count, this does not assume
 /// profiles evenly spaced along the axis, which a sweeping sheet breaks (0.2–1.8 mm apart on
-/// `pipeline-a-tr`), and it ignores how many points each profile holds.
+/// `pipeline-a-tr`), and it ignores how many points each profile holds. When the profiles come
+/// one steady spacing apart per frame, [`straddled_end`] places the edge instead.
 #[allow(clippy::too_many_arguments)]
 fn profile_edge(
     shell: &Shell,
@@ -715,15 +718,38 @@ fn profile_edge(
         (coarse - inward, coarse + 2.0 * w)
     };
     let rg = shell.range(t0, t1);
-    let mut pts: Vec<(u32, f64)> = rg
-        .filter(|&i| shell.top[i] && in_band(shell.r[i], rc, band, rim))
-        .map(|i| (shell.frame[i], dir * (shell.t[i] - coarse)))
+    // (frame, u, offset from the surface, on the surface) of every top point near the edge.
+    let mut pts: Vec<(u32, f64, f64, bool)> = rg
+        .filter(|&i| shell.top[i])
+        .map(|i| {
+            let r = shell.r[i];
+            (
+                shell.frame[i],
+                dir * (shell.t[i] - coarse),
+                r - rc,
+                in_band(r, rc, band, rim),
+            )
+        })
         .collect();
     pts.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    // (position u, points) per profile.
-    let mut profiles: Vec<(f64, usize)> = pts
+    let tops: Vec<TopProfile> = pts
         .chunk_by(|a, b| a.0 == b.0)
-        .map(|g| (g[g.len() / 2].1, g.len()))
+        .map(|g| {
+            let on: Vec<f64> = g.iter().filter(|p| p.3).map(|p| p.1).collect();
+            let mut offsets: Vec<f64> = g.iter().map(|p| p.2).collect();
+            TopProfile {
+                frame: g[0].0,
+                u: on.get(on.len() / 2).copied(),
+                on_surface: on.len(),
+                points: g.len(),
+                offset: median_mut(&mut offsets),
+            }
+        })
+        .collect();
+    // (position u, points on the surface) per profile.
+    let mut profiles: Vec<(f64, usize)> = tops
+        .iter()
+        .filter_map(|p| p.u.map(|u| (u, p.on_surface)))
         .collect();
     let mut plateau: Vec<f64> = profiles
         .iter()
@@ -735,6 +761,9 @@ fn profile_edge(
     }
     let n_ref = median_mut(&mut plateau);
     let whole_min = (cfg.profile_full_fraction * n_ref).max(cfg.profile_min_points as f64);
+    if let Some(u_edge) = straddled_end(&tops, whole_min, band, margin, 2.0 * w) {
+        return Some(coarse + dir * u_edge);
+    }
     profiles.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
     let mut whole = profiles.iter().filter(|p| p.1 as f64 >= whole_min);
     let u_out = whole.next()?.0;
@@ -747,4 +776,135 @@ fn profile_edge(
         .fold(u_out, f64::min);
     let u_edge = 0.5 * (off_surface + reached);
     Some(coarse + dir * u_edge)
+}
+
+/// The points of one profile (camera frame) near the pipe top beside an edge; `u` runs inward
+/// from the coarse edge.
+struct TopProfile {
+    frame: u32,
+    /// Median position of its points on the surface; None when none is.
+    u: Option<f64>,
+    on_surface: usize,
+    /// All its top points in the shell, on the surface or off it.
+    points: usize,
+    /// Median offset of all of them from the surface radius.
+    offset: f64,
+}
+
+/// A pipe end placed from where the sheet's centre crossed the rim, for a steady pass; `u`
+/// runs inward from the coarse edge. None unless the plateau's profiles lie one steady spacing
+/// apart per frame (a sweeping sheet's do not), or when the profiles do not leave the surface
+/// within `outward`.
+///
+/// Near a pipe end the sheet (σ ≈ 0.3 mm across it on the simulated rig, about a profile
+/// spacing at 3 mm/s and 10 fps) straddles the rim for two or three profiles. Their stripe is
+/// the part of the sheet left on the pipe; its centre is off the sheet's centre plane, which
+/// triangulation assumes, so their points read off the surface (0.3–1.4 mm below it at an end
+/// in the laser's shadow on the simulated pipes, up to 1.2 mm above it at a lit one) and slide
+/// along the sheet by 0.2–0.5 mm. Their positions taken at face value put every shadowed end
+/// inward (0.17–0.46 mm on the twelve simulated defect runs, one spacing on average).
+///
+/// A steady pass puts each frame's sheet one spacing further along, so the profiles beside the
+/// edge are placed from their frame index (a line fitted to the plateau's profiles), not from
+/// their points. Walking outward, two things happen as the rim cuts into the sheet: half of a
+/// profile's points leave the surface band (its median offset from the local surface level
+/// reaches the band), and later half of its points are gone (fewer than `whole_min`). Both
+/// mark the sheet half across the rim, one seen from the part still on the pipe, the other
+/// from the part that has left it; each is placed by interpolating between two frames, and the
+/// edge is their midpoint.
+fn straddled_end(
+    tops: &[TopProfile],
+    whole_min: f64,
+    band: f64,
+    margin: f64,
+    outward: f64,
+) -> Option<f64> {
+    let plateau: Vec<&TopProfile> = tops
+        .iter()
+        .filter(|p| p.on_surface as f64 >= whole_min && p.u.is_some_and(|u| u >= margin))
+        .collect();
+    if plateau.len() < 5 {
+        return None;
+    }
+    // u = a + b · frame over the plateau.
+    let n = plateau.len() as f64;
+    let f_mean = plateau.iter().map(|p| f64::from(p.frame)).sum::<f64>() / n;
+    let u_of = |p: &TopProfile| p.u.unwrap_or(f64::NAN);
+    let u_mean = plateau.iter().map(|p| u_of(p)).sum::<f64>() / n;
+    let (sfu, sff) = plateau.iter().fold((0.0, 0.0), |(sfu, sff), p| {
+        let df = f64::from(p.frame) - f_mean;
+        (sfu + df * (u_of(p) - u_mean), sff + df * df)
+    });
+    if sff <= 0.0 {
+        return None;
+    }
+    let b = sfu / sff;
+    let at = |frame: i64| u_mean + b * (frame as f64 - f_mean);
+    let rms = (plateau
+        .iter()
+        .map(|p| (u_of(p) - at(i64::from(p.frame))).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    let spacing = b.abs();
+    if !(spacing > 0.0 && rms <= 0.25 * spacing) {
+        return None;
+    }
+    // The surface level beside the edge: the plateau's offsets drift by ~0.1 mm over its
+    // 10 mm (an axis fitted to the whole pipe is not that of its last centimetre).
+    let mut nearest: Vec<&TopProfile> = plateau.clone();
+    nearest.sort_unstable_by(|x, y| u_of(x).total_cmp(&u_of(y)));
+    let mut offsets: Vec<f64> = nearest.iter().take(5).map(|p| p.offset).collect();
+    let base = median_mut(&mut offsets);
+    // Outward is toward smaller u.
+    let step: i64 = if b > 0.0 { -1 } else { 1 };
+    let start = plateau
+        .iter()
+        .min_by(|x, y| u_of(x).total_cmp(&u_of(y)))
+        .map(|p| i64::from(p.frame))?;
+    let off_band = |p: &TopProfile| (p.offset - base).abs() / band;
+    let start_profile = plateau.iter().find(|p| i64::from(p.frame) == start)?;
+    // (u, offset in bands, points) of the previous frame walked.
+    let mut prev = (
+        at(start),
+        off_band(start_profile),
+        start_profile.points as f64,
+    );
+    let between = |u0: f64, u1: f64, v0: f64, v1: f64, level: f64| {
+        let f = if v1 != v0 {
+            (level - v0) / (v1 - v0)
+        } else {
+            0.5
+        };
+        u0 + (u1 - u0) * f.clamp(0.0, 1.0)
+    };
+    let (mut inner, mut outer) = (None, None);
+    let mut frame = start;
+    loop {
+        frame += step;
+        let u = at(frame);
+        if u < -outward {
+            return None;
+        }
+        let profile = u32::try_from(frame)
+            .ok()
+            .and_then(|f| tops.binary_search_by_key(&f, |p| p.frame).ok())
+            .map(|i| &tops[i]);
+        let (off, points) =
+            profile.map_or((f64::INFINITY, 0.0), |p| (off_band(p), p.points as f64));
+        if inner.is_none() && off >= 1.0 {
+            inner = Some(if off.is_finite() {
+                between(prev.0, u, prev.1, off, 1.0)
+            } else {
+                0.5 * (prev.0 + u)
+            });
+        }
+        if outer.is_none() && points < whole_min {
+            outer = Some(between(prev.0, u, prev.2, points, whole_min));
+        }
+        if let (Some(i), Some(o)) = (inner, outer) {
+            return Some(0.5 * (i + o));
+        }
+        prev = (u, off, points);
+    }
 }

@@ -38,7 +38,8 @@ pub struct UnrollConfig {
     pub flange_excess_mm: f64,
     /// Columns within this axial distance of a change of nominal radius (a flange face, the
     /// pipe ends) are excluded: the face itself, its shadow and the edge uncertainty of the
-    /// model lie there. Default 3 mm.
+    /// model lie there. Default 3 mm. Where a step casts a shadow (columns with almost no
+    /// data beside it), the shadow and this margin beyond its edge are excluded too.
     pub step_margin_mm: f64,
     /// Cells with at least this many points enter the noise estimate. Default 3.
     pub noise_min_points: u32,
@@ -244,7 +245,7 @@ fn build(
     // A column is near a step when the nominal radius within the margin differs from its own,
     // or the margin reaches past a pipe end.
     let reach = (cfg.step_margin_mm / axial_step).ceil() as isize;
-    let excluded: Vec<bool> = (0..cols)
+    let mut excluded: Vec<bool> = (0..cols)
         .map(|c| {
             if flange[c] {
                 return true;
@@ -268,6 +269,8 @@ fn build(
         })
         .collect();
     keyed.par_sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+
+    exclude_shadows(&mut excluded, &seen_rows(&keyed, cols), reach as usize);
 
     let n_cells = rows * cols;
     let mut deviation_mm = vec![f64::NAN; n_cells];
@@ -324,6 +327,75 @@ fn build(
     })
 }
 
+/// Rows with data in each column, from the points' cells sorted by cell.
+fn seen_rows(keyed: &[(usize, f64)], cols: usize) -> Vec<usize> {
+    let mut seen = vec![0usize; cols];
+    for (i, k) in keyed.iter().enumerate() {
+        if i == 0 || keyed[i - 1].0 != k.0 {
+            seen[k.0 % cols] += 1;
+        }
+    }
+    seen
+}
+
+/// A column holding data in fewer than this share of the rows of a typical searched column
+/// is in a shadow.
+const SHADOW_SEEN_SHARE: f64 = 0.1;
+
+/// Extends each excluded run (a step and its margin) over the shadow beside it, and the margin
+/// beyond that. A flange casts a shadow on the section beside it as long as its height times
+/// the tangent of the sheet's incline (≈ 4.7 mm for a 15 mm flange on simulated Pipeline A,
+/// more than the margin); at the shadow's edge the sheet straddles the flange's rim, and the
+/// profiles there read up to 0.3 mm low over a whole column, which passed for a dent at the
+/// shadow's edge on a defect-free pipe.
+fn exclude_shadows(excluded: &mut [bool], seen: &[usize], reach: usize) {
+    let cols = excluded.len();
+    let mut typical: Vec<f64> = (0..cols)
+        .filter(|&c| !excluded[c])
+        .map(|c| seen[c] as f64)
+        .collect();
+    if typical.is_empty() {
+        return;
+    }
+    let dark = SHADOW_SEEN_SHARE * median_mut(&mut typical);
+    let base = excluded.to_vec();
+    let mut extend = |from: usize, step: isize| {
+        let mut k = from as isize + step;
+        while (0..cols as isize).contains(&k)
+            && !base[k as usize]
+            && (seen[k as usize] as f64) < dark
+        {
+            k += step;
+        }
+        if k == from as isize + step {
+            return;
+        }
+        for j in 0..=reach as isize {
+            let c = k + step * j;
+            if !(0..cols as isize).contains(&c) {
+                break;
+            }
+            excluded[c as usize] = true;
+        }
+        let mut c = from as isize + step;
+        while c != k {
+            excluded[c as usize] = true;
+            c += step;
+        }
+    };
+    for c in 0..cols {
+        if !base[c] {
+            continue;
+        }
+        if c + 1 < cols && !base[c + 1] {
+            extend(c, 1);
+        }
+        if c > 0 && !base[c - 1] {
+            extend(c, -1);
+        }
+    }
+}
+
 fn check_config(cfg: &UnrollConfig) -> Result<()> {
     for (name, v) in [
         ("axial_cell_mm", cfg.axial_cell_mm),
@@ -349,4 +421,29 @@ fn check_config(cfg: &UnrollConfig) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::exclude_shadows;
+
+    /// A flange (its step margin already excluded, columns 10–19) with a shadow of four dark
+    /// columns on its left and none on its right: the exclusion covers the shadow and `reach`
+    /// columns beyond it on the left, and stays as it was on the lit right.
+    #[test]
+    fn a_flanges_shadow_and_its_edge_are_excluded_and_its_lit_side_is_not() {
+        let cols = 40;
+        let mut excluded: Vec<bool> = (0..cols).map(|c| (10..20).contains(&c)).collect();
+        let seen: Vec<usize> = (0..cols)
+            .map(|c| match c {
+                6..=9 => 2,
+                5 => 40,
+                _ => 95,
+            })
+            .collect();
+        exclude_shadows(&mut excluded, &seen, 3);
+        let got: Vec<usize> = (0..cols).filter(|&c| excluded[c]).collect();
+        let want: Vec<usize> = (2..20).collect();
+        assert_eq!(got, want);
+    }
 }
