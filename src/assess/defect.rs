@@ -1361,6 +1361,7 @@ impl Ctx<'_> {
         area >= self.cfg.min_hole_area_mm2
             && bb[1] - bb[0] >= self.cfg.min_hole_extent_mm
             && bb[3] - bb[2] >= self.cfg.min_hole_extent_mm
+            && has_solid_core(cells, s.rows(), s.cols())
     }
 
     /// An enclosed gap in the data: the opening's extent at the outer surface.
@@ -2006,6 +2007,27 @@ fn check_config(cfg: &DefectConfig) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// Does the gap hold a cell whose eight neighbours are all in it? Where the points are sparse
+/// (far round the pipe, 1–3 points a cell) the profiles' sampling pattern leaves empty cells
+/// that chain into gaps a cell or two wide and several long; an opening is empty in a solid
+/// block. Without this, such a chain of 11 cells (2.75 mm², 1.5 × 3.5 mm across) at 48° on
+/// attachment-a (seed 3) was reported as a leakage.
+fn has_solid_core(cells: &[usize], rows: usize, cols: usize) -> bool {
+    let mut sorted = cells.to_vec();
+    sorted.sort_unstable();
+    let holds = |r: usize, c: usize| sorted.binary_search(&(r * cols + c)).is_ok();
+    cells.iter().any(|&i| {
+        let (r, c) = (i / cols, i % cols);
+        if c == 0 || c + 1 >= cols {
+            return false;
+        }
+        [rows - 1, 0, 1].iter().all(|&dr| {
+            let rr = (r + dr) % rows;
+            (c - 1..=c + 1).all(|cc| holds(rr, cc))
+        })
+    })
 }
 
 #[cfg(test)]

@@ -761,7 +761,14 @@ fn profile_edge(
     }
     let n_ref = median_mut(&mut plateau);
     let whole_min = (cfg.profile_full_fraction * n_ref).max(cfg.profile_min_points as f64);
-    if let Some(u_edge) = straddled_end(&tops, whole_min, band, margin, 2.0 * w) {
+    if let Some(u_edge) = straddled_end(
+        &tops,
+        whole_min,
+        band,
+        margin,
+        2.0 * w,
+        cfg.profile_min_points,
+    ) {
         return Some(coarse + dir * u_edge);
     }
     profiles.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
@@ -818,6 +825,7 @@ fn straddled_end(
     band: f64,
     margin: f64,
     outward: f64,
+    min_points: usize,
 ) -> Option<f64> {
     let plateau: Vec<&TopProfile> = tops
         .iter()
@@ -879,6 +887,7 @@ fn straddled_end(
         u0 + (u1 - u0) * f.clamp(0.0, 1.0)
     };
     let (mut inner, mut outer) = (None, None);
+    let mut straddled = 0usize;
     let mut frame = start;
     loop {
         frame += step;
@@ -902,9 +911,24 @@ fn straddled_end(
         if outer.is_none() && points < whole_min {
             outer = Some(between(prev.0, u, prev.2, points, whole_min));
         }
-        if let (Some(i), Some(o)) = (inner, outer) {
-            return Some(0.5 * (i + o));
+        if points < min_points as f64 {
+            // The sheet has left the pipe.
+            return match (inner, outer) {
+                (Some(i), Some(o)) if straddled >= MIN_STRADDLED_PROFILES => Some(0.5 * (i + o)),
+                _ => None,
+            };
+        }
+        if off >= 1.0 || points < whole_min {
+            straddled += 1;
         }
         prev = (u, off, points);
     }
 }
+
+/// The crossings of [`straddled_end`] are interpolated between frames, which resolves them
+/// finer than a spacing only when at least this many profiles straddle the rim (the sheet
+/// about a spacing thick or more). With sparser profiles a profile's offset and count jump
+/// from whole to gone between two frames and the middle of that gap ([`profile_edge`]) is the
+/// better estimate: at 1 mm between profiles (simulated Pipeline A at 10 mm/s, 10 fps, fused
+/// poses) the crossings put the far end 0.21 mm further out and the start 0.12 mm further in.
+const MIN_STRADDLED_PROFILES: usize = 2;

@@ -238,7 +238,29 @@ pub fn assess_states(
 
     let length = frame.length_mm();
     let profile = seabed_profile(&sand, frame, length, cfg);
-    let spans = free_spans(&profile, length, cfg);
+    let mut spans = free_spans(&profile, length, cfg);
+    // A flange resting on the sand is a support: the span ends at its edge. The span's ends
+    // come from bins (4 mm) interpolated across the flange's step in radius, which put them
+    // 3–4 mm into a 10 mm flange on simulated Pipeline A (spans +6 mm on 160 mm sections).
+    let supports: Vec<(f64, f64)> = segments
+        .iter()
+        .zip(&out_segments)
+        .filter(|(g, st)| {
+            g.kind == SegmentKind::Flange && st.state.is_some_and(|s| s != SeabedState::Suspended)
+        })
+        .map(|(g, _)| (g.start_mm, g.end_mm))
+        .collect();
+    for sp in &mut spans {
+        for &(a, b) in &supports {
+            if sp.start_mm > a && sp.start_mm < b {
+                sp.start_mm = b;
+            }
+            if sp.end_mm > a && sp.end_mm < b {
+                sp.end_mm = a;
+            }
+        }
+        sp.length_mm = (sp.end_mm - sp.start_mm).max(0.0);
+    }
     for (g, st) in segments.iter().zip(out_segments.iter_mut()) {
         if st.state != Some(SeabedState::Suspended) {
             continue;
