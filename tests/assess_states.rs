@@ -216,3 +216,71 @@ fn without_sand_beside_it_a_segment_has_no_state_and_a_warning() {
     assert!(a.segments.iter().all(|s| s.state.is_none()));
     assert_eq!(a.warnings.len(), 3, "{:?}", a.warnings);
 }
+
+/// A pipe resting on a flange (OD 90 over sections of OD 60, 150–170 mm along it) on flat sand
+/// that touches the flange's bottom: both sections hang 15 mm clear of the sand. A free span
+/// runs to where its support begins, so the spans are the sections, 150 and 310 mm long. The
+/// seabed profile's 4 mm bins straddle the flange's step in radius; a span end interpolated
+/// across it would lie inside the flange.
+#[test]
+fn a_span_ends_where_the_flange_it_rests_on_begins() {
+    const R_FL: f64 = 0.045;
+    let sand = AXIS_Z - R_FL;
+    let (mut pts, mut frames) = (Vec::new(), Vec::new());
+    let nx = (LEN / 0.5e-3) as usize;
+    for i in 0..=nx {
+        let x = i as f64 * 0.5e-3;
+        let r = if (0.150..0.170).contains(&x) { R_FL } else { R };
+        for j in 0..=600 {
+            let y = -0.15 + j as f64 * 0.5e-3;
+            let top = if y.abs() < r {
+                AXIS_Z + (r * r - y * y).sqrt()
+            } else {
+                f64::NEG_INFINITY
+            };
+            pts.push(Point3::new(x, y, top.max(sand)));
+            frames.push(i as u32);
+        }
+    }
+    let model = fit_pipe_profiles(&pts, &frames, &PipeFitConfig::default()).expect("pipe fit");
+    let kinds: Vec<_> = model.segments.iter().map(|s| s.kind).collect();
+    assert_eq!(
+        kinds,
+        [
+            uwsld::assess::SegmentKind::Section,
+            uwsld::assess::SegmentKind::Flange,
+            uwsld::assess::SegmentKind::Section
+        ],
+        "{:?}",
+        model.segments
+    );
+    let frame = StraightFrame::new(&model);
+    let a = assess_states(
+        &pts,
+        &frame,
+        &model.segments,
+        model.diameter_mm,
+        &StateConfig::default(),
+    )
+    .unwrap();
+    let states: Vec<_> = a.segments.iter().map(|s| s.state).collect();
+    assert_eq!(
+        states,
+        [
+            Some(SeabedState::Suspended),
+            Some(SeabedState::Exposed),
+            Some(SeabedState::Suspended)
+        ]
+    );
+    for (k, truth) in [(0usize, 150.0), (2, 310.0)] {
+        let span = a.segments[k]
+            .span_length_mm
+            .expect("a suspended section has a span");
+        println!("section {}: span {span:.2} mm, truth {truth} mm", k + 1);
+        assert!(
+            (span - truth).abs() < 1.0,
+            "section {}: span {span} mm",
+            k + 1
+        );
+    }
+}

@@ -2032,7 +2032,29 @@ fn has_solid_core(cells: &[usize], rows: usize, cols: usize) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::profile_spacing;
+    use super::{has_solid_core, profile_spacing};
+
+    /// Cells of a 20-row × 30-column grid, by (row, column).
+    fn cells(rc: &[(usize, usize)]) -> Vec<usize> {
+        rc.iter().map(|&(r, c)| r * 30 + c).collect()
+    }
+
+    #[test]
+    fn only_a_gap_with_a_solid_core_can_be_an_opening() {
+        // A chain two cells wide and eight long, as the sampling leaves far round the pipe.
+        let chain: Vec<(usize, usize)> = (0..8).flat_map(|k| [(5 + k, 10), (5 + k, 11)]).collect();
+        assert!(!has_solid_core(&cells(&chain), 20, 30));
+        // A 3 × 3 block, also across the clock's wrap (rows 19, 0, 1).
+        let block: Vec<(usize, usize)> = (0..3)
+            .flat_map(|r| (0..3).map(move |c| (r + 5, c + 10)))
+            .collect();
+        assert!(has_solid_core(&cells(&block), 20, 30));
+        let wrapped: Vec<(usize, usize)> = [19, 0, 1]
+            .iter()
+            .flat_map(|&r| (0..3).map(move |c| (r, c + 10)))
+            .collect();
+        assert!(has_solid_core(&cells(&wrapped), 20, 30));
+    }
 
     #[test]
     fn the_profile_spacing_is_read_from_clustered_strip_points() {
