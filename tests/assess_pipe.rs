@@ -646,7 +646,10 @@ fn sweeping_sheet_pipe_ends_from_profiles() {
 fn thick_sheet_pipe_ends_from_a_steady_pass() {
     let scene = Scene::new(3.0, 1.0);
     let (pts, frames) = scan_thick_sheet(&scene, 0.0003, 0.0003, 0.00008, 17);
-    let cfg = PipeFitConfig::default();
+    let cfg = PipeFitConfig {
+        steady_pass: true,
+        ..PipeFitConfig::default()
+    };
     let model = fit_pipe_profiles(&pts, &frames, &cfg).expect("fit with profiles");
     let e = check(&model, &scene, "thick sheet, steady pass");
     assert!(

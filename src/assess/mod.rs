@@ -141,6 +141,22 @@ pub struct PipeFitConfig {
     /// Fewer points than this and a profile does not count at an edge. Default 3 (one or two
     /// are strays or the last columns of a stripe fading out).
     pub profile_min_points: usize,
+    /// A steady pass's pipe ends are placed from where the sheet crossed the rim
+    /// (`segment::straddled_end`) only when its profiles lie at most this far apart. Default
+    /// 0.5 mm: the sheet (σ ≈ 0.3–0.4 mm on the simulated rig; a real rig's is on its
+    /// datasheet) then straddles the rim over two or more profiles and the crossings are
+    /// resolved. Sparser, a profile goes from whole to gone between two frames: at 1 mm
+    /// (Pipeline A at 10 mm/s, 10 fps, fused poses) interpolating across that jump moved the
+    /// far end 0.21 mm out, and at 0.6 mm (pipeline-a-variable, 5 fps) 0.18 mm in; there the
+    /// middle of the gap to the next profile is kept.
+    pub straddle_max_spacing_mm: f64,
+    /// The poses are a translation at a known constant speed (`uwsld reconstruct --speed`), so
+    /// each frame's sheet lies one steady spacing further along the pipe and the profiles
+    /// straddling a pipe end can be placed from their frame index
+    /// (`straddle_max_spacing_mm`). Default false. With fused poses the profiles' positions
+    /// do not follow their frame index to the 0.1 mm this needs: on pipeline-a-variable (5 fps,
+    /// its speed fluctuating) the rule moved the ends 0.2–0.6 mm the wrong way.
+    pub steady_pass: bool,
     /// Points below the clearance still join the pipe when they lie on the fitted cylinder
     /// within this clock angle of its top. Default 45°: a partly buried pipe keeps the part of
     /// its top that shows; the cylinder extended beyond the pipe's ends meets sand lower round
@@ -195,6 +211,8 @@ impl Default for PipeFitConfig {
             profile_top_clock_deg: 12.0,
             profile_full_fraction: 0.5,
             profile_min_points: 3,
+            straddle_max_spacing_mm: 0.5,
+            steady_pass: false,
             shell_top_clock_deg: 45.0,
             round_axis_end_margin_mm: 3.0,
             round_axis_min_change_mm: 0.1,
@@ -661,6 +679,7 @@ fn check_config(cfg: &PipeFitConfig) -> Result<()> {
         ("flange_min_length_mm", cfg.flange_min_length_mm),
         ("edge_margin_mm", cfg.edge_margin_mm),
         ("end_rim_mm", cfg.end_rim_mm),
+        ("straddle_max_spacing_mm", cfg.straddle_max_spacing_mm),
         ("round_axis_end_margin_mm", cfg.round_axis_end_margin_mm),
         ("round_axis_min_change_mm", cfg.round_axis_min_change_mm),
         ("shell_min_factor", cfg.shell_min_factor),

@@ -689,7 +689,8 @@ fn stripe_period(shell: &Shell, coarse: f64, dir: f64, cfg: &PipeFitConfig) -> O
 /// reaching at least to them and narrow the gap. Unlike a density count, this does not assume
 /// profiles evenly spaced along the axis, which a sweeping sheet breaks (0.2–1.8 mm apart on
 /// `pipeline-a-tr`), and it ignores how many points each profile holds. When the profiles come
-/// one steady spacing apart per frame, [`straddled_end`] places the edge instead.
+/// one steady spacing apart per frame on a pass at a known constant speed
+/// (`PipeFitConfig::steady_pass`), [`straddled_end`] places the edge instead.
 #[allow(clippy::too_many_arguments)]
 fn profile_edge(
     shell: &Shell,
@@ -736,12 +737,16 @@ fn profile_edge(
         .chunk_by(|a, b| a.0 == b.0)
         .map(|g| {
             let on: Vec<f64> = g.iter().filter(|p| p.3).map(|p| p.1).collect();
-            let mut offsets: Vec<f64> = g.iter().map(|p| p.2).collect();
+            let near: Vec<&(u32, f64, f64, bool)> = g
+                .iter()
+                .filter(|p| p.2 > -END_STRADDLE_DEPTH_MM && p.2 < band + rim)
+                .collect();
+            let mut offsets: Vec<f64> = near.iter().map(|p| p.2).collect();
             TopProfile {
                 frame: g[0].0,
                 u: on.get(on.len() / 2).copied(),
                 on_surface: on.len(),
-                points: g.len(),
+                points: near.len(),
                 offset: median_mut(&mut offsets),
             }
         })
@@ -761,15 +766,17 @@ fn profile_edge(
     }
     let n_ref = median_mut(&mut plateau);
     let whole_min = (cfg.profile_full_fraction * n_ref).max(cfg.profile_min_points as f64);
-    if let Some(u_edge) = straddled_end(
-        &tops,
-        whole_min,
-        band,
-        margin,
-        2.0 * w,
-        cfg.profile_min_points,
-    ) {
-        return Some(coarse + dir * u_edge);
+    if cfg.steady_pass {
+        if let Some(u_edge) = straddled_end(
+            &tops,
+            whole_min,
+            band,
+            margin,
+            2.0 * w,
+            cfg.straddle_max_spacing_mm,
+        ) {
+            return Some(coarse + dir * u_edge);
+        }
     }
     profiles.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
     let mut whole = profiles.iter().filter(|p| p.1 as f64 >= whole_min);
@@ -784,6 +791,11 @@ fn profile_edge(
     let u_edge = 0.5 * (off_surface + reached);
     Some(coarse + dir * u_edge)
 }
+
+/// Below the surface, a straddled profile's points read up to ~1.4 mm off it (2–3.6 mm for the
+/// last faint ones) on the simulated pipes; points deeper are on the end face, which a lit end
+/// shows at every depth, and do not belong to the sheet's part on the pipe.
+const END_STRADDLE_DEPTH_MM: f64 = 5.0;
 
 /// The points of one profile (camera frame) near the pipe top beside an edge; `u` runs inward
 /// from the coarse edge.
@@ -825,15 +837,17 @@ fn straddled_end(
     band: f64,
     margin: f64,
     outward: f64,
-    min_points: usize,
+    max_spacing: f64,
 ) -> Option<f64> {
-    let plateau: Vec<&TopProfile> = tops
+    let mut plateau: Vec<&TopProfile> = tops
         .iter()
         .filter(|p| p.on_surface as f64 >= whole_min && p.u.is_some_and(|u| u >= margin))
         .collect();
     if plateau.len() < 5 {
         return None;
     }
+    // Nearest the edge first.
+    plateau.sort_unstable_by(|x, y| x.u.unwrap_or(f64::NAN).total_cmp(&y.u.unwrap_or(f64::NAN)));
     // u = a + b · frame over the plateau.
     let n = plateau.len() as f64;
     let f_mean = plateau.iter().map(|p| f64::from(p.frame)).sum::<f64>() / n;
@@ -855,14 +869,12 @@ fn straddled_end(
         / n)
         .sqrt();
     let spacing = b.abs();
-    if !(spacing > 0.0 && rms <= 0.25 * spacing) {
+    if !(spacing > 0.0 && spacing <= max_spacing && rms <= 0.25 * spacing) {
         return None;
     }
     // The surface level beside the edge: the plateau's offsets drift by ~0.1 mm over its
     // 10 mm (an axis fitted to the whole pipe is not that of its last centimetre).
-    let mut nearest: Vec<&TopProfile> = plateau.clone();
-    nearest.sort_unstable_by(|x, y| u_of(x).total_cmp(&u_of(y)));
-    let mut offsets: Vec<f64> = nearest.iter().take(5).map(|p| p.offset).collect();
+    let mut offsets: Vec<f64> = plateau.iter().take(5).map(|p| p.offset).collect();
     let base = median_mut(&mut offsets);
     // Outward is toward smaller u.
     let step: i64 = if b > 0.0 { -1 } else { 1 };
@@ -887,7 +899,6 @@ fn straddled_end(
         u0 + (u1 - u0) * f.clamp(0.0, 1.0)
     };
     let (mut inner, mut outer) = (None, None);
-    let mut straddled = 0usize;
     let mut frame = start;
     loop {
         frame += step;
@@ -911,24 +922,9 @@ fn straddled_end(
         if outer.is_none() && points < whole_min {
             outer = Some(between(prev.0, u, prev.2, points, whole_min));
         }
-        if points < min_points as f64 {
-            // The sheet has left the pipe.
-            return match (inner, outer) {
-                (Some(i), Some(o)) if straddled >= MIN_STRADDLED_PROFILES => Some(0.5 * (i + o)),
-                _ => None,
-            };
-        }
-        if off >= 1.0 || points < whole_min {
-            straddled += 1;
+        if let (Some(i), Some(o)) = (inner, outer) {
+            return Some(0.5 * (i + o));
         }
         prev = (u, off, points);
     }
 }
-
-/// The crossings of [`straddled_end`] are interpolated between frames, which resolves them
-/// finer than a spacing only when at least this many profiles straddle the rim (the sheet
-/// about a spacing thick or more). With sparser profiles a profile's offset and count jump
-/// from whole to gone between two frames and the middle of that gap ([`profile_edge`]) is the
-/// better estimate: at 1 mm between profiles (simulated Pipeline A at 10 mm/s, 10 fps, fused
-/// poses) the crossings put the far end 0.21 mm further out and the start 0.12 mm further in.
-const MIN_STRADDLED_PROFILES: usize = 2;

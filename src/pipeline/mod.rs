@@ -421,9 +421,13 @@ pub fn reconstruct(
         .map(|c| Point3::new(c.p[0] as f64, c.p[1] as f64, c.p[2] as f64))
         .collect();
     let frames: Vec<u32> = cloud.iter().map(|c| c.frame).collect();
+    let pipe_cfg = PipeFitConfig {
+        steady_pass: cfg.speed_m_s.is_some(),
+        ..cfg.pipe.clone()
+    };
     let pipe_fit = match cfg.target {
         Target::Block => None,
-        Target::Auto | Target::Pipe => Some(fit_pipe_profiles(&world, &frames, &cfg.pipe)),
+        Target::Auto | Target::Pipe => Some(fit_pipe_profiles(&world, &frames, &pipe_cfg)),
     };
     let pipe_fits_closely = matches!(&pipe_fit, Some(Ok(m))
         if m.rmse_mm <= cfg.auto_pipe_rmse_of_radius * 0.5 * m.diameter_mm);
@@ -485,7 +489,7 @@ pub fn reconstruct(
             &world,
             Some(&frames),
             &m,
-            &cfg.pipe,
+            &pipe_cfg,
             &cfg.unroll,
             &cfg.ovality,
         ) {
