@@ -258,6 +258,7 @@ pub fn find_defects(
         || surface.deviation_mm.len() != n_cells
         || surface.count.len() != n_cells
         || surface.excluded.len() != cols
+        || surface.shadowed.len() != cols
         || surface.nominal_radius_mm.len() != cols
     {
         return Err(Error::Usage(
@@ -271,7 +272,14 @@ pub fn find_defects(
             refused: Some(why),
         })
     };
-    let usable: Vec<usize> = (0..cols).filter(|&c| !surface.excluded[c]).collect();
+    // Shadows beside the steps are out of the search too (see `UnrolledSurface::shadowed`).
+    let excluded: Vec<bool> = surface
+        .excluded
+        .iter()
+        .zip(&surface.shadowed)
+        .map(|(e, s)| *e || *s)
+        .collect();
+    let usable: Vec<usize> = (0..cols).filter(|&c| !excluded[c]).collect();
     if usable.is_empty() {
         return refuse("no section surface clear of the flanges and pipe ends to search".into());
     }
@@ -303,7 +311,7 @@ pub fn find_defects(
     let cell_area = surface.axial_step_mm * arc_step;
     let seen = |i: usize| {
         let (r, c) = (i / cols, i % cols);
-        in_band[r] && !surface.excluded[c] && surface.count[i] > 0
+        in_band[r] && !excluded[c] && surface.count[i] > 0
     };
     // Over the whole seen area, empty cells included: on a sparse cloud every occupied cell
     // holds one point, whatever the spacing.
@@ -331,7 +339,7 @@ pub fn find_defects(
         rows,
         cols,
         in_band: &in_band,
-        excluded: &surface.excluded,
+        excluded: &excluded,
     };
     // Cells without data inside the seen area: open. Those connected to the outside of the
     // seen area (out-of-band rows, excluded columns, the grid's ends) are exterior.

@@ -83,8 +83,15 @@ pub struct UnrolledSurface {
     pub section_radius_mm: f64,
     /// Per column: on a flange.
     pub flange: Vec<bool>,
-    /// Per column: left out of the defect search (flange, or near a change of radius).
+    /// Per column: left out of the defect search and the section fits (flange, or near a
+    /// change of radius).
     pub excluded: Vec<bool>,
+    /// Per column: in the shadow a step casts beside it, or within the step margin of that
+    /// shadow's edge (see [`UnrollConfig::step_margin_mm`]); left out of the defect search
+    /// only. The section fits keep these columns: the ovality fit of an oval section between
+    /// two flanges (ovality-a, seed 2) lost 5 mm at its end and left 0.3–0.4 mm of misfit on
+    /// its flanks, which the defect search reported as six growths.
+    pub shadowed: Vec<bool>,
     /// Points that landed in a cell.
     pub points: usize,
     /// The [`UnrollConfig::max_deviation_fraction`] the surface was built with (the defect
@@ -245,7 +252,7 @@ fn build(
     // A column is near a step when the nominal radius within the margin differs from its own,
     // or the margin reaches past a pipe end.
     let reach = (cfg.step_margin_mm / axial_step).ceil() as isize;
-    let mut excluded: Vec<bool> = (0..cols)
+    let excluded: Vec<bool> = (0..cols)
         .map(|c| {
             if flange[c] {
                 return true;
@@ -270,7 +277,11 @@ fn build(
         .collect();
     keyed.par_sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
 
-    exclude_shadows(&mut excluded, &seen_rows(&keyed, cols), reach as usize);
+    let mut shadowed = excluded.clone();
+    exclude_shadows(&mut shadowed, &seen_rows(&keyed, cols), reach as usize);
+    for (s, e) in shadowed.iter_mut().zip(&excluded) {
+        *s &= !*e;
+    }
 
     let n_cells = rows * cols;
     let mut deviation_mm = vec![f64::NAN; n_cells];
@@ -322,6 +333,7 @@ fn build(
         section_radius_mm,
         flange,
         excluded,
+        shadowed,
         points: keyed.len(),
         max_deviation_fraction: cfg.max_deviation_fraction,
     })
