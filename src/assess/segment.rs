@@ -804,9 +804,10 @@ struct TopProfile {
     /// Median position of its points on the surface; None when none is.
     u: Option<f64>,
     on_surface: usize,
-    /// All its top points in the shell, on the surface or off it.
+    /// Its top points near the surface, on it or off it: from `END_STRADDLE_DEPTH_MM` below
+    /// to the rim allowance above.
     points: usize,
-    /// Median offset of all of them from the surface radius.
+    /// Median offset of those from the surface radius; NaN when there are none.
     offset: f64,
 }
 
@@ -878,12 +879,9 @@ fn straddled_end(
     let base = median_mut(&mut offsets);
     // Outward is toward smaller u.
     let step: i64 = if b > 0.0 { -1 } else { 1 };
-    let start = plateau
-        .iter()
-        .min_by(|x, y| u_of(x).total_cmp(&u_of(y)))
-        .map(|p| i64::from(p.frame))?;
+    let start_profile = plateau[0];
+    let start = i64::from(start_profile.frame);
     let off_band = |p: &TopProfile| (p.offset - base).abs() / band;
-    let start_profile = plateau.iter().find(|p| i64::from(p.frame) == start)?;
     // (u, offset in bands, points) of the previous frame walked.
     let mut prev = (
         at(start),
@@ -910,8 +908,10 @@ fn straddled_end(
             .ok()
             .and_then(|f| tops.binary_search_by_key(&f, |p| p.frame).ok())
             .map(|i| &tops[i]);
-        let (off, points) =
-            profile.map_or((f64::INFINITY, 0.0), |p| (off_band(p), p.points as f64));
+        // A frame with no point near the surface is off it (its offset has no median).
+        let (off, points) = profile
+            .filter(|p| p.points > 0)
+            .map_or((f64::INFINITY, 0.0), |p| (off_band(p), p.points as f64));
         if inner.is_none() && off >= 1.0 {
             inner = Some(if off.is_finite() {
                 between(prev.0, u, prev.1, off, 1.0)
