@@ -277,11 +277,7 @@ fn build(
         .collect();
     keyed.par_sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
 
-    let mut shadowed = excluded.clone();
-    exclude_shadows(&mut shadowed, &seen_rows(&keyed, cols), reach as usize);
-    for (s, e) in shadowed.iter_mut().zip(&excluded) {
-        *s &= !*e;
-    }
+    let shadowed = shadows(&excluded, &seen_rows(&keyed, cols), reach as usize);
 
     let n_cells = rows * cols;
     let mut deviation_mm = vec![f64::NAN; n_cells];
@@ -354,58 +350,54 @@ fn seen_rows(keyed: &[(usize, f64)], cols: usize) -> Vec<usize> {
 /// is in a shadow.
 const SHADOW_SEEN_SHARE: f64 = 0.1;
 
-/// Extends each excluded run (a step and its margin) over the shadow beside it, and the margin
-/// beyond that. A flange casts a shadow on the section beside it as long as its height times
+/// The columns beside each excluded run (a step and its margin) that lie in its shadow, or
+/// within the margin beyond the shadow's edge; the excluded ones are not repeated. A flange casts a shadow on the section beside it as long as its height times
 /// the tangent of the sheet's incline (≈ 4.7 mm for a 15 mm flange on simulated Pipeline A,
 /// more than the margin); at the shadow's edge the sheet straddles the flange's rim, and the
 /// profiles there read up to 0.3 mm low over a whole column, which passed for a dent at the
 /// shadow's edge on a defect-free pipe.
-fn exclude_shadows(excluded: &mut [bool], seen: &[usize], reach: usize) {
+fn shadows(excluded: &[bool], seen: &[usize], reach: usize) -> Vec<bool> {
     let cols = excluded.len();
+    let mut shadowed = vec![false; cols];
     let mut typical: Vec<f64> = (0..cols)
         .filter(|&c| !excluded[c])
         .map(|c| seen[c] as f64)
         .collect();
     if typical.is_empty() {
-        return;
+        return shadowed;
     }
     let dark = SHADOW_SEEN_SHARE * median_mut(&mut typical);
-    let base = excluded.to_vec();
+    let inside = |k: isize| (0..cols as isize).contains(&k);
     let mut extend = |from: usize, step: isize| {
-        let mut k = from as isize + step;
-        while (0..cols as isize).contains(&k)
-            && !base[k as usize]
-            && (seen[k as usize] as f64) < dark
-        {
+        let first = from as isize + step;
+        let mut k = first;
+        while inside(k) && !excluded[k as usize] && (seen[k as usize] as f64) < dark {
             k += step;
         }
-        if k == from as isize + step {
+        if k == first {
             return;
         }
-        for j in 0..=reach as isize {
-            let c = k + step * j;
-            if !(0..cols as isize).contains(&c) {
-                break;
+        // The shadow, then the margin beyond its edge.
+        let mut c = first;
+        while inside(c) && c != k + step * (reach as isize + 1) {
+            if !excluded[c as usize] {
+                shadowed[c as usize] = true;
             }
-            excluded[c as usize] = true;
-        }
-        let mut c = from as isize + step;
-        while c != k {
-            excluded[c as usize] = true;
             c += step;
         }
     };
     for c in 0..cols {
-        if !base[c] {
+        if !excluded[c] {
             continue;
         }
-        if c + 1 < cols && !base[c + 1] {
+        if c + 1 < cols && !excluded[c + 1] {
             extend(c, 1);
         }
-        if c > 0 && !base[c - 1] {
+        if c > 0 && !excluded[c - 1] {
             extend(c, -1);
         }
     }
+    shadowed
 }
 
 fn check_config(cfg: &UnrollConfig) -> Result<()> {
@@ -437,7 +429,7 @@ fn check_config(cfg: &UnrollConfig) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::exclude_shadows;
+    use super::shadows;
 
     /// A flange (its step margin already excluded, columns 10–19) with a shadow of four dark
     /// columns on its left and none on its right: the exclusion covers the shadow and `reach`
@@ -445,7 +437,7 @@ mod tests {
     #[test]
     fn a_flanges_shadow_and_its_edge_are_excluded_and_its_lit_side_is_not() {
         let cols = 40;
-        let mut excluded: Vec<bool> = (0..cols).map(|c| (10..20).contains(&c)).collect();
+        let excluded: Vec<bool> = (0..cols).map(|c| (10..20).contains(&c)).collect();
         let seen: Vec<usize> = (0..cols)
             .map(|c| match c {
                 6..=9 => 2,
@@ -453,8 +445,8 @@ mod tests {
                 _ => 95,
             })
             .collect();
-        exclude_shadows(&mut excluded, &seen, 3);
-        let got: Vec<usize> = (0..cols).filter(|&c| excluded[c]).collect();
+        let shadowed = shadows(&excluded, &seen, 3);
+        let got: Vec<usize> = (0..cols).filter(|&c| excluded[c] || shadowed[c]).collect();
         let want: Vec<usize> = (2..20).collect();
         assert_eq!(got, want);
     }
