@@ -2,7 +2,8 @@
 //!
 //! The stripe runs across the image, so each column holds at most one stripe crossing. A column
 //! is rejected when it shows no stripe (peak too low above the local background), when the
-//! peak is saturated (its centre is then unknowable to sub-pixel), or when a second, comparable
+//! peak is saturated (its centre is then unknowable to sub-pixel), when the brightest pixel is
+//! the lit edge of a bright area rather than a peak, or when a second, comparable
 //! peak exists (a reflection or a glint: picking either could be wrong by many millimetres).
 use crate::log::GrayFrame;
 use serde::Serialize;
@@ -35,6 +36,12 @@ pub struct StripeConfig {
     /// tails carry mostly noise and texture, not position (on simulated Pipeline A, 0.35
     /// halved the seabed depth scatter against using the whole window).
     pub centroid_floor: f32,
+    /// The brightest pixel must fall by this fraction of its height `half_window` rows to
+    /// either side. The lit edge of a bright area (a flange's face above its dark side) is
+    /// its column's brightest pixel and stands above the lower side, but it is no peak: on
+    /// pipeline-b-defects (seed 2) such edges put 976 points 114 mm above the pipe, and a
+    /// stripe is within 3 % of its background 4 rows out at σ = 1.5 px.
+    pub min_falloff: f32,
 }
 
 impl Default for StripeConfig {
@@ -49,6 +56,7 @@ impl Default for StripeConfig {
             max_step_px: 3.0,
             min_run_columns: 5,
             centroid_floor: 0.35,
+            min_falloff: 0.25,
         }
     }
 }
@@ -157,6 +165,14 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
         let hi = (r0 + hw).min(h - 1);
         if (lo..=hi).filter(|&r| at(r, c) >= sat).count() > cfg.max_saturated {
             rejects.saturated += 1;
+            continue;
+        }
+        let falls_off = |r: Option<usize>| {
+            r.filter(|&r| r < h)
+                .is_none_or(|r| best[c] - at(r, c) >= cfg.min_falloff * height)
+        };
+        if !(falls_off(r0.checked_sub(hw)) && falls_off(Some(r0 + hw))) {
+            rejects.no_stripe += 1;
             continue;
         }
         if second[c] >= cfg.reflection_ratio * height {
@@ -294,6 +310,14 @@ mod tests {
         }
     }
 
+    /// Repaints every pixel from its row and its stripe-frame value.
+    fn repaint(f: &mut GrayFrame, paint: impl Fn(usize, f32) -> f32) {
+        let w = f.width as usize;
+        for (i, v) in f.pixels.iter_mut().enumerate() {
+            *v = paint(i / w, *v);
+        }
+    }
+
     #[test]
     fn centre_is_sub_pixel_accurate_on_an_analytic_stripe() {
         let truth = |c: usize| 30.0 + 0.137 * c as f64;
@@ -315,16 +339,13 @@ mod tests {
         // not above the surface on their other side.
         let w = 30;
         let mut f = frame_with_stripe(w, 60, |_| 20.0, 1.2);
-        for c in 0..w {
-            for r in 0..60 {
-                let v = &mut f.pixels[r * w + c];
-                *v = if (29..32).contains(&r) {
-                    30.0
-                } else {
-                    100.0 + 0.5 * (*v - 20.0)
-                };
+        repaint(&mut f, |r, v| {
+            if (29..32).contains(&r) {
+                30.0
+            } else {
+                100.0 + 0.5 * (v - 20.0)
             }
-        }
+        });
         let (pts, rej) = extract_stripe(&f, &StripeConfig::default());
         assert_eq!(rej.reflection, 0, "{rej:?}");
         assert_eq!(pts.len(), w - 4);
@@ -339,21 +360,40 @@ mod tests {
         // away in every such column.
         let (w, h) = (30, 80);
         let mut f = frame_with_stripe(w, h, |_| 30.0, 1.2);
-        for c in 0..w {
-            for r in 0..h {
-                let v = &mut f.pixels[r * w + c];
-                *v = 20.0 + (*v - 20.0) * 40.0 / 180.0;
-                if r >= h - 4 {
-                    *v = 55.0;
-                } else if r >= h - 16 {
-                    *v = 5.0;
-                }
+        repaint(&mut f, |r, v| {
+            if r >= h - 4 {
+                55.0
+            } else if r >= h - 16 {
+                5.0
+            } else {
+                20.0 + (v - 20.0) * 40.0 / 180.0
             }
-        }
+        });
         let (pts, rej) = extract_stripe(&f, &StripeConfig::default());
         assert_eq!(rej.reflection, 0, "{rej:?}");
         assert_eq!(pts.len(), w - 4);
         assert!(pts.iter().all(|p| (p.v - 30.0).abs() < 0.05), "{pts:?}");
+    }
+
+    #[test]
+    fn the_lit_edge_of_a_bright_face_is_no_stripe() {
+        // As on pipeline-b-defects (seed 2): a flange's lit face (85–95 DN, brightest at its
+        // rim) ends in a step onto its dark side (50 DN), and the dim stripe (25 DN over the
+        // pipe's 50) lies lower in the same columns. The face's last bright rows are each
+        // column's brightest pixels and stand 45 DN above the dark side; taken for the stripe
+        // they were triangulated 114 mm above the pipe.
+        let (w, h) = (30, 80);
+        let mut f = frame_with_stripe(w, h, |_| 60.0, 1.3);
+        repaint(&mut f, |r, v| {
+            if r < 25 {
+                85.0 + 0.4 * r as f32
+            } else {
+                50.0 + (v - 20.0) * 25.0 / 180.0
+            }
+        });
+        let (pts, rej) = extract_stripe(&f, &StripeConfig::default());
+        assert!(pts.is_empty(), "{pts:?}");
+        assert_eq!(rej.no_stripe as usize, w - 4, "{rej:?}");
     }
 
     #[test]
