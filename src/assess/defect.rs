@@ -1296,25 +1296,42 @@ impl Ctx<'_> {
             let [e0, e1, e2, e3] = edges;
             // A defect's walls are taken alike: none wider than the narrowest room any of its
             // crossings leaves, and as wide as the narrowest seen one or half the narrowest
-            // hidden gap. A pair with a crossing not found keeps its own gaps' middles.
+            // hidden gap. A pair with a crossing not found keeps its own gaps' middles. The
+            // axial pair is bounded by its own rooms only: along the axis the sheet's thickness
+            // straddles a rim, so a point read on an axial wall lies further from its crossing
+            // than on the sharp wall a profile shows round the pipe. Bounded by a 0.63 mm room
+            // at T2's foot round the pipe (attachment-a, seed 2, once that flank's dim stripe
+            // was found), T2's +axial crossing was re-placed 0.97 mm inside.
             let rooms = [
                 self.wall_room(&e0, -1.0, &along_pts, true, (peak, plateau_noise)),
                 self.wall_room(&e1, 1.0, &along_pts, true, (peak, plateau_noise)),
                 self.wall_room(&e2, -1.0, &across_pts, false, (peak, plateau_noise)),
                 self.wall_room(&e3, 1.0, &across_pts, false, (peak, plateau_noise)),
             ];
-            let found_rooms = rooms.iter().flatten();
-            let wall_width = found_rooms
-                .clone()
-                .map(|r| r.width)
-                .reduce(f64::min)
-                .zip(found_rooms.map(WallRoom::expected_wall).reduce(f64::min))
-                .map(|(bound, expected)| Wall { bound, expected });
-            let wall = |a: usize| rooms[a].and(rooms[a + 1]).and(wall_width);
-            let [e0, e1] =
-                self.place_hidden_pair([e0, e1], &along_pts, true, levels, local_frame, wall(0));
-            let [e2, e3] =
-                self.place_hidden_pair([e2, e3], &across_pts, false, levels, local_frame, wall(2));
+            let wall = |of: &[Option<WallRoom>]| {
+                let found = of.iter().flatten();
+                let bound = found.clone().map(|r| r.width).reduce(f64::min)?;
+                let expected = found.map(WallRoom::expected_wall).reduce(f64::min)?;
+                Some(Wall { bound, expected })
+            };
+            let pair_wall =
+                |a: usize, of: &[Option<WallRoom>]| rooms[a].and(rooms[a + 1]).and(wall(of));
+            let [e0, e1] = self.place_hidden_pair(
+                [e0, e1],
+                &along_pts,
+                true,
+                levels,
+                local_frame,
+                pair_wall(0, &rooms[..2]),
+            );
+            let [e2, e3] = self.place_hidden_pair(
+                [e2, e3],
+                &across_pts,
+                false,
+                levels,
+                local_frame,
+                pair_wall(2, &rooms),
+            );
             edges = [e0, e1, e2, e3];
             xc = 0.5 * (edges[0].pos + edges[1].pos);
             yc = 0.5 * (edges[2].pos + edges[3].pos);

@@ -123,6 +123,7 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
     // 50 DN under the tops on either side), the bright side alone would reject the column. On
     // the block that lost the last 3–25 columns of a top at its side edges.
     let mut second = vec![f32::MIN; w];
+    let mut second_row = vec![0usize; w];
     // Within `gap` rows of the top or bottom there is one side only, and a step in ambient
     // light there passes for a peak: on pipeline-b-defects at 1280×960 the bright flange rim in
     // the last rows under its dark face stood 41 DN "above" the face and threw away the dim
@@ -140,45 +141,67 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
             let prominence = v - above[c].max(below[c]);
             if prominence > *s {
                 *s = prominence;
+                second_row[c] = r;
             }
         }
     }
     let at = |r: usize, c: usize| px[r * w + c];
     let sat = frame.saturation - 0.5;
-    let mut out = Vec::with_capacity(w);
-    for c in cfg.border..w.saturating_sub(cfg.border) {
-        let r0 = best_row[c] as usize;
-        // Local background: the lower of the two sides, so a stripe edge on one side or a
-        // bright texture patch does not lift it.
+    // Whether row r0 of column c holds a stripe's peak: its height above the local background
+    // and that background, the lower of the two sides `gap` rows out, so a stripe edge on one
+    // side or a bright texture patch does not lift it.
+    let stripe_peak = |r0: usize, c: usize| -> Result<(f32, f32), Reject> {
         let side = |r: Option<usize>| r.filter(|&r| r < h).map(|r| at(r, c));
         let bg = match (side(r0.checked_sub(gap)), side(Some(r0 + gap))) {
             (Some(a), Some(b)) => a.min(b),
             (Some(a), None) | (None, Some(a)) => a,
             (None, None) => 0.0,
         };
-        let height = best[c] - bg;
+        let top = at(r0, c);
+        let height = top - bg;
         if height < cfg.min_peak_dn {
-            rejects.no_stripe += 1;
-            continue;
+            return Err(Reject::NoStripe);
         }
-        let lo = r0.saturating_sub(hw);
-        let hi = (r0 + hw).min(h - 1);
+        let (lo, hi) = (r0.saturating_sub(hw), (r0 + hw).min(h - 1));
         if (lo..=hi).filter(|&r| at(r, c) >= sat).count() > cfg.max_saturated {
-            rejects.saturated += 1;
-            continue;
+            return Err(Reject::Saturated);
         }
-        let falls_off = |r: Option<usize>| {
-            r.filter(|&r| r < h)
-                .is_none_or(|r| best[c] - at(r, c) >= cfg.min_falloff * height)
+        let falls_off =
+            |r: Option<usize>| side(r).is_none_or(|v| top - v >= cfg.min_falloff * height);
+        if falls_off(r0.checked_sub(hw)) && falls_off(Some(r0 + hw)) {
+            Ok((height, bg))
+        } else {
+            Err(Reject::NoStripe)
+        }
+    };
+    let mut out = Vec::with_capacity(w);
+    for c in cfg.border..w.saturating_sub(cfg.border) {
+        let peak = match stripe_peak(best_row[c] as usize, c) {
+            Ok((height, _)) if second[c] >= cfg.reflection_ratio * height => {
+                Err(Reject::Reflection)
+            }
+            Ok((height, bg)) => Ok((best_row[c] as usize, height, bg)),
+            // The brightest pixel is no stripe (the lit face of a flange higher in the image,
+            // 10 DN brighter than a dim stripe on the pipe's flank): the most prominent peak
+            // away from it is judged in its place. Where the brightest pixel is a peak, a
+            // second one this prominent makes the column ambiguous instead.
+            Err(Reject::NoStripe) if second[c] >= cfg.min_peak_dn => {
+                stripe_peak(second_row[c], c).map(|(height, bg)| (second_row[c], height, bg))
+            }
+            Err(why) => Err(why),
         };
-        if !(falls_off(r0.checked_sub(hw)) && falls_off(Some(r0 + hw))) {
-            rejects.no_stripe += 1;
-            continue;
-        }
-        if second[c] >= cfg.reflection_ratio * height {
-            rejects.reflection += 1;
-            continue;
-        }
+        let (r0, height, bg) = match peak {
+            Ok(p) => p,
+            Err(why) => {
+                match why {
+                    Reject::NoStripe => rejects.no_stripe += 1,
+                    Reject::Saturated => rejects.saturated += 1,
+                    Reject::Reflection => rejects.reflection += 1,
+                }
+                continue;
+            }
+        };
+        let (lo, hi) = (r0.saturating_sub(hw), (r0 + hw).min(h - 1));
         // Background under the stripe: the straight line between the two sides, each side the
         // mean of the two rows just beyond `gap` (rows outside the image skipped), so a sloping
         // ambient gradient does not drag the centre toward its bright side.
@@ -220,6 +243,14 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
     let kept = keep_long_runs(&out, cfg);
     rejects.isolated += (out.len() - kept.len()) as u64;
     (kept, rejects)
+}
+
+/// Why a column holds no stripe centre.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Reject {
+    NoStripe,
+    Saturated,
+    Reflection,
 }
 
 /// Sub-pixel centre (relative row) of a Gaussian profile from background-free samples
@@ -376,24 +407,24 @@ mod tests {
     }
 
     #[test]
-    fn the_lit_edge_of_a_bright_face_is_no_stripe() {
+    fn the_lit_edge_of_a_bright_face_is_no_stripe_and_the_dim_stripe_below_it_is() {
         // As on pipeline-b-defects (seed 2): a flange's lit face (85–95 DN, brightest at its
-        // rim) ends in a step onto its dark side (50 DN), and the dim stripe (25 DN over the
+        // rim) ends in a step onto its dark side (50 DN), and the dim stripe (30 DN over the
         // pipe's 50) lies lower in the same columns. The face's last bright rows are each
         // column's brightest pixels and stand 45 DN above the dark side; taken for the stripe
-        // they were triangulated 114 mm above the pipe.
+        // they were triangulated 114 mm above the pipe, and the stripe was lost.
         let (w, h) = (30, 80);
         let mut f = frame_with_stripe(w, h, |_| 60.0, 1.3);
         repaint(&mut f, |r, v| {
             if r < 25 {
                 85.0 + 0.4 * r as f32
             } else {
-                50.0 + (v - 20.0) * 25.0 / 180.0
+                50.0 + (v - 20.0) * 30.0 / 180.0
             }
         });
         let (pts, rej) = extract_stripe(&f, &StripeConfig::default());
-        assert!(pts.is_empty(), "{pts:?}");
-        assert_eq!(rej.no_stripe as usize, w - 4, "{rej:?}");
+        assert_eq!(pts.len(), w - 4, "{rej:?}");
+        assert!(pts.iter().all(|p| (p.v - 60.0).abs() < 0.05), "{pts:?}");
     }
 
     #[test]
