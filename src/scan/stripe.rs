@@ -123,7 +123,7 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
     // 50 DN under the tops on either side), the bright side alone would reject the column. On
     // the block that lost the last 3–25 columns of a top at its side edges.
     let mut second = vec![f32::MIN; w];
-    let mut second_row = vec![0usize; w];
+    let mut second_row = vec![0u32; w];
     // Within `gap` rows of the top or bottom there is one side only, and a step in ambient
     // light there passes for a peak: on pipeline-b-defects at 1280×960 the bright flange rim in
     // the last rows under its dark face stood 41 DN "above" the face and threw away the dim
@@ -134,15 +134,14 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
         }
         let above = &px[(r - gap) * w..(r - gap + 1) * w];
         let below = &px[(r + gap) * w..(r + gap + 1) * w];
-        for (c, ((s, &br), &v)) in second.iter_mut().zip(&best_row).zip(row).enumerate() {
-            if (r as u32).abs_diff(br) as usize <= gap {
-                continue;
-            }
-            let prominence = v - above[c].max(below[c]);
-            if prominence > *s {
-                *s = prominence;
-                second_row[c] = r;
-            }
+        let r = r as u32;
+        let columns = second.iter_mut().zip(second_row.iter_mut()).zip(&best_row);
+        for ((((s, sr), &br), &v), (&a, &b)) in columns.zip(row).zip(above.iter().zip(below)) {
+            // Branch-free, as in the first pass.
+            let prominence = v - a.max(b);
+            let higher = prominence > *s && r.abs_diff(br) as usize > gap;
+            *s = if higher { prominence } else { *s };
+            *sr = if higher { r } else { *sr };
         }
     }
     let at = |r: usize, c: usize| px[r * w + c];
@@ -186,7 +185,8 @@ pub fn extract_stripe(frame: &GrayFrame, cfg: &StripeConfig) -> (Vec<StripePoint
             // away from it is judged in its place. Where the brightest pixel is a peak, a
             // second one this prominent makes the column ambiguous instead.
             Err(Reject::NoStripe) if second[c] >= cfg.min_peak_dn => {
-                stripe_peak(second_row[c], c).map(|(height, bg)| (second_row[c], height, bg))
+                let r = second_row[c] as usize;
+                stripe_peak(r, c).map(|(height, bg)| (r, height, bg))
             }
             Err(why) => Err(why),
         };
