@@ -126,6 +126,15 @@ pub struct DefectConfig {
     /// −0.700 → −0.525; 0.6–2 spacings all improved A1 and B4 and made no dimension worse
     /// than 0.3 mm. 0 turns it off.
     pub straddle_trim_spacings: f64,
+    /// A point on a growth's top counts as on its wall only when it lies this many of the
+    /// top's own σ (the core refit's scatter) under the plateau. From such a point a crossing
+    /// hidden beyond is extrapolated with the expected wall; from a point still on the top it is
+    /// placed from the line of sight over the gap. Near the top the extrapolation is longest
+    /// (half a wall) and rests wholly on the prior wall width. Default 5: at 3, a point on
+    /// T1's rounded edge, 4.737 mm on a 4.940 mm top (attachment-a, seed 1), fell 0.008 mm
+    /// under the line, and its crossing went 0.5 mm inside. The rendered runs of seeds 1–3 read
+    /// 74 of 84 lengths and widths within 0.3 mm at 3, 75 at 4, 76 at 5, 6 and 8.
+    pub wall_point_sigmas: f64,
 }
 
 impl Default for DefectConfig {
@@ -152,6 +161,7 @@ impl Default for DefectConfig {
             window_margin_peaks: 2.5,
             bridge_gap_mm: 1.5,
             straddle_trim_spacings: 1.0,
+            wall_point_sigmas: 5.0,
         }
     }
 }
@@ -862,7 +872,10 @@ impl Ctx<'_> {
         }
         let plateau = strip
             .iter()
-            .filter(|p| dir * (coord(p) - e.pos) < 0.0 && p.v >= peak - 3.0 * plateau_noise)
+            .filter(|p| {
+                dir * (coord(p) - e.pos) < 0.0
+                    && p.v >= peak - self.cfg.wall_point_sigmas * plateau_noise
+            })
             .map(|p| dir * coord(p))
             .fold(f64::NEG_INFINITY, f64::max);
         let surface = strip
@@ -1274,6 +1287,7 @@ impl Ctx<'_> {
                 noise: self.noise,
                 plateau_noise,
                 straddle_trim_mm: cfg.straddle_trim_spacings * profile_spacing(&along),
+                wall_point_sigmas: cfg.wall_point_sigmas,
             };
             let arc_rim = Rim {
                 straddle_trim_mm: 0.0,
@@ -1693,6 +1707,8 @@ struct Rim {
     plateau_noise: f64,
     /// Points this close to a straddled gap's ends do not bracket it (0: keep them all).
     straddle_trim_mm: f64,
+    /// A growth's top point this many `plateau_noise` under the peak lies on its wall.
+    wall_point_sigmas: f64,
 }
 
 /// The spacing of the profiles along a strip of (axial position, value) samples: each profile
@@ -1760,7 +1776,7 @@ fn hidden_crossing(
     let on_wall = |inner: f64, next_v: f64| {
         inner > next_v
             && if rim.raised {
-                inner < peak - 3.0 * rim.plateau_noise
+                inner < peak - rim.wall_point_sigmas * rim.plateau_noise
             } else {
                 next_v > clear
             }
@@ -2018,6 +2034,7 @@ fn check_config(cfg: &DefectConfig) -> Result<()> {
         ("window_margin_peaks", cfg.window_margin_peaks),
         ("bridge_gap_mm", cfg.bridge_gap_mm),
         ("straddle_trim_spacings", cfg.straddle_trim_spacings),
+        ("wall_point_sigmas", cfg.wall_point_sigmas),
     ];
     for (name, v) in non_negative {
         if !(v.is_finite() && v >= 0.0) {
