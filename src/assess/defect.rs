@@ -2074,7 +2074,7 @@ fn has_solid_core(cells: &[usize], rows: usize, cols: usize) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::{has_solid_core, profile_spacing};
+    use super::{has_solid_core, hidden_crossing, profile_spacing, DefectConfig, Rim};
 
     /// Cells of a 20-row × 30-column grid, by (row, column).
     fn cells(rc: &[(usize, usize)]) -> Vec<usize> {
@@ -2096,6 +2096,40 @@ mod tests {
             .flat_map(|&r| (0..3).map(move |c| (r, c + 10)))
             .collect();
         assert!(has_solid_core(&cells(&wrapped), 20, 30));
+    }
+
+    #[test]
+    fn a_point_on_a_growths_rounded_edge_is_still_its_top() {
+        // T1 on attachment-a (seed 1): a 4.94 mm top scattering 0.065 mm per point. Its last
+        // point before a 3 mm hidden gap read 4.737 mm, 3.1 σ under the top; taken for a wall
+        // point, the crossing was extrapolated from it with the prior wall, 0.5 mm inside.
+        let (peak, half) = (4.94, 2.47);
+        let rim = Rim {
+            raised: true,
+            noise: 0.03,
+            plateau_noise: 0.065,
+            straddle_trim_mm: 0.0,
+            wall_point_sigmas: DefectConfig::default().wall_point_sigmas,
+        };
+        let side = |last: f64| {
+            [
+                (-18.0, 4.95),
+                (-19.0, 4.93),
+                (-20.06, last),
+                (-23.08, -0.11),
+            ]
+        };
+        let edge = hidden_crossing(&side(4.737), -1.0, half, peak, -20.06, &rim).expect("edge");
+        assert!(
+            edge.hidden.is_some() && edge.wall_seen.is_none(),
+            "{edge:?}"
+        );
+        // 6 σ under the top, the point is on the wall and the crossing is interpolated.
+        let edge = hidden_crossing(&side(4.55), -1.0, half, peak, -20.06, &rim).expect("edge");
+        assert!(
+            edge.wall_seen.is_some() && edge.hidden.is_none(),
+            "{edge:?}"
+        );
     }
 
     #[test]
