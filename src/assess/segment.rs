@@ -847,12 +847,12 @@ fn straddled_end(
     if plateau.len() < 5 {
         return None;
     }
+    let u_of = |p: &TopProfile| p.u.unwrap_or(f64::NAN);
     // Nearest the edge first.
-    plateau.sort_unstable_by(|x, y| x.u.unwrap_or(f64::NAN).total_cmp(&y.u.unwrap_or(f64::NAN)));
+    plateau.sort_unstable_by(|x, y| u_of(x).total_cmp(&u_of(y)));
     // u = a + b · frame over the plateau.
     let n = plateau.len() as f64;
     let f_mean = plateau.iter().map(|p| f64::from(p.frame)).sum::<f64>() / n;
-    let u_of = |p: &TopProfile| p.u.unwrap_or(f64::NAN);
     let u_mean = plateau.iter().map(|p| u_of(p)).sum::<f64>() / n;
     let (sfu, sff) = plateau.iter().fold((0.0, 0.0), |(sfu, sff), p| {
         let df = f64::from(p.frame) - f_mean;

@@ -351,11 +351,12 @@ fn seen_rows(keyed: &[(usize, f64)], cols: usize) -> Vec<usize> {
 const SHADOW_SEEN_SHARE: f64 = 0.1;
 
 /// The columns beside each excluded run (a step and its margin) that lie in its shadow, or
-/// within the margin beyond the shadow's edge; the excluded ones are not repeated. A flange casts a shadow on the section beside it as long as its height times
-/// the tangent of the sheet's incline (≈ 4.7 mm for a 15 mm flange on simulated Pipeline A,
-/// more than the margin); at the shadow's edge the sheet straddles the flange's rim, and the
-/// profiles there read up to 0.3 mm low over a whole column, which passed for a dent at the
-/// shadow's edge on a defect-free pipe.
+/// within the margin beyond the shadow's edge; the excluded ones are not repeated. A flange
+/// casts a shadow on the section beside it as long as its height times the tangent of the
+/// sheet's incline (≈ 4.7 mm for a 15 mm flange on simulated Pipeline A, more than the margin);
+/// at the shadow's edge the sheet straddles the flange's rim, and the profiles there read up to
+/// 0.3 mm low over a whole column, which passed for a dent at the shadow's edge on a
+/// defect-free pipe.
 fn shadows(excluded: &[bool], seen: &[usize], reach: usize) -> Vec<bool> {
     let cols = excluded.len();
     let mut shadowed = vec![false; cols];
@@ -432,10 +433,10 @@ mod tests {
     use super::shadows;
 
     /// A flange (its step margin already excluded, columns 10–19) with a shadow of four dark
-    /// columns on its left and none on its right: the exclusion covers the shadow and `reach`
-    /// columns beyond it on the left, and stays as it was on the lit right.
+    /// columns on its left and none on its right: the shadow and `reach` columns beyond it on
+    /// the left are marked shadowed, and nothing on the lit right.
     #[test]
-    fn a_flanges_shadow_and_its_edge_are_excluded_and_its_lit_side_is_not() {
+    fn a_flanges_shadow_and_its_edge_are_shadowed_and_its_lit_side_is_not() {
         let cols = 40;
         let excluded: Vec<bool> = (0..cols).map(|c| (10..20).contains(&c)).collect();
         let seen: Vec<usize> = (0..cols)
