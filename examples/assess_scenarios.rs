@@ -8,6 +8,11 @@
 //! markdown tables, then the targets counted per seed: a rule tuned on one noise
 //! realization shows up as a target met on that seed only. Defaults: 640×480, 10 fps, seed 1,
 //! DIR = $TMP/uwsld-assess (DIR/seed-S/SCENARIO with several seeds).
+//!
+//! The defaults keep a full pass to about an hour and a half on 2 cores, but they are coarser
+//! than the scenarios' own camera. `--width 1280 --height 960 --fps 30` runs the scenarios as
+//! they are (about 75 CPU minutes and 4.5 GB for each 500 mm run), and there the axial
+//! dimensions read differently (`docs/DEFECTS.md`, "Session 19").
 use std::path::PathBuf;
 use uwsld::eval::scenario::{run_scenario, ScenarioOptions, ScenarioRun};
 use uwsld::pipeline::Mode;
