@@ -74,8 +74,10 @@ struct ReconstructArgs {
     )]
     servo_latency_ms: f64,
     /// Known uniform platform speed in m/s along the vehicle's x axis (the paper's uniform
-    /// translation mode, constant attitude). Without it the pose comes from the fusion of the
-    /// IMU, the DVL and (with --image-aid on) the images.
+    /// translation mode, constant attitude). With --image-aid on, the platform's sway about
+    /// that line (its small departures over seconds, which move every profile along the pipe)
+    /// is measured from the images and added; the speed stays the mean. Without --speed the
+    /// pose comes from the fusion of the IMU, the DVL and (with --image-aid on) the images.
     #[arg(long, value_name = "M_PER_S", allow_negative_numbers = true)]
     speed: Option<f64>,
     /// Output directory (created if missing).
@@ -323,7 +325,8 @@ struct FusionArgs {
     bias_states: OnOff,
     /// Measure the camera's motion from the ambient-lit images (stripe masked out, scaled by
     /// the laser's range) and fuse it; needs the calibration's camera and light plane. Off:
-    /// IMU and DVL only (a DVL with ~1 mm/s noise drifts ~1 % of length at 3 mm/s).
+    /// IMU and DVL only (a DVL with ~1 mm/s noise drifts ~1 % of length at 3 mm/s). With
+    /// --speed: on measures the sway about the uniform line, off keeps the line alone.
     #[arg(long, value_enum, default_value_t = OnOff::On)]
     image_aid: OnOff,
     /// IMU topic, needed when the log has several.

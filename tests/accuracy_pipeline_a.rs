@@ -4,6 +4,10 @@
 //! The reconstruction is fed the calibration `uwsld calibrate` estimates from the simulated
 //! checkerboard and stripe-on-board views in `DIR/calib/` (lens behind the flat port, light
 //! plane; extrinsics from the mounting drawing). `truth_calib.json` only measures its error.
+#[path = "support/trajectory_csv.rs"]
+mod trajectory_csv;
+
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion};
 use std::path::Path;
 use std::sync::OnceLock;
 use uwsld::calib::run::{calibrate, write_calibration, CalibrateConfig};
@@ -88,11 +92,20 @@ fn describe(e: &Evaluation) -> String {
     s
 }
 
+/// The known-speed reconstruction of the shared log (into `known_speed/`), run once for the
+/// tests that judge it.
+fn known_speed_run() -> &'static Evaluation {
+    static RUN: OnceLock<Evaluation> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let (dir, truth) = shared_log();
+        run(dir.path(), truth.motion.speed_m_s, "known_speed")
+    })
+}
+
 #[test]
 fn pipeline_a_with_known_speed_meets_the_paper_targets() {
-    let (dir, truth) = shared_log();
-    let e = run(dir.path(), truth.motion.speed_m_s, "known_speed");
-    let text = describe(&e);
+    let e = known_speed_run();
+    let text = describe(e);
     eprintln!("known speed:\n{text}");
     assert!(e.surface_all.rmse_mm <= 0.5, "{text}");
     let d = e.diameter.as_ref().expect("diameter");
@@ -103,6 +116,111 @@ fn pipeline_a_with_known_speed_meets_the_paper_targets() {
     for s in &e.segments {
         assert!(s.error_mm.abs() <= 0.5, "{}: {text}", s.name);
     }
+}
+
+/// Along-track position (m) of the pipe top under the camera for each row of a run's
+/// trajectory.csv, with the base poses given (world = base at the first frame).
+fn along_track_of_pipe_top(poses: &[(f64, Isometry3<f64>)], depth_m: f64) -> Vec<(f64, f64)> {
+    // The camera 0.02 m ahead of the base, looking down (the simulated mounting).
+    let under_camera = Point3::new(0.02, 0.0, -0.03 - depth_m);
+    poses
+        .iter()
+        .map(|(t, pose)| (*t, (pose * under_camera).x))
+        .collect()
+}
+
+/// RMS of a series less its least-squares line in time.
+fn detrended_rms(series: &[(f64, f64)]) -> f64 {
+    let n = series.len() as f64;
+    let tm = series.iter().map(|s| s.0).sum::<f64>() / n;
+    let vm = series.iter().map(|s| s.1).sum::<f64>() / n;
+    let stt: f64 = series.iter().map(|s| (s.0 - tm).powi(2)).sum();
+    let slope = series.iter().map(|s| (s.1 - vm) * (s.0 - tm)).sum::<f64>() / stt;
+    (series
+        .iter()
+        .map(|s| (s.1 - vm - slope * (s.0 - tm)).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt()
+}
+
+#[test]
+fn known_speed_positions_follow_the_sway_the_images_measure() {
+    // The simulated platform sways (0.01–0.02° of attitude, 30–60 µm of position) as it runs
+    // at its constant speed, which moves each profile along the pipe by up to ~0.1 mm. With
+    // --speed and the image aid on, that sway is measured and added to the uniform line;
+    // judged against the log's ground-truth poses, where the pipe top under the camera was.
+    let (dir, truth) = shared_log();
+    known_speed_run();
+    let out = dir.path().join("known_speed");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(
+        report["motion"]["source"], "speed+images",
+        "{}",
+        report["warnings"]
+    );
+    let start_ns = report["input"]["start_stamp_ns"]
+        .as_i64()
+        .expect("start stamp");
+    let reader = uwsld::log::LogReader::open(dir.path().join("log.mcap")).unwrap();
+    let nav = fuse_run::read_nav_streams(&reader, None, None, false).unwrap();
+    let gt = uwsld::nav::sync::PoseTrack::new(nav.truth.clone());
+    let iso = |p: &[f64; 3], q: &[f64; 4]| {
+        Isometry3::from_parts(
+            Translation3::new(p[0], p[1], p[2]),
+            UnitQuaternion::from_quaternion(Quaternion::new(q[3], q[0], q[1], q[2])),
+        )
+    };
+    let rows = trajectory_csv::read_trajectory_csv(&out.join("trajectory.csv"));
+    let cfg = uwsld::sim::config::ScenarioConfig::pipeline_a();
+    // Camera to pipe top: the camera's height less the pipe's diameter.
+    let depth = cfg.motion.camera_height_m - 0.03 - cfg.scene.pipe_diameter_m;
+    let gt_at = |t: f64| {
+        let p = gt
+            .at(start_ns + (t * 1e9).round() as i64)
+            .expect("ground truth at a frame");
+        Isometry3::from_parts(Translation3::from(p.position), p.orientation)
+    };
+    let first = gt_at(0.0).inverse();
+    let with_images: Vec<(f64, Isometry3<f64>)> = rows
+        .iter()
+        .map(|r| (r.t_s, iso(&r.position, &r.orientation)))
+        .collect();
+    let line: Vec<(f64, Isometry3<f64>)> = rows
+        .iter()
+        .map(|r| {
+            let v = truth.motion.speed_m_s.unwrap();
+            (r.t_s, Isometry3::translation(v * r.t_s, 0.0, 0.0))
+        })
+        .collect();
+    let truth_poses: Vec<(f64, Isometry3<f64>)> =
+        rows.iter().map(|r| (r.t_s, first * gt_at(r.t_s))).collect();
+    let at_truth = along_track_of_pipe_top(&truth_poses, depth);
+    let error = |poses: &[(f64, Isometry3<f64>)]| {
+        let e: Vec<(f64, f64)> = along_track_of_pipe_top(poses, depth)
+            .iter()
+            .zip(&at_truth)
+            .map(|(a, b)| (a.0, a.1 - b.1))
+            .collect();
+        detrended_rms(&e)
+    };
+    let (e_images, e_line) = (error(&with_images), error(&line));
+    let sway = detrended_rms(&at_truth);
+    eprintln!(
+        "along-track error of the pipe top, rms after a line: uniform line {:.4} mm, with the \
+         images' sway {:.4} mm ({} frames placed, sway rms {:.4} mm); true track's own {:.4} mm",
+        e_line * 1e3,
+        e_images * 1e3,
+        report["motion"]["sway"]["frames_placed"],
+        report["motion"]["sway"]["rms_mm"],
+        sway * 1e3
+    );
+    assert!(
+        e_line > 0.03e-3,
+        "the platform must sway for this test to mean anything"
+    );
+    assert!(e_images < 0.5 * e_line, "{e_images:e} against {e_line:e} m");
 }
 
 #[test]

@@ -14,6 +14,7 @@ use crate::error::{Error, Result};
 use crate::fuse_run::Mounting;
 use crate::log::{decode_gray, LogReader, Message};
 use crate::nav::fusion::FusionConfig;
+use crate::nav::motion::DeviationConfig;
 use crate::nav::visual::VisualConfig;
 use crate::register::{remove_small_components, OutlierConfig};
 use crate::report::{self, CloudPoint, TrajectorySample};
@@ -78,9 +79,12 @@ pub struct ReconstructConfig {
     /// AEKF with bias states (`FusionConfig::default()`).
     pub fusion: FusionConfig,
     /// Measure the camera's motion from the images and fuse it (default true): the DVL alone
-    /// cannot hold millimetres over a slow scan.
+    /// cannot hold millimetres over a slow scan. With a known speed, the images measure the
+    /// platform's sway about the uniform line instead.
     pub image_aid: bool,
     pub visual: VisualConfig,
+    /// When the images' measure of the sway about a known speed's line is used.
+    pub deviation: DeviationConfig,
     pub topic_camera: Option<String>,
     pub topic_imu: Option<String>,
     pub topic_dvl: Option<String>,
@@ -143,6 +147,7 @@ impl Default for ReconstructConfig {
             fusion: FusionConfig::default(),
             image_aid: true,
             visual: VisualConfig::default(),
+            deviation: DeviationConfig::default(),
             topic_camera: None,
             topic_imu: None,
             topic_dvl: None,
@@ -317,6 +322,17 @@ pub fn reconstruct(
     }
     let plan_s = t_plan.elapsed().as_secs_f64();
     // The image aid measures the platform's motion; a stationary platform has none to measure.
+    let uniform_prior = match &motion_plan {
+        Some(MotionPlan::Uniform { speed_m_s }) => {
+            let span = reader
+                .topics()
+                .iter()
+                .find(|t| t.topic == camera_topic)
+                .and_then(|t| Some((t.first_log_time_ns?, t.last_log_time_ns?)));
+            span.map(|(a, b)| motion::uniform_prior(*speed_m_s, a, b))
+        }
+        _ => None,
+    };
     let mut image_aid = match (&motion_plan, cfg.image_aid, choice.mode) {
         (_, _, Mode::Rotation) => None,
         (Some(MotionPlan::Fused(plan)), true, _) => Some(ImageAid::new(
@@ -326,6 +342,15 @@ pub fn reconstruct(
             t_base_camera,
             mounting.offset_s,
         )),
+        (Some(MotionPlan::Uniform { .. }), true, _) => uniform_prior.as_ref().map(|prior| {
+            ImageAid::new(
+                &cfg.visual,
+                &camera,
+                prior,
+                t_base_camera,
+                mounting.offset_s,
+            )
+        }),
         _ => None,
     };
 
@@ -361,7 +386,14 @@ pub fn reconstruct(
     progress(Progress::Stage("motion"));
     let t_motion = Instant::now();
     let motion = match motion_plan {
-        Some(plan) => build_motion(plan, cfg, aid, stamps[0], &mut warnings)?,
+        Some(plan) => build_motion(
+            plan,
+            cfg,
+            aid,
+            &stamps,
+            &t_base_camera.rotation,
+            &mut warnings,
+        )?,
         None => FrameMotion::Stationary {
             pose: Isometry3::identity(),
             source: "stationary",
@@ -629,6 +661,10 @@ pub fn reconstruct(
                 .map(|s| nalgebra::Vector3::from(s.position).norm())
                 .unwrap_or(0.0),
             navigation: motion.navigation(),
+            sway: motion.deviation().map(|d| report::SwaySummary {
+                frames_placed: d.frames(),
+                rms_mm: d.rms_m() * 1e3,
+            }),
         },
         pipe: pipe.as_ref().map(|m| {
             let mut r = report::PipeReport::from_model(m);

@@ -6,6 +6,7 @@ use crate::error::{Error, Result};
 use crate::fuse_run::{read_nav_streams, Mounting, NavStreams};
 use crate::log::{LogReader, MessageKind};
 use crate::nav::fusion::{fuse, FusionInputs, FusionOutcome};
+use crate::nav::motion::UniformDeviation;
 use crate::nav::sync::{PoseTrack, StreamReport};
 use crate::nav::{Pose, UniformMotion, VisualDisplacement};
 use crate::report::{DvlHealthReport, HealthRun, ImageAidReport, NavigationReport, StreamHealth};
@@ -52,7 +53,8 @@ pub(crate) fn plan_motion(
         if let Ok(Some(imu)) = reader.find_topic(MessageKind::Imu, cfg.topic_imu.as_deref()) {
             warnings.push(format!(
                 "--speed given: IMU topic {} not used; the attitude is taken as constant \
-                 (the paper's uniform translation mode)",
+                 (the paper's uniform translation mode), with the sway the images measure \
+                 (--image-aid) added to the positions",
                 imu.topic
             ));
         }
@@ -108,19 +110,59 @@ pub struct ImageAidResult {
     pub failures: BTreeMap<String, usize>,
 }
 
-/// The final motion: the fusion re-run with the image measurements (or the image-free one).
+/// The image aid's prior for a known speed: the uniform line at constant attitude over
+/// `[first_ns, last_ns]` (IMU clock) and an hour beyond, so every frame has a prediction.
+pub(crate) fn uniform_prior(speed_m_s: f64, first_ns: i64, last_ns: i64) -> PoseTrack {
+    let hour = 3_600_000_000_000i64;
+    let (a, b) = (first_ns.saturating_sub(hour), last_ns.saturating_add(hour));
+    let pose = |stamp_ns: i64| Pose {
+        stamp_ns,
+        position: Vector3::new(speed_m_s * (stamp_ns - first_ns) as f64 * 1e-9, 0.0, 0.0),
+        orientation: UnitQuaternion::identity(),
+        velocity: Vector3::new(speed_m_s, 0.0, 0.0),
+    };
+    PoseTrack::new(vec![pose(a), pose(b)])
+}
+
+/// The final motion: the fusion re-run with the image measurements (or the image-free one); for
+/// a known speed, the uniform line plus the sway the images measured when they could.
 pub(crate) fn build_motion(
     plan: MotionPlan,
     cfg: &ReconstructConfig,
     aid: ImageAidResult,
-    first_camera_stamp_ns: i64,
+    camera_stamps_ns: &[i64],
+    r_base_camera: &UnitQuaternion<f64>,
     warnings: &mut Vec<String>,
 ) -> Result<FrameMotion> {
+    let first_camera_stamp_ns = camera_stamps_ns.first().copied().unwrap_or(0);
     match plan {
-        MotionPlan::Uniform { speed_m_s } => Ok(FrameMotion::Uniform(UniformMotion {
-            speed_m_s,
-            t0_ns: first_camera_stamp_ns,
-        })),
+        MotionPlan::Uniform { speed_m_s } => {
+            let line = UniformMotion {
+                speed_m_s,
+                t0_ns: first_camera_stamp_ns,
+            };
+            let deviation = if aid.enabled {
+                match UniformDeviation::from_image_aid(
+                    &line,
+                    &aid.measurements,
+                    camera_stamps_ns,
+                    r_base_camera,
+                    &cfg.deviation,
+                ) {
+                    Ok(d) => Some(d),
+                    Err(why) => {
+                        warnings.push(format!(
+                            "image aid: {why}; the positions follow the uniform line alone, \
+                             so the platform's sway stays in the cloud"
+                        ));
+                        None
+                    }
+                }
+            } else {
+                None
+            };
+            Ok(FrameMotion::Uniform { line, deviation })
+        }
         MotionPlan::Fused(plan) => {
             let FusedPlan {
                 streams,
@@ -227,8 +269,12 @@ pub(crate) enum FrameMotion {
         source: &'static str,
         navigation: Option<Box<NavigationReport>>,
     },
-    /// Translation only at constant attitude (known uniform speed).
-    Uniform(UniformMotion),
+    /// Translation only at constant attitude (known uniform speed), plus the platform's
+    /// departures from the line when the images measured them.
+    Uniform {
+        line: UniformMotion,
+        deviation: Option<UniformDeviation>,
+    },
     /// The fused track (IMU clock), re-anchored at the first camera frame.
     Fused {
         track: PoseTrack,
@@ -245,8 +291,13 @@ impl FrameMotion {
     pub fn pose_at(&self, camera_stamp_ns: i64) -> Isometry3<f64> {
         match self {
             FrameMotion::Stationary { pose, .. } => *pose,
-            FrameMotion::Uniform(m) => Isometry3::from_parts(
-                Translation3::from(m.position_at(camera_stamp_ns)),
+            FrameMotion::Uniform { line, deviation } => Isometry3::from_parts(
+                Translation3::from(
+                    line.position_at(camera_stamp_ns)
+                        + deviation
+                            .as_ref()
+                            .map_or_else(Vector3::zeros, |d| d.at(camera_stamp_ns)),
+                ),
                 UnitQuaternion::identity(),
             ),
             FrameMotion::Fused {
@@ -268,7 +319,7 @@ impl FrameMotion {
     pub fn velocity_at(&self, camera_stamp_ns: i64) -> Vector3<f64> {
         match self {
             FrameMotion::Stationary { .. } => Vector3::zeros(),
-            FrameMotion::Uniform(m) => m.velocity(),
+            FrameMotion::Uniform { line, .. } => line.velocity(),
             FrameMotion::Fused {
                 track,
                 t_world_fused,
@@ -284,14 +335,27 @@ impl FrameMotion {
     pub fn source(&self) -> &'static str {
         match self {
             FrameMotion::Stationary { source, .. } => source,
-            FrameMotion::Uniform(_) => "speed",
+            FrameMotion::Uniform {
+                deviation: None, ..
+            } => "speed",
+            FrameMotion::Uniform {
+                deviation: Some(_), ..
+            } => "speed+images",
             FrameMotion::Fused { method, .. } => method,
+        }
+    }
+
+    /// The sway the images measured against the known speed, when it was applied.
+    pub fn deviation(&self) -> Option<&UniformDeviation> {
+        match self {
+            FrameMotion::Uniform { deviation, .. } => deviation.as_ref(),
+            _ => None,
         }
     }
 
     pub fn outage_s(&self) -> Option<f64> {
         match self {
-            FrameMotion::Stationary { .. } | FrameMotion::Uniform(_) => None,
+            FrameMotion::Stationary { .. } | FrameMotion::Uniform { .. } => None,
             FrameMotion::Fused { outage_s, .. } => Some(*outage_s),
         }
     }
@@ -299,7 +363,7 @@ impl FrameMotion {
     pub fn navigation(&self) -> Option<NavigationReport> {
         match self {
             FrameMotion::Stationary { navigation, .. } => navigation.as_deref().cloned(),
-            FrameMotion::Uniform(_) => None,
+            FrameMotion::Uniform { .. } => None,
             FrameMotion::Fused { navigation, .. } => Some((**navigation).clone()),
         }
     }

@@ -198,14 +198,26 @@ impl CalibrationSummary {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct MotionSummary {
-    /// "speed" (known uniform speed), "dvl" (integrated DVL velocity), or the fusion method
-    /// ("dr", "ekf", "aekf").
+    /// "speed" (known uniform speed), "speed+images" (known speed plus the sway the images
+    /// measured), "dvl" (integrated DVL velocity), or the fusion method ("dr", "ekf", "aekf").
     pub source: String,
     pub speed_m_s: Option<f64>,
     pub distance_m: f64,
+    /// With a known speed: the platform's sway about the uniform line as the images measured
+    /// it (level components; source "speed+images"). None when not measured or not used.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sway: Option<SwaySummary>,
     /// The pose-fusion stage's account of its sensors; None without fusion.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub navigation: Option<NavigationReport>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SwaySummary {
+    /// Frames the images placed (the others take the deviation interpolated between them).
+    pub frames_placed: usize,
+    /// RMS of the deviation from the uniform line, mm.
+    pub rms_mm: f64,
 }
 
 /// How the pose was estimated and how far each sensor could be trusted. Times are seconds since
