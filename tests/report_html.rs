@@ -580,10 +580,22 @@ fn missing_or_malformed_parts_say_why() {
     let mut no_pipe = run.report.clone();
     no_pipe.pipe = None;
     no_pipe.motion.navigation = None;
+    no_pipe.motion.sway = None;
     let page = render_html(&HtmlInput::new(&no_pipe, &run.trajectory));
     assert!(section(&page, "segments").contains("Not available (no pipe was fitted"));
     assert!(section(&page, "dvl-health").contains("Not available (motion source"));
     assert!(section(&page, "image-aid").contains("Not available"));
+    // A known speed with the images' sway: the section says what they measured.
+    no_pipe.motion.sway = Some(uwsld::report::SwaySummary {
+        frames_placed: 377,
+        rms_mm: 0.1234,
+    });
+    let page = render_html(&HtmlInput::new(&no_pipe, &run.trajectory));
+    let aid = section(&page, "image-aid");
+    assert!(
+        aid.contains("sway") && aid.contains("377") && aid.contains("0.1234"),
+        "{aid}"
+    );
 }
 
 #[test]

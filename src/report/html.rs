@@ -824,7 +824,16 @@ fn image_aid(page: &mut String, report: &Value) {
                 _ => page.push_str("<p>Every frame gave a measurement or none was tried.</p>\n"),
             }
         }
-        None => not_available(page, "no pose fusion ran, so the images did not aid it"),
+        None => match report.pointer("/motion/sway").and_then(Value::as_object) {
+            Some(sway) => {
+                page.push_str(
+                    "<p>With the known speed, the images measured the platform's sway about \
+                     the uniform line, which was added to it:</p>\n",
+                );
+                key_value_table(page, sway);
+            }
+            None => not_available(page, "no pose fusion ran, so the images did not aid it"),
+        },
     }
     page.push_str("</section>\n");
 }
