@@ -94,14 +94,16 @@ impl Default for DeviationConfig {
 }
 
 /// Where the platform was off the uniform line at each camera frame (world frame, m; the
-/// vertical only where the images measure heave well enough), as the images measured it. A platform moving "at constant speed and attitude" still sways and
-/// wobbles: 0.01–0.02° of pitch at 0.3 m range moves the sheet 0.05–0.1 mm along the pipe and
-/// back over seconds, which the uniform model puts into every axial edge. The images see it:
-/// the image aid measures each frame's camera displacement from its keyframe, and a tilt the
-/// prior leaves out reads as the translation (range × tilt) that moves the stripe over the
-/// scene, which is what places a profile. Chained keyframe to keyframe, less the straight line
-/// that fits the chain best (the known speed stays the mean speed, and the images' slow drift,
-/// ≈ 8 µm per keyframe link, goes with the line), it is what the uniform model misses.
+/// vertical only where the images measure heave well enough), as the images measured it.
+///
+/// A platform moving "at constant speed and attitude" still sways and wobbles: 0.01–0.02° of
+/// pitch at 0.3 m range moves the sheet 0.05–0.1 mm along the pipe and back over seconds, which
+/// the uniform model puts into every axial edge. The images see it: the image aid measures each
+/// frame's camera displacement from its keyframe, and a tilt the prior leaves out reads as the
+/// translation (range × tilt) that moves the stripe over the scene, which is what places a
+/// profile. Chained keyframe to keyframe and high-passed ([`DeviationConfig::window_s`]: the
+/// known speed stays the mean speed, and the images' slow drift goes with what is taken out), it
+/// is what the uniform model misses.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UniformDeviation {
     stamps_ns: Vec<i64>,
@@ -133,7 +135,8 @@ impl UniformDeviation {
     /// The deviation from the image aid's measurements over frames with the given camera
     /// stamps. `r_world_camera` is the camera's constant orientation in the uniform model's world.
     /// A keyframe is measured against the one before it, so the keyframes chain; where a link
-    /// failed, the chain restarts at the uniform line and each piece gets its own line.
+    /// failed or was dropped, a new piece of chain starts, and each piece is high-passed on its
+    /// own.
     pub fn from_image_aid(
         line: &UniformMotion,
         measurements: &[VisualDisplacement],
@@ -166,9 +169,9 @@ impl UniformDeviation {
         cfg: &DeviationConfig,
         use_heave: bool,
     ) -> Result<UniformDeviation, DeviationRefused> {
-        // Camera positions by stamp, in pieces of one chain each: (piece, position).
+        // Camera positions by stamp, each with the chain it belongs to: (chain, position).
         let mut placed: HashMap<i64, (usize, Vector3<f64>)> = HashMap::new();
-        let mut pieces = 0usize;
+        let mut chains = 0usize;
         let mut dropped = 0usize;
         for m in sorted.iter().copied() {
             let dt = (m.to_ns - m.from_ns) as f64 * 1e-9;
@@ -181,16 +184,16 @@ impl UniformDeviation {
                 dropped += 1;
                 continue;
             }
-            let (piece, from) = match placed.get(&m.from_ns) {
+            let (chain, from) = match placed.get(&m.from_ns) {
                 Some(&p) => p,
                 None => {
-                    let start = (pieces, Vector3::zeros());
-                    pieces += 1;
+                    let start = (chains, Vector3::zeros());
+                    chains += 1;
                     placed.insert(m.from_ns, start);
                     start
                 }
             };
-            placed.entry(m.to_ns).or_insert((piece, from + moved));
+            placed.entry(m.to_ns).or_insert((chain, from + moved));
         }
         let frames = camera_stamps_ns.len();
         let on_frames: Vec<(i64, usize, Vector3<f64>)> = camera_stamps_ns

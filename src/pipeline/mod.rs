@@ -323,14 +323,7 @@ pub fn reconstruct(
     let plan_s = t_plan.elapsed().as_secs_f64();
     // The image aid measures the platform's motion; a stationary platform has none to measure.
     let uniform_prior = match &motion_plan {
-        Some(MotionPlan::Uniform { speed_m_s }) => {
-            let span = reader
-                .topics()
-                .iter()
-                .find(|t| t.topic == camera_topic)
-                .and_then(|t| Some((t.first_log_time_ns?, t.last_log_time_ns?)));
-            span.map(|(a, b)| motion::uniform_prior(*speed_m_s, a, b))
-        }
+        Some(MotionPlan::Uniform { speed_m_s }) => Some(motion::uniform_prior(*speed_m_s)),
         _ => None,
     };
     let mut image_aid = match (&motion_plan, cfg.image_aid, choice.mode) {

@@ -110,18 +110,17 @@ pub struct ImageAidResult {
     pub failures: BTreeMap<String, usize>,
 }
 
-/// The image aid's prior for a known speed: the uniform line at constant attitude over
-/// `[first_ns, last_ns]` (IMU clock) and an hour beyond, so every frame has a prediction.
-pub(crate) fn uniform_prior(speed_m_s: f64, first_ns: i64, last_ns: i64) -> PoseTrack {
-    let hour = 3_600_000_000_000i64;
-    let (a, b) = (first_ns.saturating_sub(hour), last_ns.saturating_add(hour));
+/// The image aid's prior for a known speed: the uniform line at constant attitude, over every
+/// stamp a log can hold (the prior only predicts relative motion, so no anchor is needed; the
+/// interpolation between its two ends loses ~1e-9 m, far below the images' ~8 µm).
+pub(crate) fn uniform_prior(speed_m_s: f64) -> PoseTrack {
     let pose = |stamp_ns: i64| Pose {
         stamp_ns,
-        position: Vector3::new(speed_m_s * (stamp_ns - first_ns) as f64 * 1e-9, 0.0, 0.0),
+        position: Vector3::new(speed_m_s * stamp_ns as f64 * 1e-9, 0.0, 0.0),
         orientation: UnitQuaternion::identity(),
         velocity: Vector3::new(speed_m_s, 0.0, 0.0),
     };
-    PoseTrack::new(vec![pose(a), pose(b)])
+    PoseTrack::new(vec![pose(i64::MIN / 2), pose(i64::MAX / 2)])
 }
 
 /// The final motion: the fusion re-run with the image measurements (or the image-free one); for
