@@ -2,6 +2,7 @@
 //! vehicle's x axis at constant attitude, anchored at the first camera frame; and the platform's
 //! small departures from that line as the images measured them ([`UniformDeviation`]). Every
 //! other motion comes from `fusion`.
+use super::visual::median;
 use super::VisualDisplacement;
 use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::HashMap;
@@ -220,7 +221,6 @@ impl UniformDeviation {
             }
             kept.push(((t - t_ref) as f64 * 1e-9, label, p));
         }
-        let pieces = label + 1;
         // Each piece high-passed: less the line fitted over the window round each frame.
         let mut residual = high_pass(&kept, cfg.window_s);
         // A false match the departure test let through shows as an excursion far beyond the
@@ -245,25 +245,23 @@ impl UniformDeviation {
             kept.retain(|(t, _, _)| !near_bad(*t));
             residual = high_pass(&kept, cfg.window_s);
         }
+        // Labels rise with time, so each piece is one run of `kept`.
         let mut stamps_ns = Vec::with_capacity(kept.len());
         let mut offsets_m = Vec::with_capacity(kept.len());
-        for piece in 0..pieces {
-            let members: Vec<usize> = (0..kept.len()).filter(|&i| kept[i].1 == piece).collect();
-            let span = match (members.first(), members.last()) {
-                (Some(&a), Some(&b)) => kept[b].0 - kept[a].0,
-                _ => 0.0,
-            };
-            if members.len() < 3
+        let mut start = 0;
+        for piece in kept.chunk_by(|a, b| a.1 == b.1) {
+            let residual = &residual[start..start + piece.len()];
+            start += piece.len();
+            let span = piece[piece.len() - 1].0 - piece[0].0;
+            if piece.len() < 3
                 || span < cfg.min_piece_s
-                || members
-                    .iter()
-                    .any(|&i| residual[i].norm() > cfg.max_offset_m)
+                || residual.iter().any(|r| r.norm() > cfg.max_offset_m)
             {
                 continue;
             }
-            for i in members {
-                stamps_ns.push(t_ref + (kept[i].0 * 1e9).round() as i64);
-                offsets_m.push(residual[i]);
+            for ((t, _, _), r) in piece.iter().zip(residual) {
+                stamps_ns.push(t_ref + (t * 1e9).round() as i64);
+                offsets_m.push(*r);
             }
         }
         if frames == 0 || (stamps_ns.len() as f64) < cfg.min_coverage * frames as f64 {
@@ -358,27 +356,15 @@ fn median_vertical_sigma(
         .map(|m| (up.dot(&(m.translation_cov * up))).max(0.0).sqrt())
         .filter(|s| s.is_finite())
         .collect();
-    if v.is_empty() {
-        return None;
-    }
-    let mid = v.len() / 2;
-    v.select_nth_unstable_by(mid, f64::total_cmp);
-    Some(v[mid])
+    median(&mut v)
 }
 
 /// Per axis, 1.4826 × the median absolute value (the residuals have mean zero).
 fn robust_sigma(residual: &[Vector3<f64>]) -> Vector3<f64> {
-    let mut out = Vector3::zeros();
-    for a in 0..3 {
+    Vector3::from_fn(|a, _| {
         let mut v: Vec<f64> = residual.iter().map(|r| r[a].abs()).collect();
-        if v.is_empty() {
-            continue;
-        }
-        let mid = v.len() / 2;
-        v.select_nth_unstable_by(mid, f64::total_cmp);
-        out[a] = 1.4826 * v[mid];
-    }
-    out
+        1.4826 * median(&mut v).unwrap_or(0.0)
+    })
 }
 
 #[cfg(test)]
@@ -439,6 +425,20 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
+    /// The deviation with the identity camera orientation and the default config.
+    fn deviation_of(
+        m: &[VisualDisplacement],
+        stamps: &[i64],
+    ) -> Result<UniformDeviation, DeviationRefused> {
+        UniformDeviation::from_image_aid(
+            &line(),
+            m,
+            stamps,
+            &UnitQuaternion::identity(),
+            &DeviationConfig::default(),
+        )
+    }
+
     fn line() -> UniformMotion {
         UniformMotion {
             speed_m_s: SPEED,
@@ -477,14 +477,7 @@ mod tests {
                 0.0
             }
         });
-        let dev = UniformDeviation::from_image_aid(
-            &line(),
-            &m,
-            &stamps,
-            &UnitQuaternion::identity(),
-            &DeviationConfig::default(),
-        )
-        .expect("deviation");
+        let dev = deviation_of(&m, &stamps).expect("deviation");
         assert!(dev.frames() <= stamps.len() - 10, "{} placed", dev.frames());
         let worst = worst_along_track(&dev, &stamps, &sway);
         assert!(worst < 3e-5, "worst {worst:e} m");
@@ -520,14 +513,7 @@ mod tests {
             .into_iter()
             .filter(|d| d.to_ns < stamps[400])
             .collect();
-        let refused = UniformDeviation::from_image_aid(
-            &line(),
-            &m,
-            &stamps,
-            &UnitQuaternion::identity(),
-            &DeviationConfig::default(),
-        )
-        .expect_err("a third of the frames");
+        let refused = deviation_of(&m, &stamps).expect_err("a third of the frames");
         assert_eq!(refused.frames, stamps.len());
         assert!(refused.placed <= 400, "{refused}");
     }

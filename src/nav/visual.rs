@@ -1111,7 +1111,8 @@ fn huber_weight(z: f64, k: f64) -> f64 {
     }
 }
 
-fn median(v: &mut [f64]) -> Option<f64> {
+/// The median (the upper one of an even count), reordering `v`; None when empty.
+pub(super) fn median(v: &mut [f64]) -> Option<f64> {
     if v.is_empty() {
         return None;
     }
