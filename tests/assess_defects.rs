@@ -369,18 +369,20 @@ fn assess_seen_lit(
     sight: Option<&[Point3<f64>]>,
     brightness: Option<&[f32]>,
 ) -> Run {
+    assess_configured(points, sight, brightness, &DefectConfig::default())
+}
+
+/// As [`assess_seen_lit`], with the defect stage's configuration.
+fn assess_configured(
+    points: &[Point3<f64>],
+    sight: Option<&[Point3<f64>]>,
+    brightness: Option<&[f32]>,
+    cfg: &DefectConfig,
+) -> Run {
     let model = fit_pipe(points, &PipeFitConfig::default()).expect("pipe fit");
     let frame = StraightFrame::new(&model);
     let surface = unroll(points, &frame, &UnrollConfig::default()).expect("unroll");
-    let findings = find_defects(
-        points,
-        sight,
-        brightness,
-        &frame,
-        &surface,
-        &DefectConfig::default(),
-    )
-    .expect("defects");
+    let findings = find_defects(points, sight, brightness, &frame, &surface, cfg).expect("defects");
     Run {
         model,
         surface,
@@ -1028,6 +1030,73 @@ fn defects_whose_steep_rims_are_hidden_stay_whole() {
         100.0 * grel,
         g.cut_off
     );
+}
+
+#[test]
+fn a_dent_wall_dark_over_its_centre_is_placed_from_the_outline_seen_beside_it() {
+    // Pipeline-b-defects' B4: a smooth dent 15 × 12 × 4 mm at 25° on OD 60. In the rendered
+    // runs the laser, ahead of the camera, leaves the +axial wall dark where it faces away
+    // from the emitter, together with the floor it shadows; only where the rim turns, from
+    // about half the half-width round the pipe on one side, is the wall lit. Here the points
+    // on the +axial side in a lip's shadow cast 1.5 mm along the axis are removed over the
+    // strips short of half the half-width on the far side. The gap's middle then lies short of
+    // the wall, and the crossings seen beside the dark part place it.
+    let r = 0.030;
+    let mut s = Scan::base(vec![section(0.12, r)]);
+    s.defects = vec![DefectSpec::flat(
+        "B4",
+        scene::DefectKind::Depression,
+        0.060,
+        25.0,
+        0.015,
+        0.012,
+        4.0e-3,
+        1.2e-3,
+    )];
+    s.seed = 9;
+    let scene = s.scene();
+    let t = truth_of(&scene, &s.defects[0], r);
+    let peak = t.peak_mm.abs() * 1e-3;
+    let centre = s.defects[0].axial_m;
+    let half_width_rad = 0.5 * t.width_mm * 1e-3 / r;
+    let depth = |x: f64, theta: f64| (scene.pipe_radius(x, theta) - r).abs() / peak;
+    let points: Vec<Point3<f64>> = s
+        .cloud(&scene)
+        .into_iter()
+        .filter(|p| {
+            let l = scene.to_local(p);
+            let theta = Scene::clock_angle(l.y, l.z);
+            let u = clock_diff(theta.to_degrees(), t.clock_deg).to_radians() / half_width_rad;
+            // Below the lip, where the surface 1.5 mm further on has already risen off the
+            // floor: the wall itself and the floor it shadows.
+            let dark = l.x > centre
+                && u < 0.5
+                && depth(l.x, theta) > 0.05
+                && depth(l.x + 1.5e-3, theta) < 0.95;
+            !dark
+        })
+        .collect();
+    let gap_only = DefectConfig {
+        outline_max_offset: 0.0,
+        ..DefectConfig::default()
+    };
+    let errors = |cfg: &DefectConfig| {
+        let run = assess_configured(&points, None, None, cfg);
+        let d = matching(&run.findings.defects, &t).expect("B4 found");
+        report(&t, d, start_offset_mm(&scene, &run.model))
+    };
+    let (gap_dl, _, _) = errors(&gap_only);
+    assert!(
+        gap_dl < -0.3,
+        "the dark wall no longer misplaces the gap's middle enough to test the rule: length \
+         {gap_dl:+.3} mm"
+    );
+    let (dl, dw, rel) = errors(&DefectConfig::default());
+    assert!(
+        dl.abs() <= 0.3 && dw.abs() <= 0.3,
+        "B4: {dl:+.3} × {dw:+.3} mm"
+    );
+    assert!(rel.abs() <= 0.05, "B4: {:+.2} %", 100.0 * rel);
 }
 
 /// Points placed on the pipe's local grid (axial × clock, 0.2 mm × 0.25 mm of arc) over the

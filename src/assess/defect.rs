@@ -25,7 +25,7 @@
 //! - a dent or growth must stand out in the points of at least two frames.
 use std::collections::{HashMap, HashSet, VecDeque};
 
-use nalgebra::{Point3, SMatrix, SVector};
+use nalgebra::{Matrix3, Point3, SMatrix, SVector, Vector3};
 use serde::Serialize;
 
 use super::frame::{wrap180, PipeFrame};
@@ -135,6 +135,20 @@ pub struct DefectConfig {
     /// under the line, and its crossing went 0.5 mm inside. The rendered runs of seeds 1–3 read
     /// 74 of 84 lengths and widths within 0.3 mm at 3, 75 at 4, 76 at 5, 6 and 8.
     pub wall_point_sigmas: f64,
+    /// A dent's or growth's axial crossing hidden in a gap on the centre strip is also read
+    /// from the footprint's outline: the half-maximum crossings seen on strips parallel to the
+    /// centre one, out to this fraction of the half-width round the pipe, fitted with an
+    /// ellipse (plus a term linear in the offset, which a tilt of the surface round the
+    /// defect puts into the crossings). A wall facing away from the laser is dark over the
+    /// centre and seen only where the rim turns (B4 on pipeline-b-defects: from 0.55 of its
+    /// half-width outward). The two estimates are weighted by their variances: the gap's
+    /// uniform one (gap² / 12), and the outline's, at least one seen crossing's scatter about
+    /// the fit (the crossings of one side err together, by 0.1–0.4 mm on the rendered runs).
+    /// On the 29 hidden dent crossings of the rendered runs (seeds 1–3 at 640×480, seed 1 at
+    /// 1280×960) the crossing's rms error goes 0.263 → 0.127 and 0.165 → 0.159 mm (B4's
+    /// −0.31…−0.52 → −0.00…+0.11). Default 0.85: further out the crossing moves 1.6 mm per mm
+    /// of half-width error and more. 0 turns the outline off.
+    pub outline_max_offset: f64,
 }
 
 impl Default for DefectConfig {
@@ -162,6 +176,7 @@ impl Default for DefectConfig {
             bridge_gap_mm: 1.5,
             straddle_trim_spacings: 1.0,
             wall_point_sigmas: 5.0,
+            outline_max_offset: 0.85,
         }
     }
 }
@@ -1282,13 +1297,7 @@ impl Ctx<'_> {
             let across: Vec<(f64, f64)> = across_pts.iter().map(|p| (p.y, p.v)).collect();
             // Only along the axis does a crossing run across the profiles, where the sheet's
             // thickness straddles a rim; around the pipe each profile is continuous.
-            let axial_rim = Rim {
-                raised: sign > 0.0,
-                noise: self.noise,
-                plateau_noise,
-                straddle_trim_mm: cfg.straddle_trim_spacings * profile_spacing(&along),
-                wall_point_sigmas: cfg.wall_point_sigmas,
-            };
+            let axial_rim = self.axial_rim(&along, sign, plateau_noise);
             let arc_rim = Rim {
                 straddle_trim_mm: 0.0,
                 ..axial_rim
@@ -1350,6 +1359,26 @@ impl Ctx<'_> {
             xc = 0.5 * (edges[0].pos + edges[1].pos);
             yc = 0.5 * (edges[2].pos + edges[3].pos);
         }
+        let seen_outline =
+            self.outline_crossings(&local, &edges, (xc, yc), peak, sign, plateau_noise);
+        if let Some(outline) = Outline::fit(&seen_outline) {
+            for (edge, dir) in edges[..2].iter_mut().zip([-1.0, 1.0]) {
+                let Some(g) = edge.hidden else {
+                    continue;
+                };
+                if !seen_outline.iter().any(|c| c.dir == dir) {
+                    continue;
+                }
+                let (at, outline_sigma) = outline.centre_crossing(dir);
+                let gap_var = (g.low - g.high).powi(2) / 12.0;
+                let outline_var = outline_sigma.powi(2);
+                let share = gap_var / (gap_var + outline_var);
+                edge.pos = ((1.0 - share) * edge.pos + share * at)
+                    .clamp(g.high.min(g.low), g.high.max(g.low));
+                edge.sigma = (gap_var * outline_var / (gap_var + outline_var)).sqrt();
+            }
+            xc = 0.5 * (edges[0].pos + edges[1].pos);
+        }
         let all_found = edges.iter().all(|e| e.found);
         let cut_off = self.touches_edge(cells) || !all_found;
         let length = edges[1].pos - edges[0].pos;
@@ -1390,6 +1419,66 @@ impl Ctx<'_> {
             outline_axial_mm,
             outline_clock_deg,
         })
+    }
+
+    /// How a strip of (axial position, value) samples along the axis brackets its crossings:
+    /// along the axis the sheet's thickness straddles a rim, so the trim counts in the strip's
+    /// own profile spacings.
+    fn axial_rim(&self, along: &[(f64, f64)], sign: f64, plateau_noise: f64) -> Rim {
+        Rim {
+            raised: sign > 0.0,
+            noise: self.noise,
+            plateau_noise,
+            straddle_trim_mm: self.cfg.straddle_trim_spacings * profile_spacing(along),
+            wall_point_sigmas: self.cfg.wall_point_sigmas,
+        }
+    }
+
+    /// The axial half-maximum crossings seen (not hidden in a gap) on strips parallel to the
+    /// centre strip through (`xc`, `yc`), spaced a strip apart out to
+    /// `DefectConfig::outline_max_offset` of the half-width the clock crossings of `edges` give.
+    /// Empty unless one of the centre strip's axial crossings is hidden.
+    fn outline_crossings(
+        &self,
+        local: &[Local],
+        edges: &[Edge; 4],
+        (xc, yc): (f64, f64),
+        peak: f64,
+        sign: f64,
+        plateau_noise: f64,
+    ) -> Vec<OutlineCrossing> {
+        let cfg = self.cfg;
+        let half_width = 0.5 * (edges[3].pos - edges[2].pos);
+        if cfg.outline_max_offset <= 0.0
+            || half_width.is_nan()
+            || half_width <= 0.0
+            || edges[..2].iter().all(|e| e.hidden.is_none())
+        {
+            return Vec::new();
+        }
+        let step = 2.0 * cfg.strip_half_mm;
+        let reach = (cfg.outline_max_offset * half_width / step).floor() as i64;
+        let mut seen = Vec::new();
+        for j in -reach..=reach {
+            let y = yc + j as f64 * step;
+            let along: Vec<(f64, f64)> = local
+                .iter()
+                .filter(|p| (p.y - y).abs() <= cfg.strip_half_mm)
+                .map(|p| (p.x, p.v))
+                .collect();
+            let rim = self.axial_rim(&along, sign, plateau_noise);
+            for dir in [-1.0, 1.0] {
+                let e = half_max_edge(&along, xc, dir, 0.5 * peak, peak, &rim, cfg);
+                if e.found && e.hidden.is_none() && e.wall_seen.is_none() {
+                    seen.push(OutlineCrossing {
+                        offset: (y - yc) / half_width,
+                        dir,
+                        x: e.pos,
+                    });
+                }
+            }
+        }
+        seen
     }
 
     fn hole_is_opening(&self, cells: &[usize]) -> bool {
@@ -1502,6 +1591,74 @@ impl Ctx<'_> {
             outline_axial_mm,
             outline_clock_deg,
         })
+    }
+}
+
+/// An axial half-maximum crossing seen on a strip parallel to the centre one.
+#[derive(Debug, Clone, Copy)]
+struct OutlineCrossing {
+    /// The strip's offset round the pipe from the centre strip, in half-widths.
+    offset: f64,
+    /// The side: −1 toward lower axial positions, +1 toward higher.
+    dir: f64,
+    /// Local axial position, mm.
+    x: f64,
+}
+
+/// A defect's half-maximum outline along the axis,
+/// x = centre + dir · (half_length · √(1 − u²) + tilt · u),
+/// u the offset round the pipe in half-widths: an elliptic footprint (the shape
+/// of a smooth dent or growth, and of the simulator's), and a tilt of the surface round the
+/// defect, which makes the defect read deeper on one side of its centre strip and so moves
+/// every crossing there outward and every one on the other side inward. The tilt vanishes on
+/// the centre strip, so it absorbs that trend without moving the centre's crossings.
+#[derive(Debug, Clone, Copy)]
+struct Outline {
+    coef: Vector3<f64>,
+    /// Covariance of `coef` (residual variance, floored at (0.05 mm)², times (AᵀA)⁻¹).
+    cov: Matrix3<f64>,
+    /// One crossing's scatter about the fit (the residual variance's root).
+    scatter: f64,
+}
+
+impl Outline {
+    /// Least squares over the crossings; `None` with fewer than five or a singular system.
+    fn fit(seen: &[OutlineCrossing]) -> Option<Outline> {
+        if seen.len() < 5 {
+            return None;
+        }
+        let row = |c: &OutlineCrossing| {
+            let u = c.offset;
+            Vector3::new(1.0, c.dir * (1.0 - u * u).max(0.0).sqrt(), c.dir * u)
+        };
+        let mut normal = Matrix3::zeros();
+        let mut rhs = Vector3::zeros();
+        for c in seen {
+            let g = row(c);
+            normal += g * g.transpose();
+            rhs += c.x * g;
+        }
+        let inv = normal.try_inverse()?;
+        let coef = inv * rhs;
+        let residual = seen
+            .iter()
+            .map(|c| (c.x - row(c).dot(&coef)).powi(2))
+            .sum::<f64>()
+            / (seen.len() - 3) as f64;
+        let residual = residual.max(0.05 * 0.05);
+        Some(Outline {
+            coef,
+            cov: residual * inv,
+            scatter: residual.sqrt(),
+        })
+    }
+
+    /// The outline's crossing on the centre strip on the `dir` side, with its sigma: the fit's,
+    /// but no less than one crossing's scatter, as the crossings of one side err together.
+    fn centre_crossing(&self, dir: f64) -> (f64, f64) {
+        let g = Vector3::new(1.0, dir, 0.0);
+        let fitted = (g.transpose() * self.cov * g)[(0, 0)].sqrt();
+        (g.dot(&self.coef), fitted.max(self.scatter))
     }
 }
 
@@ -2035,6 +2192,7 @@ fn check_config(cfg: &DefectConfig) -> Result<()> {
         ("bridge_gap_mm", cfg.bridge_gap_mm),
         ("straddle_trim_spacings", cfg.straddle_trim_spacings),
         ("wall_point_sigmas", cfg.wall_point_sigmas),
+        ("outline_max_offset", cfg.outline_max_offset),
     ];
     for (name, v) in non_negative {
         if !(v.is_finite() && v >= 0.0) {
@@ -2042,6 +2200,12 @@ fn check_config(cfg: &DefectConfig) -> Result<()> {
                 "defects: {name} must be a non-negative number, got {v}"
             )));
         }
+    }
+    if cfg.outline_max_offset >= 1.0 {
+        return Err(Error::Usage(format!(
+            "defects: outline_max_offset must be below 1 (the half-width), got {}",
+            cfg.outline_max_offset
+        )));
     }
     if cfg.peak_fit_fraction >= 1.0 || cfg.edge_band_fraction >= 0.5 {
         return Err(Error::Usage(
@@ -2074,7 +2238,10 @@ fn has_solid_core(cells: &[usize], rows: usize, cols: usize) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::{has_solid_core, hidden_crossing, profile_spacing, DefectConfig, Rim};
+    use super::{
+        has_solid_core, hidden_crossing, profile_spacing, DefectConfig, Outline, OutlineCrossing,
+        Rim,
+    };
 
     /// Cells of a 20-row × 30-column grid, by (row, column).
     fn cells(rc: &[(usize, usize)]) -> Vec<usize> {
@@ -2150,5 +2317,32 @@ mod tests {
         let spacing = profile_spacing(&samples);
         assert!((spacing - 0.26).abs() < 0.011, "spacing {spacing}");
         assert_eq!(profile_spacing(&samples[..2]), 0.0);
+    }
+
+    #[test]
+    fn the_outline_gives_the_centre_crossing_from_the_crossings_beside_it() {
+        // A 15 × 12 mm footprint centred at x = 0.4, tilted: every crossing at offset u moves
+        // 0.2·u outward. The +axial side is seen only from u = 0.5 outward on one side (B4's
+        // dark wall); its centre crossing (0.4 + 7.5 = 7.9) is still read exactly.
+        let (centre, half_length, tilt) = (0.4, 7.5, 0.2);
+        let mut seen = Vec::new();
+        for j in -6..=6 {
+            let u = j as f64 * 0.14;
+            for dir in [-1.0, 1.0] {
+                if dir > 0.0 && u < 0.5 {
+                    continue;
+                }
+                let x = centre + dir * (half_length * (1.0 - u * u).sqrt() + tilt * u);
+                seen.push(OutlineCrossing { offset: u, dir, x });
+            }
+        }
+        let outline = Outline::fit(&seen).expect("fit");
+        let (at, sigma) = outline.centre_crossing(1.0);
+        assert!((at - 7.9).abs() < 1e-9, "{at}");
+        // Exact crossings: the sigma is the residual floor's, not zero.
+        assert!(sigma >= 0.05, "{sigma}");
+        let (at, _) = outline.centre_crossing(-1.0);
+        assert!((at + 7.1).abs() < 1e-9, "{at}");
+        assert!(Outline::fit(&seen[..4]).is_none());
     }
 }
