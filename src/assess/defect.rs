@@ -142,13 +142,19 @@ pub struct DefectConfig {
     /// defect puts into the crossings). A wall facing away from the laser is dark over the
     /// centre and seen only where the rim turns (B4 on pipeline-b-defects: from 0.55 of its
     /// half-width outward). The two estimates are weighted by their variances: the gap's
-    /// uniform one (gap² / 12), and the outline's, at least one seen crossing's scatter about
-    /// the fit (the crossings of one side err together, by 0.1–0.4 mm on the rendered runs).
-    /// On the 29 hidden dent crossings of the rendered runs (seeds 1–3 at 640×480, seed 1 at
-    /// 1280×960) the crossing's rms error goes 0.263 → 0.127 and 0.165 → 0.159 mm (B4's
-    /// −0.31…−0.52 → −0.00…+0.11). Default 0.85: further out the crossing moves 1.6 mm per mm
-    /// of half-width error and more. 0 turns the outline off.
+    /// uniform one (gap² / 12), and the outline's (`outline_crossing_sigma_mm`). On the 29
+    /// hidden dent crossings of the rendered runs (seeds 1–3 at 640×480, seed 1 at 1280×960)
+    /// the crossing's rms error goes 0.263 → 0.123 and 0.165 → 0.131 mm. Default 0.85:
+    /// further out the crossing moves 1.6 mm per mm of half-width error and more. 0 turns the
+    /// outline off.
     pub outline_max_offset: f64,
+    /// The outline's crossing is taken as known no better than one seen crossing: the fit's
+    /// sigma, the crossings' scatter about it, and at least this. The crossings of one side
+    /// err together (a side reads 0.2–0.4 mm out or in over several strips where the sheet
+    /// straddled a lit wall), which neither the fit nor the scatter sees. Default 0.2 mm: the
+    /// seen crossings' rms error against the truth's ellipse on those runs, 0.216 mm at
+    /// 640×480 and 0.169 mm at 1280×960.
+    pub outline_crossing_sigma_mm: f64,
 }
 
 impl Default for DefectConfig {
@@ -177,6 +183,7 @@ impl Default for DefectConfig {
             straddle_trim_spacings: 1.0,
             wall_point_sigmas: 5.0,
             outline_max_offset: 0.85,
+            outline_crossing_sigma_mm: 0.2,
         }
     }
 }
@@ -1371,7 +1378,7 @@ impl Ctx<'_> {
                 }
                 let (at, outline_sigma) = outline.centre_crossing(dir);
                 let gap_var = (g.low - g.high).powi(2) / 12.0;
-                let outline_var = outline_sigma.powi(2);
+                let outline_var = outline_sigma.max(cfg.outline_crossing_sigma_mm).powi(2);
                 let share = gap_var / (gap_var + outline_var);
                 edge.pos = ((1.0 - share) * edge.pos + share * at)
                     .clamp(g.high.min(g.low), g.high.max(g.low));
@@ -2193,6 +2200,7 @@ fn check_config(cfg: &DefectConfig) -> Result<()> {
         ("straddle_trim_spacings", cfg.straddle_trim_spacings),
         ("wall_point_sigmas", cfg.wall_point_sigmas),
         ("outline_max_offset", cfg.outline_max_offset),
+        ("outline_crossing_sigma_mm", cfg.outline_crossing_sigma_mm),
     ];
     for (name, v) in non_negative {
         if !(v.is_finite() && v >= 0.0) {
