@@ -26,6 +26,7 @@ use uwsld::assess::{
     unroll, Defect, DefectConfig, DefectFindings, DefectKind, OvalSurfaceFrame, OvalityConfig,
     PipeFitConfig, PipeModel, SegmentKind, StraightFrame, UnrollConfig, UnrolledSurface,
 };
+use uwsld::sim::config::ScenarioConfig;
 use uwsld::sim::scene::{
     self, material, DefectSpec, OvalitySpec, PipeSpec, Scene, SceneSpec, SeabedSpec, SegmentSpec,
 };
@@ -1043,16 +1044,16 @@ fn a_dent_wall_dark_over_its_centre_is_placed_from_the_outline_seen_beside_it() 
     // the wall, and the crossings seen beside the dark part place it.
     let r = 0.030;
     let mut s = Scan::base(vec![section(0.12, r)]);
-    s.defects = vec![DefectSpec::flat(
-        "B4",
-        scene::DefectKind::Depression,
-        0.060,
-        25.0,
-        0.015,
-        0.012,
-        4.0e-3,
-        1.2e-3,
-    )];
+    let b4 = ScenarioConfig::pipeline_b_defects()
+        .scene
+        .defects
+        .into_iter()
+        .find(|d| d.id == "B4")
+        .expect("pipeline-b-defects has B4");
+    s.defects = vec![DefectSpec {
+        axial_m: 0.060,
+        ..b4
+    }];
     s.seed = 9;
     let scene = s.scene();
     let t = truth_of(&scene, &s.defects[0], r);

@@ -1376,9 +1376,10 @@ impl Ctx<'_> {
                 if !seen_outline.iter().any(|c| c.dir == dir) {
                     continue;
                 }
-                let (at, outline_sigma) = outline.centre_crossing(dir);
+                let (at, outline_sigma) =
+                    outline.centre_crossing(dir, cfg.outline_crossing_sigma_mm);
                 let gap_var = (g.low - g.high).powi(2) / 12.0;
-                let outline_var = outline_sigma.max(cfg.outline_crossing_sigma_mm).powi(2);
+                let outline_var = outline_sigma.powi(2);
                 let share = gap_var / (gap_var + outline_var);
                 edge.pos = ((1.0 - share) * edge.pos + share * at)
                     .clamp(g.high.min(g.low), g.high.max(g.low));
@@ -1661,11 +1662,12 @@ impl Outline {
     }
 
     /// The outline's crossing on the centre strip on the `dir` side, with its sigma: the fit's,
-    /// but no less than one crossing's scatter, as the crossings of one side err together.
-    fn centre_crossing(&self, dir: f64) -> (f64, f64) {
+    /// but no less than one crossing's scatter nor `floor`, as the crossings of one side err
+    /// together.
+    fn centre_crossing(&self, dir: f64, floor: f64) -> (f64, f64) {
         let g = Vector3::new(1.0, dir, 0.0);
         let fitted = (g.transpose() * self.cov * g)[(0, 0)].sqrt();
-        (g.dot(&self.coef), fitted.max(self.scatter))
+        (g.dot(&self.coef), fitted.max(self.scatter).max(floor))
     }
 }
 
@@ -2345,11 +2347,11 @@ mod tests {
             }
         }
         let outline = Outline::fit(&seen).expect("fit");
-        let (at, sigma) = outline.centre_crossing(1.0);
+        let (at, sigma) = outline.centre_crossing(1.0, 0.0);
         assert!((at - 7.9).abs() < 1e-9, "{at}");
         // Exact crossings: the sigma is the residual floor's, not zero.
         assert!(sigma >= 0.05, "{sigma}");
-        let (at, _) = outline.centre_crossing(-1.0);
+        let (at, _) = outline.centre_crossing(-1.0, 0.0);
         assert!((at + 7.1).abs() < 1e-9, "{at}");
         assert!(Outline::fit(&seen[..4]).is_none());
     }
