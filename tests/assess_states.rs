@@ -91,6 +91,25 @@ fn assess(pts: &[Point3<f64>]) -> uwsld::assess::StateAssessment {
     .unwrap()
 }
 
+/// The pipe fitted to a cloud whose points' profiles are given, and the states of the segments
+/// it found.
+fn fit_and_assess(
+    pts: &[Point3<f64>],
+    frames: &[u32],
+) -> (uwsld::assess::PipeModel, uwsld::assess::StateAssessment) {
+    let model = fit_pipe_profiles(pts, frames, &PipeFitConfig::default()).expect("pipe fit");
+    let frame = StraightFrame::new(&model);
+    let a = assess_states(
+        pts,
+        &frame,
+        &model.segments,
+        model.diameter_mm,
+        &StateConfig::default(),
+    )
+    .unwrap();
+    (model, a)
+}
+
 /// Each third has its state and its embedment within 1 mm of the sand set under it.
 fn assert_thirds(a: &uwsld::assess::StateAssessment, e: [f64; 3], states: [SeabedState; 3]) {
     for (k, s) in a.segments.iter().enumerate() {
@@ -242,7 +261,7 @@ fn a_span_ends_where_the_flange_it_rests_on_begins() {
             frames.push(i as u32);
         }
     }
-    let model = fit_pipe_profiles(&pts, &frames, &PipeFitConfig::default()).expect("pipe fit");
+    let (model, a) = fit_and_assess(&pts, &frames);
     let kinds: Vec<_> = model.segments.iter().map(|s| s.kind).collect();
     assert_eq!(
         kinds,
@@ -254,15 +273,6 @@ fn a_span_ends_where_the_flange_it_rests_on_begins() {
         "{:?}",
         model.segments
     );
-    let frame = StraightFrame::new(&model);
-    let a = assess_states(
-        &pts,
-        &frame,
-        &model.segments,
-        model.diameter_mm,
-        &StateConfig::default(),
-    )
-    .unwrap();
     let states: Vec<_> = a.segments.iter().map(|s| s.state).collect();
     assert_eq!(
         states,
@@ -283,4 +293,76 @@ fn a_span_ends_where_the_flange_it_rests_on_begins() {
             k + 1
         );
     }
+}
+
+/// The seabed under a suspended pipe is never seen; it is read from the sand beside it. Over
+/// the simulator's own sand (the B-spline relief of three octaves, 120, 50 and 20 mm long,
+/// that every pipe scenario lies on), pipeline-b-defects' seeds 1–8 are drawn as the first
+/// surface seen from above on a 0.5 × 1 mm grid, and each section's embedment is compared with
+/// the truth's definition: the mean seabed height under the axis over the section's central
+/// 60 % (`sim::relief::mean_seabed_under_axis`) minus the pipe bottom. The target is the
+/// issue's: within 1 mm. Joining the medians of 1.5 OD bands by a line erred by up to 1.2 mm
+/// on these seeds (1.57 mm over 16).
+#[test]
+fn the_seabed_under_a_suspended_pipe_is_read_within_1_mm_from_the_simulated_sand_beside_it() {
+    use uwsld::sim::{self, relief, SimOptions};
+    let mut errors = Vec::new();
+    for seed in 1..=8 {
+        let plan = sim::plan(&SimOptions::named("pipeline-b-defects", seed)).expect("plan");
+        let scene = &plan.scene;
+        let pipe = plan.spec.pipe.as_ref().expect("a pipe scene");
+        let radius_at = |x: f64| {
+            pipe.segments
+                .iter()
+                .find(|g| x >= g.start_m && x < g.start_m + g.length_m)
+                .map(|g| g.radius_m)
+        };
+        let length: f64 = pipe.segments.iter().map(|g| g.length_m).sum();
+        let (mut pts, mut frames) = (Vec::new(), Vec::new());
+        let nx = (length / 0.5e-3) as usize;
+        for i in 0..nx {
+            let x = (i as f64 + 0.5) * 0.5e-3;
+            let r = radius_at(x).expect("inside the pipe");
+            let axis = scene.axis_point(x);
+            for j in 0..=240 {
+                let y = -0.12 + j as f64 * 1e-3;
+                let p = scene.from_local(&nalgebra::Vector3::new(x, y, 0.0));
+                let sand = scene.seabed_height(p.x, p.y).0;
+                let top = if y.abs() < r {
+                    axis.z + (r * r - y * y).sqrt()
+                } else {
+                    f64::NEG_INFINITY
+                };
+                pts.push(Point3::new(p.x, p.y, top.max(sand)));
+                frames.push(i as u32);
+            }
+        }
+        let (model, a) = fit_and_assess(&pts, &frames);
+        let sections = pipe
+            .segments
+            .iter()
+            .filter(|g| g.kind == uwsld::sim::scene::SegmentKind::Section);
+        let found = model
+            .segments
+            .iter()
+            .zip(&a.segments)
+            .filter(|(g, _)| g.kind == uwsld::assess::SegmentKind::Section);
+        for (truth, (_, got)) in sections.zip(found) {
+            let (x0, x1) = (truth.start_m, truth.start_m + truth.length_m);
+            let bottom = scene.axis_point(0.5 * (x0 + x1)).z - truth.radius_m;
+            let e_true = (relief::mean_seabed_under_axis(scene, x0, x1) - bottom) * 1e3;
+            let e = got.embedment_mm.expect("sand on both sides");
+            println!(
+                "seed {seed} section at {:.0} mm: embedment {e:.3} mm, truth {e_true:.3} mm, error {:+.3} mm",
+                x0 * 1e3,
+                e - e_true
+            );
+            errors.push(e - e_true);
+        }
+    }
+    assert_eq!(errors.len(), 24, "three sections per seed");
+    let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+    let worst = errors.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+    println!("rms {rms:.3} mm, worst {worst:.3} mm");
+    assert!(worst < 1.0, "worst embedment error {worst:.3} mm");
 }

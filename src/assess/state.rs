@@ -36,8 +36,11 @@ pub struct StateConfig {
     /// Sand is read from this far outside the pipe's nominal radius, laterally. Default 8 mm:
     /// clear of the pipe's flank points and of attachments a few mm high.
     pub sand_clearance_mm: f64,
-    /// Width of the sand band on each side, in ODs. Default 1.5: near enough that the seabed
-    /// under the pipe follows it, wide enough to hold sand beside the laser's shadow.
+    /// Width of the sand band on each side, in ODs. Default 0.33 (20 mm on OD 60): the sand
+    /// nearest the pipe says most about the sand under it. Over the simulator's sand beside
+    /// pipeline-b-defects (seeds 1–8, 24 sections) the embedment erred by 0.36 mm rms and
+    /// 0.82 mm at most; 1.5 OD bands joined by their medians, as before, erred by 0.62 and
+    /// 1.20 mm (docs/ASSESS.md, "The level under the axis").
     pub sand_band_od: f64,
     /// Axial bin of the seabed profile and of the span search. Default 4 mm.
     pub bin_mm: f64,
@@ -55,7 +58,7 @@ impl Default for StateConfig {
             normal_embedment_od: 0.15,
             buried_embedment_od: 0.5,
             sand_clearance_mm: 8.0,
-            sand_band_od: 1.5,
+            sand_band_od: 0.33,
             bin_mm: 4.0,
             central_fraction: 0.6,
             min_sand_points: 20,
@@ -308,10 +311,12 @@ fn check(cfg: &StateConfig) -> Result<()> {
     }
 }
 
-/// The seabed level under the axis from sand on both sides: each side's median level at its
-/// median lateral offset, joined by a straight line across the pipe (the level at the axis of
-/// a seabed that slopes across the pipe); one side alone is taken as level. Returns the level
-/// and how many sides it used.
+/// The seabed level under the axis from the sand on both sides: a robust quadratic across the
+/// pipe, level = c₀ + c₁·y + c₂·y² in the signed lateral offset y, read at the axis (c₀). The
+/// quadratic follows a seabed that slopes or curves under the pipe from how the sand beside it
+/// slopes on each side, where a straight line between the sides' medians cuts across a hollow
+/// or a hump (docs/ASSESS.md). One side alone is taken as level (its median). Returns the
+/// level and how many sides it used.
 fn level_under_axis(sand: &[Sand], min_points: usize) -> Option<(f64, usize)> {
     let side = |right: bool| -> Option<(f64, f64)> {
         let mut lat: Vec<f64> = Vec::new();
@@ -323,10 +328,62 @@ fn level_under_axis(sand: &[Sand], min_points: usize) -> Option<(f64, usize)> {
         (lev.len() >= min_points.max(1)).then(|| (median(&mut lat), median(&mut lev)))
     };
     match (side(false), side(true)) {
-        (Some((dl, vl)), Some((dr, vr))) => Some(((vl * dr + vr * dl) / (dl + dr), 2)),
+        (Some((dl, vl)), Some((dr, vr))) => {
+            // The line between the sides' medians starts the robust fit, so points on an
+            // attachment or the pipe's flank cannot pull the first estimate.
+            let slope = (vr - vl) / (dl + dr);
+            let joined = (vl * dr + vr * dl) / (dl + dr);
+            let scale = 0.5 * (dl + dr);
+            let level = robust_quadratic_at_axis(sand, [joined, slope * scale, 0.0], scale)
+                .unwrap_or(joined);
+            Some((level, 2))
+        }
         (Some((_, v)), None) | (None, Some((_, v))) => Some((v, 1)),
         (None, None) => None,
     }
+}
+
+/// c₀ of level = c₀ + c₁·u + c₂·u² (u = lateral / `scale`) by iteratively reweighted least
+/// squares with Tukey's biweight at 4.685 robust sigmas (floored at 0.05 mm, below the
+/// sand's relief), from `start`. `None` when the normal equations are singular.
+fn robust_quadratic_at_axis(sand: &[Sand], start: [f64; 3], scale: f64) -> Option<f64> {
+    const TUKEY_C: f64 = 4.685;
+    const SIGMA_FLOOR_MM: f64 = 0.05;
+    let mut c = start;
+    let mut residuals: Vec<f64> = Vec::with_capacity(sand.len());
+    for _ in 0..8 {
+        residuals.clear();
+        residuals.extend(sand.iter().map(|q| {
+            let u = q.lateral_mm / scale;
+            q.level_mm - (c[0] + c[1] * u + c[2] * u * u)
+        }));
+        let mut abs: Vec<f64> = residuals.iter().map(|r| r.abs()).collect();
+        let sigma = (1.4826 * median(&mut abs)).max(SIGMA_FLOOR_MM);
+        let cut = TUKEY_C * sigma;
+        let mut ata = nalgebra::Matrix3::<f64>::zeros();
+        let mut atb = nalgebra::Vector3::<f64>::zeros();
+        for (q, r) in sand.iter().zip(&residuals) {
+            let t = r / cut;
+            if t.abs() >= 1.0 {
+                continue;
+            }
+            let w = (1.0 - t * t).powi(2);
+            let u = q.lateral_mm / scale;
+            let a = nalgebra::Vector3::new(1.0, u, u * u);
+            ata += w * a * a.transpose();
+            atb += w * q.level_mm * a;
+        }
+        let next = ata.lu().solve(&atb)?;
+        let step = (next[0] - c[0]).abs();
+        c = [next[0], next[1], next[2]];
+        if !c.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        if step < 1e-4 {
+            break;
+        }
+    }
+    Some(c[0])
 }
 
 /// Standard error of a segment's embedment from the scatter of its bins' levels.
