@@ -302,11 +302,11 @@ fn a_span_ends_where_the_flange_it_rests_on_begins() {
 /// the truth's definition: the mean seabed height under the axis over the section's central
 /// 60 % (`sim::relief::mean_seabed_under_axis`) minus the pipe bottom. The target is the
 /// issue's: within 1 mm. Joining the medians of 1.5 OD bands by a line erred by up to 1.2 mm
-/// on these seeds (1.57 mm over 16).
+/// on these seeds (1.57 mm over 16). The stated `embedment_sigma_mm` must describe the errors.
 #[test]
 fn the_seabed_under_a_suspended_pipe_is_read_within_1_mm_from_the_simulated_sand_beside_it() {
     use uwsld::sim::{self, relief, SimOptions};
-    let mut errors = Vec::new();
+    let (mut errors, mut z) = (Vec::new(), Vec::new());
     for seed in 1..=8 {
         let plan = sim::plan(&SimOptions::named("pipeline-b-defects", seed)).expect("plan");
         let scene = &plan.scene;
@@ -352,12 +352,14 @@ fn the_seabed_under_a_suspended_pipe_is_read_within_1_mm_from_the_simulated_sand
             let bottom = scene.axis_point(0.5 * (x0 + x1)).z - truth.radius_m;
             let e_true = (relief::mean_seabed_under_axis(scene, x0, x1) - bottom) * 1e3;
             let e = got.embedment_mm.expect("sand on both sides");
+            let sigma = got.embedment_sigma_mm.expect("an uncertainty");
             println!(
-                "seed {seed} section at {:.0} mm: embedment {e:.3} mm, truth {e_true:.3} mm, error {:+.3} mm",
+                "seed {seed} section at {:.0} mm: embedment {e:.3} ± {sigma:.3} mm, truth {e_true:.3} mm, error {:+.3} mm",
                 x0 * 1e3,
                 e - e_true
             );
             errors.push(e - e_true);
+            z.push((e - e_true) / sigma);
         }
     }
     assert_eq!(errors.len(), 24, "three sections per seed");
@@ -365,4 +367,15 @@ fn the_seabed_under_a_suspended_pipe_is_read_within_1_mm_from_the_simulated_sand
     let worst = errors.iter().fold(0.0f64, |m, e| m.max(e.abs()));
     println!("rms {rms:.3} mm, worst {worst:.3} mm");
     assert!(worst < 1.0, "worst embedment error {worst:.3} mm");
+    // The stated uncertainty is honest: errors in units of it scatter by about one, none
+    // beyond three. The bins' standard error alone, as reported before, left them at 3.6
+    // (median) and up to 15.7 on the rendered runs.
+    let rms_z = (z.iter().map(|v| v * v).sum::<f64>() / z.len() as f64).sqrt();
+    let worst_z = z.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    println!("error / uncertainty: rms {rms_z:.2}, worst {worst_z:.2}");
+    assert!(
+        (0.5..1.5).contains(&rms_z),
+        "rms error / uncertainty {rms_z:.2}"
+    );
+    assert!(worst_z < 3.0, "an error {worst_z:.2} times its uncertainty");
 }

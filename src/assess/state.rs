@@ -106,7 +106,9 @@ pub struct SegmentState {
     pub state: Option<SeabedState>,
     /// Seabed level under the axis − pipe bottom, mm (negative: a gap).
     pub embedment_mm: Option<f64>,
-    /// Standard error of the embedment from the spread along the segment, mm.
+    /// Standard uncertainty of the embedment, mm: how far the unseen sand under the pipe may
+    /// stray from what the sand beside it says (from the sand's own variogram along the pipe),
+    /// combined with the standard error from the spread along the segment.
     pub embedment_sigma_mm: Option<f64>,
     /// Suspended: the gap under the segment, mm.
     pub gap_mm: Option<f64>,
@@ -189,6 +191,17 @@ pub fn assess_states(
         })
         .collect();
     let mut warnings = Vec::new();
+    let sides_along = side_profiles(&sand, frame.length_mm(), cfg);
+    // Each bin's segment: the sand's relief is compared only within one, since a step in the
+    // seabed between a buried stretch and a free span is a change of state, not roughness.
+    let bin_segment: Vec<Option<usize>> = (0..sides_along[0].len())
+        .map(|b| {
+            let axial = (b as f64 + 0.5) * cfg.bin_mm;
+            segments
+                .iter()
+                .position(|g| axial >= g.start_mm && axial < g.end_mm)
+        })
+        .collect();
 
     let mut out_segments = Vec::with_capacity(segments.len());
     for (i, g) in segments.iter().enumerate() {
@@ -206,17 +219,29 @@ pub fn assess_states(
             2.0 * nominal
         };
         match level_under_axis(&picked, cfg.min_sand_points) {
-            Some((level, sides)) => {
-                let e = level + nominal;
+            Some(under) => {
+                let e = under.level_mm + nominal;
                 let state = SeabedState::classify(e, seg_od, cfg);
-                let sigma = spread_along(&picked, mid - half, mid + half, cfg, nominal);
+                // The sand under the pipe is never seen, and how far it may stray from what
+                // the sand beside it says dominates; the bins' standard error along the
+                // segment is a few hundredths of a millimetre.
+                let half_gap = nominal + cfg.sand_clearance_mm + 0.5 * band_mm;
+                let unseen = unseen_sigma(
+                    (&sides_along, &bin_segment),
+                    cfg.bin_mm,
+                    2.0 * half,
+                    half_gap,
+                )
+                .unwrap_or(under.scatter_mm);
+                let along = spread_along(&picked, mid - half, mid + half, cfg, nominal);
+                let sigma = along.unwrap_or(0.0).hypot(unseen);
                 out_segments.push(SegmentState {
                     state: Some(state),
                     embedment_mm: Some(e),
-                    embedment_sigma_mm: sigma,
+                    embedment_sigma_mm: sigma.is_finite().then_some(sigma),
                     gap_mm: (state == SeabedState::Suspended).then_some(-e),
                     span_length_mm: None,
-                    sand_sides: sides,
+                    sand_sides: under.sides,
                 });
             }
             None => {
@@ -311,58 +336,91 @@ fn check(cfg: &StateConfig) -> Result<()> {
     }
 }
 
+/// The seabed under the axis, read from the sand beside the pipe.
+#[derive(Debug, Clone, Copy)]
+struct LevelUnderAxis {
+    /// Relative to the axis, mm.
+    level_mm: f64,
+    /// Robust sigma of the sand about what was fitted to it (the quadratic across the pipe, or
+    /// one side's median), mm: the sand under the pipe, never seen, is taken to stray from the
+    /// fit as far as the sand beside it does.
+    scatter_mm: f64,
+    sides: usize,
+}
+
 /// The seabed level under the axis from the sand on both sides: a robust quadratic across the
 /// pipe, level = c₀ + c₁·y + c₂·y² in the signed lateral offset y, read at the axis (c₀). The
 /// quadratic follows a seabed that slopes or curves under the pipe from how the sand beside it
 /// slopes on each side, where a straight line between the sides' medians cuts across a hollow
-/// or a hump (docs/ASSESS.md). One side alone is taken as level (its median). Returns the
-/// level and how many sides it used.
-fn level_under_axis(sand: &[Sand], min_points: usize) -> Option<(f64, usize)> {
-    let side = |right: bool| -> Option<(f64, f64)> {
+/// or a hump (docs/ASSESS.md). One side alone is taken as level (its median).
+fn level_under_axis(sand: &[Sand], min_points: usize) -> Option<LevelUnderAxis> {
+    let side = |right: bool| -> Option<(f64, f64, f64)> {
         let mut lat: Vec<f64> = Vec::new();
         let mut lev: Vec<f64> = Vec::new();
         for q in sand.iter().filter(|q| (q.lateral_mm > 0.0) == right) {
             lat.push(q.lateral_mm.abs());
             lev.push(q.level_mm);
         }
-        (lev.len() >= min_points.max(1)).then(|| (median(&mut lat), median(&mut lev)))
+        if lev.len() < min_points.max(1) {
+            return None;
+        }
+        let level = median(&mut lev);
+        let mut dev: Vec<f64> = lev.iter().map(|l| (l - level).abs()).collect();
+        Some((median(&mut lat), level, 1.4826 * median(&mut dev)))
     };
     match (side(false), side(true)) {
-        (Some((dl, vl)), Some((dr, vr))) => {
+        (Some((dl, vl, sl)), Some((dr, vr, sr))) => {
             // The line between the sides' medians starts the robust fit, so points on an
             // attachment or the pipe's flank cannot pull the first estimate.
             let slope = (vr - vl) / (dl + dr);
             let joined = (vl * dr + vr * dl) / (dl + dr);
             let scale = 0.5 * (dl + dr);
-            let level = robust_quadratic_at_axis(sand, [joined, slope * scale, 0.0], scale)
-                .unwrap_or(joined);
-            Some((level, 2))
+            let (level_mm, scatter_mm) =
+                robust_quadratic_at_axis(sand, [joined, slope * scale, 0.0], scale)
+                    .unwrap_or((joined, sl.max(sr)));
+            Some(LevelUnderAxis {
+                level_mm,
+                scatter_mm,
+                sides: 2,
+            })
         }
-        (Some((_, v)), None) | (None, Some((_, v))) => Some((v, 1)),
+        (Some((_, level_mm, scatter_mm)), None) | (None, Some((_, level_mm, scatter_mm))) => {
+            Some(LevelUnderAxis {
+                level_mm,
+                scatter_mm,
+                sides: 1,
+            })
+        }
         (None, None) => None,
     }
 }
 
 /// c₀ of level = c₀ + c₁·u + c₂·u² (u = lateral / `scale`) by iteratively reweighted least
 /// squares with Tukey's biweight at 4.685 robust sigmas (floored at 0.05 mm, below the
-/// sand's relief), from `start`. `None` when the normal equations are singular.
-fn robust_quadratic_at_axis(sand: &[Sand], start: [f64; 3], scale: f64) -> Option<f64> {
+/// sand's relief), from `start`, and the robust sigma of the sand about the final fit. `None`
+/// when the normal equations are singular.
+fn robust_quadratic_at_axis(sand: &[Sand], start: [f64; 3], scale: f64) -> Option<(f64, f64)> {
     const TUKEY_C: f64 = 4.685;
     const SIGMA_FLOOR_MM: f64 = 0.05;
+    let residuals = |c: &[f64; 3]| -> Vec<f64> {
+        sand.iter()
+            .map(|q| {
+                let u = q.lateral_mm / scale;
+                q.level_mm - (c[0] + c[1] * u + c[2] * u * u)
+            })
+            .collect()
+    };
+    let robust_sigma = |r: &[f64]| {
+        let mut abs: Vec<f64> = r.iter().map(|r| r.abs()).collect();
+        1.4826 * median(&mut abs)
+    };
     let mut c = start;
-    let mut residuals: Vec<f64> = Vec::with_capacity(sand.len());
     for _ in 0..8 {
-        residuals.clear();
-        residuals.extend(sand.iter().map(|q| {
-            let u = q.lateral_mm / scale;
-            q.level_mm - (c[0] + c[1] * u + c[2] * u * u)
-        }));
-        let mut abs: Vec<f64> = residuals.iter().map(|r| r.abs()).collect();
-        let sigma = (1.4826 * median(&mut abs)).max(SIGMA_FLOOR_MM);
-        let cut = TUKEY_C * sigma;
+        let r = residuals(&c);
+        let cut = TUKEY_C * robust_sigma(&r).max(SIGMA_FLOOR_MM);
         let mut ata = nalgebra::Matrix3::<f64>::zeros();
         let mut atb = nalgebra::Vector3::<f64>::zeros();
-        for (q, r) in sand.iter().zip(&residuals) {
+        for (q, r) in sand.iter().zip(&r) {
             let t = r / cut;
             if t.abs() >= 1.0 {
                 continue;
@@ -383,7 +441,97 @@ fn robust_quadratic_at_axis(sand: &[Sand], start: [f64; 3], scale: f64) -> Optio
             break;
         }
     }
-    Some(c[0])
+    Some((c[0], robust_sigma(&residuals(&c))))
+}
+
+/// Each side's sand level along the pipe (left, right): the median per `bin_mm` bin, NaN
+/// where a bin holds fewer than `min_sand_points`.
+fn side_profiles(sand: &[Sand], length_mm: f64, cfg: &StateConfig) -> [Vec<f64>; 2] {
+    let nb = (length_mm / cfg.bin_mm).ceil().max(1.0) as usize;
+    let mut per_bin: [Vec<Vec<f64>>; 2] = [vec![Vec::new(); nb], vec![Vec::new(); nb]];
+    for q in sand {
+        let b = (q.axial_mm / cfg.bin_mm).floor();
+        if b >= 0.0 && (b as usize) < nb {
+            per_bin[usize::from(q.lateral_mm > 0.0)][b as usize].push(q.level_mm);
+        }
+    }
+    per_bin.map(|bins| {
+        bins.into_iter()
+            .map(|mut v| {
+                if v.len() >= cfg.min_sand_points.max(1) {
+                    median(&mut v)
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect()
+    })
+}
+
+/// Standard uncertainty of the seabed level under the axis, averaged over `window_mm` along
+/// it and read from sand `half_gap_mm` to either side: the error of the middle line's mean
+/// predicted as the mean of the two side lines', for a field with variogram γ,
+/// 2 γ̄(h) − ½ γ̄(2h) − 1.5 γ̄(0), γ̄(d) being γ's mean between two parallel lines `window_mm`
+/// long and d apart. γ is the sides' own along the pipe (their bins' medians, both sides and
+/// every segment pooled, each pair within one segment), taken as the same across it. `None`
+/// with fewer than 5 pairs at the first lag.
+fn unseen_sigma(
+    (profiles, bin_segment): (&[Vec<f64>; 2], &[Option<usize>]),
+    bin_mm: f64,
+    window_mm: f64,
+    half_gap_mm: f64,
+) -> Option<f64> {
+    let reach = (window_mm.hypot(2.0 * half_gap_mm) / bin_mm).ceil() as usize + 1;
+    // γ at lags 0, 1, … bins; the last with at least 5 pairs ends the table.
+    let mut gamma = vec![0.0];
+    for k in 1..=reach {
+        let (mut sum, mut n) = (0.0, 0usize);
+        for p in profiles {
+            for i in 0..p.len().saturating_sub(k) {
+                let d = p[i + k] - p[i];
+                let one_segment = bin_segment
+                    .get(i)
+                    .zip(bin_segment.get(i + k))
+                    .is_some_and(|(a, b)| a.is_some() && a == b);
+                if one_segment && d.is_finite() {
+                    sum += d * d;
+                    n += 1;
+                }
+            }
+        }
+        if n < 5 {
+            break;
+        }
+        gamma.push(0.5 * sum / n as f64);
+    }
+    if gamma.len() < 2 {
+        return None;
+    }
+    let at = |r: f64| {
+        let x = r / bin_mm;
+        let k = x.floor() as usize;
+        match (gamma.get(k), gamma.get(k + 1)) {
+            (Some(a), Some(b)) => a + (b - a) * (x - k as f64),
+            _ => *gamma.last().unwrap_or(&0.0),
+        }
+    };
+    // Mean over s, t in [0, L] of γ(√((s − t)² + d²)): the lag u = |s − t| has density
+    // 2 (L − u) / L².
+    let between = |d: f64| {
+        if window_mm <= bin_mm {
+            return at(d);
+        }
+        const STEPS: usize = 64;
+        let du = window_mm / STEPS as f64;
+        (0..STEPS)
+            .map(|j| {
+                let u = (j as f64 + 0.5) * du;
+                at(u.hypot(d)) * 2.0 * (window_mm - u) / (window_mm * window_mm) * du
+            })
+            .sum::<f64>()
+    };
+    let var = 2.0 * between(half_gap_mm) - 0.5 * between(2.0 * half_gap_mm) - 1.5 * between(0.0);
+    Some(var.max(0.0).sqrt())
 }
 
 /// Standard error of a segment's embedment from the scatter of its bins' levels.
@@ -398,8 +546,8 @@ fn spread_along(sand: &[Sand], a0: f64, a1: f64, cfg: &StateConfig, nominal: f64
             .filter(|q| q.axial_mm >= lo && q.axial_mm < hi)
             .copied()
             .collect();
-        if let Some((l, _)) = level_under_axis(&inside, cfg.min_sand_points) {
-            levels.push(l + nominal);
+        if let Some(l) = level_under_axis(&inside, cfg.min_sand_points) {
+            levels.push(l.level_mm + nominal);
         }
     }
     if levels.len() < 2 {
@@ -431,7 +579,7 @@ fn seabed_profile(
         .map(|(b, qs)| {
             let axial = (b as f64 + 0.5) * cfg.bin_mm;
             let level = level_under_axis(&qs, cfg.min_sand_points)
-                .map(|(l, _)| l)
+                .map(|l| l.level_mm)
                 .unwrap_or(f64::NAN);
             SeabedBin {
                 axial_mm: axial,
@@ -531,8 +679,8 @@ mod tests {
                 level_mm: 0.1 * r - 30.0,
             });
         }
-        let (level, sides) = level_under_axis(&sand, 20).unwrap();
-        assert_eq!(sides, 2);
-        assert!((level + 30.0).abs() < 1e-9, "{level}");
+        let under = level_under_axis(&sand, 20).unwrap();
+        assert_eq!(under.sides, 2);
+        assert!((under.level_mm + 30.0).abs() < 1e-9, "{under:?}");
     }
 }
