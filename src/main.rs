@@ -683,13 +683,15 @@ fn print_evaluation(e: &eval::Evaluation) {
     for s in &e.states {
         let opt = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:+.2} mm"));
         eprintln!(
-            "{} {:<2} state {:<10} truth {:<10}{}  embedment {}  gap {}  span {}",
+            "{} {:<2} state {:<10} truth {:<10}{}  embedment {}{}  gap {}  span {}",
             s.kind,
             s.segment,
             s.measured_state.as_deref().unwrap_or("unknown"),
             s.truth_state.as_deref().unwrap_or("—"),
             if s.correct { "" } else { " WRONG" },
             opt(s.embedment_error_mm),
+            s.embedment_sigma_mm
+                .map_or(String::new(), |v| format!(" (σ {v:.2})")),
             opt(s.gap_error_mm),
             opt(s.span_length_error_mm)
         );

@@ -62,6 +62,8 @@ pub struct StateComparison {
     pub measured_state: Option<String>,
     pub correct: bool,
     pub embedment_error_mm: Option<f64>,
+    /// The reconstruction's stated standard uncertainty of its embedment.
+    pub embedment_sigma_mm: Option<f64>,
     pub gap_truth_mm: Option<f64>,
     pub gap_error_mm: Option<f64>,
     pub span_length_truth_mm: Option<f64>,
@@ -254,6 +256,7 @@ pub(crate) fn compare_states(
             measured_state: m.state.clone(),
             correct: m.state.as_deref() == Some(t.state.as_str()),
             embedment_error_mm: diff(m.embedment_mm, Some(t.embedment_mm)),
+            embedment_sigma_mm: m.embedment_sigma_mm,
             gap_truth_mm: t.gap_mm,
             gap_error_mm: diff(m.gap_mm, t.gap_mm),
             span_length_truth_mm: t.span_length_mm,
