@@ -167,6 +167,18 @@ impl Scan {
             .collect()
     }
 
+    /// The scanned cloud less the points `hidden` picks by their pipe-local axial position (m)
+    /// and clock angle (rad): surface a real scanner would not have seen.
+    fn cloud_without(&self, scene: &Scene, hidden: impl Fn(f64, f64) -> bool) -> Vec<Point3<f64>> {
+        self.cloud(scene)
+            .into_iter()
+            .filter(|p| {
+                let l = scene.to_local(p);
+                !hidden(l.x, Scene::clock_angle(l.y, l.z))
+            })
+            .collect()
+    }
+
     /// The scanned cloud with the point each ray came from (the scanner of its profile).
     fn cloud_seen_from(&self, scene: &Scene) -> Vec<(Point3<f64>, Point3<f64>)> {
         let spec = scene.spec().pipe.as_ref().expect("pipe scene");
@@ -986,18 +998,12 @@ fn defects_whose_steep_rims_are_hidden_stay_whole() {
             (d.axial_m, d.length_m, peak)
         })
         .collect();
-    let points: Vec<Point3<f64>> = s
-        .cloud(&scene)
-        .into_iter()
-        .filter(|p| {
-            let l = scene.to_local(p);
-            let theta = Scene::clock_angle(l.y, l.z);
-            let dev = (scene.pipe_radius(l.x, theta) - R50).abs();
-            !walls
-                .iter()
-                .any(|&(x, reach, a)| (l.x - x).abs() < reach && dev > 0.1 * a && dev < 0.9 * a)
-        })
-        .collect();
+    let points = s.cloud_without(&scene, |x_local, theta| {
+        let dev = (scene.pipe_radius(x_local, theta) - R50).abs();
+        walls
+            .iter()
+            .any(|&(x, reach, a)| (x_local - x).abs() < reach && dev > 0.1 * a && dev < 0.9 * a)
+    });
     let run = assess(&points);
     let f = &run.findings;
     assert!(f.refused.is_none(), "{:?}", f.refused);
@@ -1061,22 +1067,12 @@ fn a_dent_wall_dark_over_its_centre_is_placed_from_the_outline_seen_beside_it() 
     let centre = s.defects[0].axial_m;
     let half_width_rad = 0.5 * t.width_mm * 1e-3 / r;
     let depth = |x: f64, theta: f64| (scene.pipe_radius(x, theta) - r).abs() / peak;
-    let points: Vec<Point3<f64>> = s
-        .cloud(&scene)
-        .into_iter()
-        .filter(|p| {
-            let l = scene.to_local(p);
-            let theta = Scene::clock_angle(l.y, l.z);
-            let u = clock_diff(theta.to_degrees(), t.clock_deg).to_radians() / half_width_rad;
-            // Below the lip, where the surface 1.5 mm further on has already risen off the
-            // floor: the wall itself and the floor it shadows.
-            let dark = l.x > centre
-                && u < 0.5
-                && depth(l.x, theta) > 0.05
-                && depth(l.x + 1.5e-3, theta) < 0.95;
-            !dark
-        })
-        .collect();
+    let points = s.cloud_without(&scene, |x, theta| {
+        let u = clock_diff(theta.to_degrees(), t.clock_deg).to_radians() / half_width_rad;
+        // Below the lip, where the surface 1.5 mm further on has already risen off the floor:
+        // the wall itself and the floor it shadows.
+        x > centre && u < 0.5 && depth(x, theta) > 0.05 && depth(x + 1.5e-3, theta) < 0.95
+    });
     let gap_only = DefectConfig {
         outline_max_offset: 0.0,
         ..DefectConfig::default()
