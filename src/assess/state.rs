@@ -191,17 +191,9 @@ pub fn assess_states(
         })
         .collect();
     let mut warnings = Vec::new();
-    let sides_along = side_profiles(&sand, frame.length_mm(), cfg);
-    // Each bin's segment: the sand's relief is compared only within one, since a step in the
-    // seabed between a buried stretch and a free span is a change of state, not roughness.
-    let bin_segment: Vec<Option<usize>> = (0..sides_along[0].len())
-        .map(|b| {
-            let axial = (b as f64 + 0.5) * cfg.bin_mm;
-            segments
-                .iter()
-                .position(|g| axial >= g.start_mm && axial < g.end_mm)
-        })
-        .collect();
+    let length = frame.length_mm();
+    let bins = axial_bins(&sand, length, cfg.bin_mm);
+    let variogram = SandVariogram::along(&bins, segments, cfg);
 
     let mut out_segments = Vec::with_capacity(segments.len());
     for (i, g) in segments.iter().enumerate() {
@@ -226,13 +218,9 @@ pub fn assess_states(
                 // the sand beside it says dominates; the bins' standard error along the
                 // segment is a few hundredths of a millimetre.
                 let half_gap = nominal + cfg.sand_clearance_mm + 0.5 * band_mm;
-                let unseen = unseen_sigma(
-                    (&sides_along, &bin_segment),
-                    cfg.bin_mm,
-                    2.0 * half,
-                    half_gap,
-                )
-                .unwrap_or(under.scatter_mm);
+                let unseen = variogram
+                    .as_ref()
+                    .map_or(under.scatter_mm, |v| v.unseen_sigma(2.0 * half, half_gap));
                 let along = spread_along(&picked, mid - half, mid + half, cfg, nominal);
                 let sigma = along.unwrap_or(0.0).hypot(unseen);
                 out_segments.push(SegmentState {
@@ -264,8 +252,7 @@ pub fn assess_states(
         }
     }
 
-    let length = frame.length_mm();
-    let profile = seabed_profile(&sand, frame, length, cfg);
+    let profile = seabed_profile(bins, frame, cfg);
     let mut spans = free_spans(&profile, length, cfg);
     // A flange resting on the sand is a support: the span ends at its edge. The span's ends
     // come from bins (4 mm) interpolated across the flange's step in radius, which put them
@@ -444,94 +431,118 @@ fn robust_quadratic_at_axis(sand: &[Sand], start: [f64; 3], scale: f64) -> Optio
     Some((c[0], robust_sigma(&residuals(&c))))
 }
 
-/// Each side's sand level along the pipe (left, right): the median per `bin_mm` bin, NaN
-/// where a bin holds fewer than `min_sand_points`.
-fn side_profiles(sand: &[Sand], length_mm: f64, cfg: &StateConfig) -> [Vec<f64>; 2] {
-    let nb = (length_mm / cfg.bin_mm).ceil().max(1.0) as usize;
-    let mut per_bin: [Vec<Vec<f64>>; 2] = [vec![Vec::new(); nb], vec![Vec::new(); nb]];
+/// The sand in `bin_mm` bins along the pipe, from its start to `length_mm`.
+fn axial_bins(sand: &[Sand], length_mm: f64, bin_mm: f64) -> Vec<Vec<Sand>> {
+    let nb = (length_mm / bin_mm).ceil().max(1.0) as usize;
+    let mut per_bin: Vec<Vec<Sand>> = vec![Vec::new(); nb];
     for q in sand {
-        let b = (q.axial_mm / cfg.bin_mm).floor();
+        let b = (q.axial_mm / bin_mm).floor();
         if b >= 0.0 && (b as usize) < nb {
-            per_bin[usize::from(q.lateral_mm > 0.0)][b as usize].push(q.level_mm);
+            per_bin[b as usize].push(*q);
         }
     }
-    per_bin.map(|bins| {
-        bins.into_iter()
-            .map(|mut v| {
-                if v.len() >= cfg.min_sand_points.max(1) {
-                    median(&mut v)
-                } else {
-                    f64::NAN
-                }
-            })
-            .collect()
-    })
+    per_bin
 }
 
-/// Standard uncertainty of the seabed level under the axis, averaged over `window_mm` along
-/// it and read from sand `half_gap_mm` to either side: the error of the middle line's mean
-/// predicted as the mean of the two side lines', for a field with variogram γ,
-/// 2 γ̄(h) − ½ γ̄(2h) − 1.5 γ̄(0), γ̄(d) being γ's mean between two parallel lines `window_mm`
-/// long and d apart. γ is the sides' own along the pipe (their bins' medians, both sides and
-/// every segment pooled, each pair within one segment), taken as the same across it. `None`
-/// with fewer than 5 pairs at the first lag.
-fn unseen_sigma(
-    (profiles, bin_segment): (&[Vec<f64>; 2], &[Option<usize>]),
+/// The variogram γ of the sand's level along the pipe, at lags of whole bins: each side's
+/// profile (its bins' medians, NaN where a bin holds fewer than `min_sand_points`), both
+/// sides and every segment pooled, each pair within one segment, since a step in the seabed
+/// between a buried stretch and a free span is a change of state, not roughness.
+struct SandVariogram {
+    /// γ at lags 0, 1, … bins, mm²; the table ends before the first lag with fewer than 5
+    /// pairs.
+    gamma: Vec<f64>,
     bin_mm: f64,
-    window_mm: f64,
-    half_gap_mm: f64,
-) -> Option<f64> {
-    let reach = (window_mm.hypot(2.0 * half_gap_mm) / bin_mm).ceil() as usize + 1;
-    // γ at lags 0, 1, … bins; the last with at least 5 pairs ends the table.
-    let mut gamma = vec![0.0];
-    for k in 1..=reach {
-        let (mut sum, mut n) = (0.0, 0usize);
-        for p in profiles {
-            for i in 0..p.len().saturating_sub(k) {
-                let d = p[i + k] - p[i];
-                let one_segment = bin_segment
-                    .get(i)
-                    .zip(bin_segment.get(i + k))
-                    .is_some_and(|(a, b)| a.is_some() && a == b);
-                if one_segment && d.is_finite() {
-                    sum += d * d;
-                    n += 1;
+}
+
+impl SandVariogram {
+    /// `None` with fewer than 5 pairs at the first lag.
+    fn along(bins: &[Vec<Sand>], segments: &[Segment], cfg: &StateConfig) -> Option<Self> {
+        let side_profile = |right: bool| -> Vec<f64> {
+            bins.iter()
+                .map(|qs| {
+                    let mut v: Vec<f64> = qs
+                        .iter()
+                        .filter(|q| (q.lateral_mm > 0.0) == right)
+                        .map(|q| q.level_mm)
+                        .collect();
+                    if v.len() >= cfg.min_sand_points.max(1) {
+                        median(&mut v)
+                    } else {
+                        f64::NAN
+                    }
+                })
+                .collect()
+        };
+        let profiles = [side_profile(false), side_profile(true)];
+        let segment_of: Vec<Option<usize>> = (0..bins.len())
+            .map(|b| {
+                let axial = (b as f64 + 0.5) * cfg.bin_mm;
+                segments
+                    .iter()
+                    .position(|g| axial >= g.start_mm && axial < g.end_mm)
+            })
+            .collect();
+        let mut gamma = vec![0.0];
+        for k in 1..bins.len() {
+            let (mut sum, mut n) = (0.0, 0usize);
+            for p in &profiles {
+                for i in 0..p.len().saturating_sub(k) {
+                    let d = p[i + k] - p[i];
+                    let one_segment = segment_of[i].is_some() && segment_of[i] == segment_of[i + k];
+                    if one_segment && d.is_finite() {
+                        sum += d * d;
+                        n += 1;
+                    }
                 }
             }
+            if n < 5 {
+                break;
+            }
+            gamma.push(0.5 * sum / n as f64);
         }
-        if n < 5 {
-            break;
-        }
-        gamma.push(0.5 * sum / n as f64);
+        (gamma.len() >= 2).then_some(SandVariogram {
+            gamma,
+            bin_mm: cfg.bin_mm,
+        })
     }
-    if gamma.len() < 2 {
-        return None;
-    }
-    let at = |r: f64| {
-        let x = r / bin_mm;
+
+    /// γ at lag `r` mm, linear between the table's lags and its last value beyond them.
+    fn at(&self, r: f64) -> f64 {
+        let x = r / self.bin_mm;
         let k = x.floor() as usize;
-        match (gamma.get(k), gamma.get(k + 1)) {
+        match (self.gamma.get(k), self.gamma.get(k + 1)) {
             (Some(a), Some(b)) => a + (b - a) * (x - k as f64),
-            _ => *gamma.last().unwrap_or(&0.0),
+            _ => *self.gamma.last().unwrap_or(&0.0),
         }
-    };
-    // Mean over s, t in [0, L] of γ(√((s − t)² + d²)): the lag u = |s − t| has density
-    // 2 (L − u) / L².
-    let between = |d: f64| {
-        if window_mm <= bin_mm {
-            return at(d);
-        }
-        const STEPS: usize = 64;
-        let du = window_mm / STEPS as f64;
-        (0..STEPS)
-            .map(|j| {
-                let u = (j as f64 + 0.5) * du;
-                at(u.hypot(d)) * 2.0 * (window_mm - u) / (window_mm * window_mm) * du
-            })
-            .sum::<f64>()
-    };
-    let var = 2.0 * between(half_gap_mm) - 0.5 * between(2.0 * half_gap_mm) - 1.5 * between(0.0);
-    Some(var.max(0.0).sqrt())
+    }
+
+    /// Standard uncertainty of the seabed level under the axis, averaged over `window_mm`
+    /// along it and read from sand `half_gap_mm` to either side: the error of the middle
+    /// line's mean predicted as the mean of the two side lines', for a field with variogram γ,
+    /// 2 γ̄(h) − ½ γ̄(2h) − 1.5 γ̄(0), γ̄(d) being γ's mean between two parallel lines
+    /// `window_mm` long and d apart; γ, measured along the pipe, is taken as the same across
+    /// it.
+    fn unseen_sigma(&self, window_mm: f64, half_gap_mm: f64) -> f64 {
+        // Mean over s, t in [0, L] of γ(√((s − t)² + d²)): the lag u = |s − t| has density
+        // 2 (L − u) / L².
+        let between = |d: f64| {
+            if window_mm <= self.bin_mm {
+                return self.at(d);
+            }
+            const STEPS: usize = 64;
+            let du = window_mm / STEPS as f64;
+            (0..STEPS)
+                .map(|j| {
+                    let u = (j as f64 + 0.5) * du;
+                    self.at(u.hypot(d)) * 2.0 * (window_mm - u) / (window_mm * window_mm) * du
+                })
+                .sum::<f64>()
+        };
+        let var =
+            2.0 * between(half_gap_mm) - 0.5 * between(2.0 * half_gap_mm) - 1.5 * between(0.0);
+        var.max(0.0).sqrt()
+    }
 }
 
 /// Standard error of a segment's embedment from the scatter of its bins' levels.
@@ -560,21 +571,11 @@ fn spread_along(sand: &[Sand], a0: f64, a1: f64, cfg: &StateConfig, nominal: f64
 }
 
 fn seabed_profile(
-    sand: &[Sand],
+    bins: Vec<Vec<Sand>>,
     frame: &dyn PipeFrame,
-    length_mm: f64,
     cfg: &StateConfig,
 ) -> Vec<SeabedBin> {
-    let nb = (length_mm / cfg.bin_mm).ceil().max(1.0) as usize;
-    let mut per_bin: Vec<Vec<Sand>> = vec![Vec::new(); nb];
-    for q in sand {
-        let b = (q.axial_mm / cfg.bin_mm).floor();
-        if b >= 0.0 && (b as usize) < nb {
-            per_bin[b as usize].push(*q);
-        }
-    }
-    per_bin
-        .into_iter()
+    bins.into_iter()
         .enumerate()
         .map(|(b, qs)| {
             let axial = (b as f64 + 0.5) * cfg.bin_mm;
