@@ -717,11 +717,21 @@ struct Local {
 struct WallRoom {
     width: f64,
     /// Points on the wall were seen: the room is the wall's steep part between the plateau's
-    /// last point and the surface's first. A hidden crossing's gap only bounds the wall.
+    /// last point and the surface's first. A hidden crossing's gap only bounds the wall,
+    /// unless the wall's foot was seen at its far end ([`HiddenGap::foot_seen`]).
     seen: bool,
 }
 
 impl WallRoom {
+    /// The room a hidden crossing's gap leaves: the wall itself when its foot was seen beyond
+    /// the gap, otherwise the wall and whatever shadow lies past it.
+    fn of_gap(g: &HiddenGap) -> WallRoom {
+        WallRoom {
+            width: (g.low - g.high).abs(),
+            seen: g.foot_seen,
+        }
+    }
+
     /// The wall's width the room implies: a seen wall's room, or half a gap (the middle of a
     /// wall anywhere from 0 to the whole gap wide; a gap is the wall and its shadow or lost
     /// profiles beside it).
@@ -764,6 +774,9 @@ struct HiddenGap {
     /// The first point seen on the lower side (the surface beyond a growth, a dent's floor):
     /// the side a wall shadows, whose line of sight is followed.
     low: f64,
+    /// A growth's lower-side point still stands clear of the surface: it lies on the wall's
+    /// foot, so the gap is the wall itself with no shadow beyond it.
+    foot_seen: bool,
 }
 
 impl Ctx<'_> {
@@ -884,10 +897,7 @@ impl Ctx<'_> {
         let coord = |p: &Local| if axial { p.x } else { p.y };
         let clear = 3.0 * self.noise;
         if let Some(g) = e.hidden {
-            return Some(WallRoom {
-                width: (g.low - g.high).abs(),
-                seen: false,
-            });
+            return Some(WallRoom::of_gap(&g));
         }
         if !e.found {
             return None;
@@ -1976,6 +1986,7 @@ fn hidden_crossing(
                 HiddenGap {
                     high: outermost,
                     low: next,
+                    foot_seen: false,
                 },
                 inner,
             )),
@@ -1988,7 +1999,11 @@ fn hidden_crossing(
         };
         (
             0.5 * (outermost + next),
-            Some(HiddenGap { high, low }),
+            Some(HiddenGap {
+                high,
+                low,
+                foot_seen: rim.raised && next_v > clear,
+            }),
             None,
         )
     };
@@ -2250,7 +2265,7 @@ fn has_solid_core(cells: &[usize], rows: usize, cols: usize) -> bool {
 mod tests {
     use super::{
         has_solid_core, hidden_crossing, profile_spacing, DefectConfig, Outline, OutlineCrossing,
-        Rim,
+        Rim, WallRoom,
     };
 
     /// Cells of a 20-row × 30-column grid, by (row, column).
@@ -2275,19 +2290,24 @@ mod tests {
         assert!(has_solid_core(&cells(&wrapped), 20, 30));
     }
 
+    /// A growth's rim seen round the pipe (no straddle trim), with the default wall test.
+    fn growth_rim(noise: f64, plateau_noise: f64) -> Rim {
+        Rim {
+            raised: true,
+            noise,
+            plateau_noise,
+            straddle_trim_mm: 0.0,
+            wall_point_sigmas: DefectConfig::default().wall_point_sigmas,
+        }
+    }
+
     #[test]
     fn a_point_on_a_growths_rounded_edge_is_still_its_top() {
         // T1 on attachment-a (seed 1): a 4.94 mm top scattering 0.065 mm per point. Its last
         // point before a 3 mm hidden gap read 4.737 mm, 3.1 σ under the top; taken for a wall
         // point, the crossing was extrapolated from it with the prior wall, 0.5 mm inside.
         let (peak, half) = (4.94, 2.47);
-        let rim = Rim {
-            raised: true,
-            noise: 0.03,
-            plateau_noise: 0.065,
-            straddle_trim_mm: 0.0,
-            wall_point_sigmas: DefectConfig::default().wall_point_sigmas,
-        };
+        let rim = growth_rim(0.03, 0.065);
         let side = |last: f64| {
             [
                 (-18.0, 4.95),
@@ -2307,6 +2327,24 @@ mod tests {
             edge.wall_seen.is_some() && edge.hidden.is_none(),
             "{edge:?}"
         );
+    }
+
+    #[test]
+    fn a_gap_ending_on_a_growths_foot_measures_its_wall() {
+        // B3 on pipeline-b-defects (seed 2, 1280×960), +axial: the top's last point at
+        // 24.11 mm, then nothing until 25.29 mm, where the profile still stood 1.1 mm up the
+        // 1.28 mm wide rim (5 mm high) ending at 25.38 mm. No shadow lies beyond that gap: it
+        // is the wall, not a bound on it twice the wall's width.
+        let (peak, half) = (5.01, 2.51);
+        let rim = growth_rim(0.032, 0.127);
+        let side = |low: f64| [(23.6, 4.97), (24.11, 4.40), (25.29, low), (25.9, -0.01)];
+        let expected = |low: f64| {
+            let edge = hidden_crossing(&side(low), 1.0, half, peak, 24.11, &rim).expect("edge");
+            WallRoom::of_gap(&edge.hidden.expect("a hidden crossing")).expected_wall()
+        };
+        assert!((expected(1.1) - 1.18).abs() < 1e-9, "{}", expected(1.1));
+        // On the surface (within 3 σ of it) the first point may lie anywhere past the foot.
+        assert!((expected(0.05) - 0.59).abs() < 1e-9, "{}", expected(0.05));
     }
 
     #[test]
