@@ -216,8 +216,10 @@ pub fn fit_centreline(
         return Err(Error::input(
             "point cloud",
             format!(
-                "only {used} of {positions:.0} slices along the pipe fit a circle of the section radius ({:.1} mm): too little of the shell is seen for a centreline",
-                radius * 1e3
+                "only {used} of {positions:.0} slices along the pipe fit a circle within {:.0} % of their common radius ({:.1} mm; the straight fit's is {:.1} mm): too little of the shell is seen for a centreline",
+                cfg.radius_tolerance * 100.0,
+                radius * 1e3,
+                r_hint * 1e3
             ),
         ));
     }
