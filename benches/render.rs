@@ -1,7 +1,7 @@
 //! Renderer benchmark (`cargo bench --bench render [-- FRAMES WIDTH HEIGHT]`): frames from the
 //! middle of a run, where the pipe fills the view, rendered on one thread for the straight
 //! `pipeline-a` (the baseline, its pipe traced analytically) and the bent `curved-a` and
-//! `curved-b` (their tube sphere-traced along the centreline, `sim::curved`), at the same camera
+//! `curved-b` (their tube traced as cylinders and torus sectors, `sim::curved`), at the same camera
 //! in the same process. Prints markdown.
 use std::hint::black_box;
 use std::time::Instant;

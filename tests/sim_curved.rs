@@ -255,3 +255,74 @@ fn the_track_keeps_the_whole_curved_pipe_in_view() {
         assert!(mid.y.abs() > 0.005, "{name}: {}", mid.y);
     }
 }
+
+/// Whether a point lies in the pipe by its tube coordinates (foot on the centreline, distance
+/// from it): the definition the ray tracer's cylinders and torus sectors must reproduce.
+fn inside_by_coords(c: &uwsld::sim::curved::CurvedPipe, p: &Point3<f64>) -> bool {
+    let tc = c.coords(p);
+    tc.s >= 0.0 && tc.s <= c.length() && tc.rho <= c.radius_at(tc.s)
+}
+
+#[test]
+fn camera_rays_stop_where_the_tube_coordinates_first_enter_the_pipe() {
+    // Rays from above the pipe through points scattered around it (flanges, joints between
+    // arcs, end caps): the hit must lie on the surface, and no point of the ray before it
+    // (sampled every 20 µm) may lie inside; a ray reported to miss must stay outside.
+    for name in ["curved-a", "curved-b"] {
+        let p = plan_of(name);
+        let c = p.scene.curved().expect("a curved pipe");
+        let z0 = p.spec.pipe.as_ref().unwrap().start[2];
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut hits, mut misses) = (0, 0);
+        for _ in 0..400 {
+            let s = -0.02 + (c.length() + 0.04) * uniform();
+            let foot = c.axis_point(s);
+            let h = c.heading(s.clamp(0.0, c.length()));
+            let side = Vector3::new(-h.sin(), h.cos(), 0.0);
+            let target =
+                foot + side * (0.1 * uniform() - 0.05) + Vector3::z() * (0.1 * uniform() - 0.05);
+            let cam = Point3::new(
+                foot.x + 0.1 * uniform() - 0.05,
+                foot.y + 0.2 * uniform() - 0.1,
+                z0 + 0.3,
+            );
+            let d = (target - cam).normalize();
+            let t_end = (target - cam).norm() + 0.1;
+            let hit = c.intersect(&cam, &d, t_end);
+            let t_stop = hit.as_ref().map_or(t_end, |h| h.t);
+            let n = (t_stop / 20e-6) as usize;
+            for i in 0..n {
+                let q = cam + d * (i as f64 * 20e-6);
+                assert!(
+                    !inside_by_coords(c, &q),
+                    "{name}: ray from {cam} along {d} is inside at t = {} before its hit {:?}",
+                    i as f64 * 20e-6,
+                    hit.map(|h| h.t)
+                );
+            }
+            match hit {
+                Some(h) => {
+                    assert!(c.surface_distance(&h.point) < 1e-9, "{name}: {}", h.point);
+                    let just_in = cam + d * (h.t + 1e-7);
+                    let tc = c.coords(&just_in);
+                    // Past the hit the ray is inside, unless it only grazed a rim.
+                    if h.normal.dot(&d) < -0.01 {
+                        assert!(inside_by_coords(c, &just_in), "{name}: {tc:?}");
+                    }
+                    hits += 1;
+                }
+                None => misses += 1,
+            }
+        }
+        assert!(
+            hits > 150 && misses > 20,
+            "{name}: {hits} hits, {misses} misses"
+        );
+    }
+}

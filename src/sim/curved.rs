@@ -9,13 +9,14 @@
 //! ρ ≤ r(s), 0 ≤ s ≤ L, with r(s) the radius of the section or flange at s, exactly the profile
 //! of the straight pipe with its axis bent.
 //!
-//! Rays are traced on that profile. With d₂ the distance from (s, ρ) to the profile region in
-//! the (s, ρ) half-plane, the true distance D to the pipe is at least d₂ · (1 − κ(ρ + d₂)) (κ
-//! the largest curvature): along any path the axial coordinate moves at most 1 / (1 − κρ) times
-//! as fast as the point, and ρ at most as fast. Far from the pipe, D ≥ ρ − r_max (the pipe lies
-//! within r_max of its centreline). Marching by the larger bound never crosses the surface;
-//! once within 0.1 µm, Newton steps on the surface met (ρ = r of that piece, or s = a face's s)
-//! put the hit on it to ~1e-12 m.
+//! Rays are traced analytically. Within reach of the centreline (ρ < 1/κ) that set is the
+//! union of the normal discs of radius r(s), so it splits into sweeps, one segment's radius over
+//! one centreline piece: a finite cylinder on a straight piece, a sector of a solid torus on an
+//! arc. A ray's first entry into the pipe is its first crossing of a sweep's side (a quadratic
+//! on a cylinder; on a torus a quartic, its real roots bracketed between the turning points and
+//! polished by Newton) or of a face (an end cap or a flange's shoulder, planes at fixed s); a
+//! sweep's end disc inside its neighbour is never crossed first. Hits land within 1e-9 m of the
+//! analytic surface (`tests/sim_curved.rs`).
 //!
 //! The scene file keeps the straight pipe's description (`PipeSpec`: start, direction and
 //! segments, now measured along the centreline) and adds the bend ([`BendSpec`]); `direction`
@@ -163,9 +164,6 @@ pub fn scene_spec(
 /// Curvature magnitudes above this are clamped (a hand-edited scene file cannot ask for a bend
 /// tighter than the tube coordinates stay valid for): 1/m.
 const MAX_CURVATURE_PER_M: f64 = 5.0;
-/// Sphere tracing stops this close to the profile, m.
-const HIT_TOL: f64 = 1e-7;
-const MAX_STEPS: usize = 20_000;
 const EPS_T: f64 = 1e-9;
 
 /// A centreline piece: the point and heading at s = `s_a`, valid for s in [s0, s1].
@@ -177,9 +175,23 @@ struct Piece {
     pa: [f64; 2],
     ha: f64,
     k: f64,
+    /// (cos, sin) of `ha`, kept because tube coordinates are asked for every sand pixel.
+    dir_a: [f64; 2],
 }
 
 impl Piece {
+    fn new(s0: f64, s1: f64, s_a: f64, pa: [f64; 2], ha: f64, k: f64) -> Piece {
+        Piece {
+            s0,
+            s1,
+            s_a,
+            pa,
+            ha,
+            k,
+            dir_a: [ha.cos(), ha.sin()],
+        }
+    }
+
     fn heading(&self, s: f64) -> f64 {
         self.ha + self.k * (s - self.s_a)
     }
@@ -188,8 +200,8 @@ impl Piece {
         let ds = s - self.s_a;
         if self.k == 0.0 {
             return [
-                self.pa[0] + ds * self.ha.cos(),
-                self.pa[1] + ds * self.ha.sin(),
+                self.pa[0] + ds * self.dir_a[0],
+                self.pa[1] + ds * self.dir_a[1],
             ];
         }
         let th = self.heading(s);
@@ -199,16 +211,53 @@ impl Piece {
         ]
     }
 
+    /// Centre of an arc piece's circle (k ≠ 0).
+    fn centre(&self) -> [f64; 2] {
+        [
+            self.pa[0] - self.ha.sin() / self.k,
+            self.pa[1] + self.ha.cos() / self.k,
+        ]
+    }
+
+    /// The piece's point nearest to (x, y): its s, the point, and the unit heading there.
+    fn foot(&self, x: f64, y: f64) -> (f64, [f64; 2], [f64; 2]) {
+        if self.k == 0.0 {
+            let along = (x - self.pa[0]) * self.dir_a[0] + (y - self.pa[1]) * self.dir_a[1];
+            let s = (self.s_a + along).clamp(self.s0, self.s1);
+            let ds = s - self.s_a;
+            let f = [
+                self.pa[0] + ds * self.dir_a[0],
+                self.pa[1] + ds * self.dir_a[1],
+            ];
+            return (s, f, self.dir_a);
+        }
+        let s = self.nearest_s(x, y);
+        let c = self.centre();
+        let (dx, dy) = (x - c[0], y - c[1]);
+        let dist = dx.hypot(dy);
+        let inner = s > self.s0 && s < self.s1 && dist > 1e-12;
+        if inner {
+            // Unclamped, the foot lies on the radius through the point: no trigonometry.
+            let (ux, uy) = (dx / dist, dy / dist);
+            let big_r = 1.0 / self.k.abs();
+            let sign = self.k.signum();
+            return (
+                s,
+                [c[0] + big_r * ux, c[1] + big_r * uy],
+                [-sign * uy, sign * ux],
+            );
+        }
+        let h = self.heading(s);
+        (s, self.point(s), [h.cos(), h.sin()])
+    }
+
     /// s of the piece's point nearest to (x, y).
     fn nearest_s(&self, x: f64, y: f64) -> f64 {
         if self.k == 0.0 {
-            let along = (x - self.pa[0]) * self.ha.cos() + (y - self.pa[1]) * self.ha.sin();
+            let along = (x - self.pa[0]) * self.dir_a[0] + (y - self.pa[1]) * self.dir_a[1];
             return (self.s_a + along).clamp(self.s0, self.s1);
         }
-        let c = [
-            self.pa[0] - self.ha.sin() / self.k,
-            self.pa[1] + self.ha.cos() / self.k,
-        ];
+        let c = self.centre();
         let (dx, dy) = (x - c[0], y - c[1]);
         let s_mid = 0.5 * (self.s0 + self.s1);
         if dx.hypot(dy) < 1e-12 {
@@ -224,15 +273,6 @@ impl Piece {
     }
 }
 
-/// Profile surfaces in the (s, ρ) half-plane.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Feature {
-    /// The outer surface ρ = r of segment i.
-    Side(usize),
-    /// The annular face at s (an end cap or a flange's shoulder), index into `faces`.
-    Face(usize),
-}
-
 #[derive(Debug, Clone)]
 struct Top {
     s0: f64,
@@ -246,6 +286,10 @@ struct Face {
     s: f64,
     r_in: f64,
     r_out: f64,
+    /// The centreline point at s and the heading there (the face's normal), set once the
+    /// centreline is built.
+    centre: Point3<f64>,
+    normal: Vector3<f64>,
 }
 
 /// Where a point lies relative to the centreline.
@@ -282,7 +326,7 @@ pub struct CurvedPipe {
     length: f64,
     r_max: f64,
     r_section: f64,
-    kappa_max: f64,
+    sweeps: Vec<Sweep>,
 }
 
 impl CurvedPipe {
@@ -304,11 +348,15 @@ impl CurvedPipe {
                 s: first.s0,
                 r_in: 0.0,
                 r_out: first.r,
+                centre: Point3::origin(),
+                normal: Vector3::zeros(),
             });
             faces.push(Face {
                 s: last.s1,
                 r_in: 0.0,
                 r_out: last.r,
+                centre: Point3::origin(),
+                normal: Vector3::zeros(),
             });
         }
         for w in tops.windows(2) {
@@ -317,6 +365,8 @@ impl CurvedPipe {
                     s: w[0].s1,
                     r_in: w[0].r.min(w[1].r),
                     r_out: w[0].r.max(w[1].r),
+                    centre: Point3::origin(),
+                    normal: Vector3::zeros(),
                 });
             }
         }
@@ -342,7 +392,6 @@ impl CurvedPipe {
             pieces.push((p.length_m.min(room), k));
             covered += p.length_m.min(room);
         }
-        let kappa_max = pieces.iter().map(|p| p.1.abs()).fold(0.0, f64::max);
         // The chain with heading 0 from the origin, then turned so its chord lies along the
         // spec's direction.
         let canonical = build_chain(&pieces, [0.0, 0.0], 0.0);
@@ -363,15 +412,48 @@ impl CurvedPipe {
             [pipe.start[0], pipe.start[1]],
             dir_angle - chord_angle,
         );
+        let z0 = pipe.start[2];
+        for face in &mut faces {
+            let c = chain_point(&chain, face.s);
+            let h = piece_at(&chain, face.s).map_or(0.0, |p| p.heading(face.s));
+            face.centre = Point3::new(c[0], c[1], z0);
+            face.normal = Vector3::new(h.cos(), h.sin(), 0.0);
+        }
+        let mut sweeps = Vec::new();
+        for (top_index, top) in tops.iter().enumerate() {
+            for piece in &chain {
+                let (a, b) = (top.s0.max(piece.s0), top.s1.min(piece.s1));
+                if b - a <= 1e-12 {
+                    continue;
+                }
+                // Sweeps no longer than the tube's diameter keep their bounding spheres tight,
+                // so a ray over the sand beside the pipe skips every quartic.
+                let n = ((b - a) / (2.0 * top.r)).ceil().max(1.0) as usize;
+                for i in 0..n {
+                    let s0 = a + (b - a) * i as f64 / n as f64;
+                    let s1 = a + (b - a) * (i + 1) as f64 / n as f64;
+                    let mid = piece.point(0.5 * (s0 + s1));
+                    sweeps.push(Sweep {
+                        shape: SweepShape::of(piece, s0, z0),
+                        top: top_index,
+                        s0,
+                        s1,
+                        r: top.r,
+                        bound_c: Point3::new(mid[0], mid[1], z0),
+                        bound_r: 0.5 * (s1 - s0) + top.r + 1e-6,
+                    });
+                }
+            }
+        }
         CurvedPipe {
-            z0: pipe.start[2],
+            z0,
             chain,
             tops,
             faces,
             length,
             r_max,
             r_section,
-            kappa_max,
+            sweeps,
         }
     }
 
@@ -393,17 +475,16 @@ impl CurvedPipe {
 
     /// Tube coordinates of a point (foot on the centreline chain, continued beyond the ends).
     pub fn coords(&self, p: &Point3<f64>) -> TubeCoords {
-        let mut best = (f64::INFINITY, 0.0, [p.x, p.y], 0.0);
+        let mut best = (f64::INFINITY, 0.0, [p.x, p.y], [1.0, 0.0], 0.0);
         for piece in &self.chain {
-            let s = piece.nearest_s(p.x, p.y);
-            let f = piece.point(s);
+            let (s, f, dir) = piece.foot(p.x, p.y);
             let d2 = (p.x - f[0]).powi(2) + (p.y - f[1]).powi(2);
             if d2 < best.0 {
-                best = (d2, s, f, piece.heading(s));
+                best = (d2, s, f, dir, piece.heading(s));
             }
         }
-        let (_, s, f, h) = best;
-        let lateral = -(p.x - f[0]) * h.sin() + (p.y - f[1]) * h.cos();
+        let (_, s, f, dir, h) = best;
+        let lateral = -(p.x - f[0]) * dir[1] + (p.y - f[1]) * dir[0];
         let vertical = p.z - self.z0;
         TubeCoords {
             s,
@@ -424,8 +505,8 @@ impl CurvedPipe {
     }
 
     /// Signed distance from (s, ρ) to the profile's boundary in the (s, ρ) half-plane
-    /// (negative inside the pipe), and the nearest surface.
-    fn profile(&self, s: f64, rho: f64) -> (f64, Feature) {
+    /// (negative inside the pipe).
+    fn profile(&self, s: f64, rho: f64) -> f64 {
         let seg = |a: (f64, f64), b: (f64, f64)| -> f64 {
             let (vx, vr) = (b.0 - a.0, b.1 - a.1);
             let len2 = vx * vx + vr * vr;
@@ -436,28 +517,25 @@ impl CurvedPipe {
             };
             (s - a.0 - u * vx).hypot(rho - a.1 - u * vr)
         };
-        let mut best = (f64::INFINITY, Feature::Face(0));
-        for (i, t) in self.tops.iter().enumerate() {
-            let d = seg((t.s0, t.r), (t.s1, t.r));
-            if d < best.0 {
-                best = (d, Feature::Side(i));
-            }
-        }
-        for (j, f) in self.faces.iter().enumerate() {
-            let d = seg((f.s, f.r_in), (f.s, f.r_out));
-            if d < best.0 {
-                best = (d, Feature::Face(j));
-            }
-        }
+        let sides = self.tops.iter().map(|t| seg((t.s0, t.r), (t.s1, t.r)));
+        let faces = self
+            .faces
+            .iter()
+            .map(|f| seg((f.s, f.r_in), (f.s, f.r_out)));
+        let nearest = sides.chain(faces).fold(f64::INFINITY, f64::min);
         let inside = s >= 0.0 && s <= self.length && rho <= self.radius_at(s);
-        (if inside { -best.0 } else { best.0 }, best.1)
+        if inside {
+            -nearest
+        } else {
+            nearest
+        }
     }
 
     /// Unsigned distance from a point to the pipe surface, m: exact radially (off the sides),
     /// within a factor 1 ± κρ along the centreline (off the faces).
     pub fn surface_distance(&self, p: &Point3<f64>) -> f64 {
         let c = self.coords(p);
-        self.profile(c.s, c.rho).0.abs()
+        self.profile(c.s, c.rho).abs()
     }
 
     /// (arc length of the foot, distance from the centreline) of a point, m.
@@ -486,12 +564,13 @@ impl CurvedPipe {
         [lo, hi]
     }
 
-    /// Nearest pipe hit of a ray (sim world, `d` unit) with t in (EPS, t_max).
+    /// Nearest pipe hit of a ray (sim world, `d` unit) with t in (EPS, t_max): the first
+    /// crossing of any sweep's side or any face.
     pub fn intersect(&self, o: &Point3<f64>, d: &Vector3<f64>, t_max: f64) -> Option<Hit> {
         if self.tops.is_empty() {
             return None;
         }
-        // Only the slab the pipe occupies in height needs marching.
+        // The pipe lies in the slab |z − z0| ≤ r_max: most rays miss it or cross it briefly.
         let (z_lo, z_hi) = (self.z0 - self.r_max - 1e-6, self.z0 + self.r_max + 1e-6);
         let (mut t0, mut t1) = (EPS_T, t_max);
         if d.z.abs() < 1e-12 {
@@ -506,132 +585,340 @@ impl CurvedPipe {
         if t0 >= t1 {
             return None;
         }
-        let mut t = t0;
-        for _ in 0..MAX_STEPS {
-            let p = o + d * t;
-            let c = self.coords(&p);
-            let (f, feature) = self.profile(c.s, c.rho);
-            if f < HIT_TOL {
-                return self.refine(o, d, t, feature, t_max);
+        // The ray's horizontal extent within the slab: sweeps whose bounds lie outside it are
+        // skipped without a sphere test.
+        let (pa, pb) = (o + d * t0, o + d * t1);
+        let ray_box = [
+            pa.x.min(pb.x),
+            pa.x.max(pb.x),
+            pa.y.min(pb.y),
+            pa.y.max(pb.y),
+        ];
+        let mut best: Option<(f64, SurfaceHit)> = None;
+        let mut t_best = t1;
+        for sweep in &self.sweeps {
+            let [x, y] = [sweep.bound_c.x, sweep.bound_c.y];
+            if x + sweep.bound_r < ray_box[0]
+                || x - sweep.bound_r > ray_box[1]
+                || y + sweep.bound_r < ray_box[2]
+                || y - sweep.bound_r > ray_box[3]
+            {
+                continue;
             }
-            let far = c.rho - self.r_max;
-            if far > t1 - t {
-                return None;
-            }
-            let grow = self.kappa_max * (c.rho + f);
-            let near = if grow < 0.5 { f * (1.0 - grow) } else { 0.0 };
-            t += far.max(near);
-            if t > t1 {
-                return None;
-            }
-        }
-        None
-    }
-
-    /// Newton steps from a marched point onto the surface met; the hit with its normal.
-    fn refine(
-        &self,
-        o: &Point3<f64>,
-        d: &Vector3<f64>,
-        t_march: f64,
-        feature: Feature,
-        t_max: f64,
-    ) -> Option<Hit> {
-        let g = |t: f64| -> f64 {
-            let c = self.coords(&(o + d * t));
-            match feature {
-                Feature::Side(i) => c.rho - self.tops[i].r,
-                Feature::Face(j) => c.s - self.faces[j].s,
-            }
-        };
-        let mut t = t_march;
-        for _ in 0..8 {
-            let h = 1e-8;
-            let (g0, g1) = (g(t), g(t + h));
-            let dg = (g1 - g0) / h;
-            if dg.abs() < 1e-9 {
-                break;
-            }
-            let step = g0 / dg;
-            t -= step;
-            if step.abs() < 1e-13 {
-                break;
+            let Some((ta, tb)) = sweep.bound_span(o, d, t0, t_best) else {
+                continue;
+            };
+            if let Some((t, s)) = sweep.side_hit(o, d, ta, tb) {
+                t_best = t;
+                best = Some((t, SurfaceHit::Side { top: sweep.top, s }));
             }
         }
-        let c = self.coords(&(o + d * t));
-        let on_feature = match feature {
-            Feature::Side(i) => c.s >= self.tops[i].s0 - 1e-9 && c.s <= self.tops[i].s1 + 1e-9,
-            Feature::Face(j) => {
-                c.rho >= self.faces[j].r_in - 1e-9 && c.rho <= self.faces[j].r_out + 1e-9
+        for (j, face) in self.faces.iter().enumerate() {
+            let dn = d.dot(&face.normal);
+            if dn.abs() < 1e-12 {
+                continue;
             }
-        };
-        // Newton can leave the surface piece it started on (at a rim); the marched point is
-        // then within HIT_TOL of the surface and is kept.
-        if !on_feature || !t.is_finite() || (t - t_march).abs() > 1e-5 {
-            t = t_march;
+            let t = (face.centre - o).dot(&face.normal) / dn;
+            if t <= t0 || t >= t_best {
+                continue;
+            }
+            let rho = (o + d * t - face.centre).norm();
+            if rho >= face.r_in && rho <= face.r_out {
+                t_best = t;
+                best = Some((t, SurfaceHit::Face(j)));
+            }
         }
-        if t <= EPS_T || t > t_max {
-            return None;
-        }
+        let (t, surface) = best?;
         let point = o + d * t;
-        let c = self.coords(&point);
-        let (mut normal, material) = match feature {
-            Feature::Side(i) => (
-                (point - c.foot)
-                    .try_normalize(1e-15)
-                    .unwrap_or_else(Vector3::z),
-                self.tops[i].material,
-            ),
-            Feature::Face(_) => (
-                Vector3::new(c.heading.cos(), c.heading.sin(), 0.0),
-                material::FACE,
-            ),
+        let (s, material) = match surface {
+            SurfaceHit::Side { top, s } => (s, self.tops[top].material),
+            SurfaceHit::Face(j) => (self.faces[j].s, material::FACE),
+        };
+        let h = self.heading(s);
+        let foot = self.axis_point(s);
+        let off = point - foot;
+        let mut normal = match surface {
+            SurfaceHit::Side { .. } => off.try_normalize(1e-15).unwrap_or_else(Vector3::z),
+            SurfaceHit::Face(_) => Vector3::new(h.cos(), h.sin(), 0.0),
         };
         if normal.dot(d) > 0.0 {
             normal = -normal;
         }
+        let lateral = -off.x * h.sin() + off.y * h.cos();
+        let clock = (-lateral).atan2(off.z);
         Some(Hit {
             t,
             point,
             normal,
             material,
-            uv: (c.s, c.clock() * self.r_section),
+            uv: (s, clock * self.r_section),
         })
     }
 }
 
+/// Which surface a ray met: a sweep's side (the segment `top`, at centreline arc length `s`),
+/// or a face.
+#[derive(Debug, Clone, Copy)]
+enum SurfaceHit {
+    Side { top: usize, s: f64 },
+    Face(usize),
+}
+
+/// The solid tube of one segment's radius over one centreline piece: a finite cylinder on a
+/// straight piece, a sector of a solid torus on an arc. The pipe is their union, and a ray's
+/// first entry into the union is the first crossing of a side or a face: any other crossing
+/// (a sweep's end disc inside its neighbour) comes after the ray has entered the neighbour.
+#[derive(Debug, Clone)]
+struct Sweep {
+    shape: SweepShape,
+    /// Index of the segment in `tops`.
+    top: usize,
+    s0: f64,
+    s1: f64,
+    r: f64,
+    /// Every point of the sweep lies within `bound_r` of `bound_c` (the centreline's middle
+    /// point: half the arc length, plus the radius).
+    bound_c: Point3<f64>,
+    bound_r: f64,
+}
+
+impl Sweep {
+    /// The part of (t0, t1) the ray spends within the bounding sphere, if any.
+    fn bound_span(
+        &self,
+        o: &Point3<f64>,
+        d: &Vector3<f64>,
+        t0: f64,
+        t1: f64,
+    ) -> Option<(f64, f64)> {
+        let w = self.bound_c - o;
+        let along = w.dot(d);
+        let miss2 = w.norm_squared() - along * along;
+        let r2 = self.bound_r * self.bound_r;
+        if miss2 > r2 {
+            return None;
+        }
+        let half = (r2 - miss2).sqrt();
+        let (ta, tb) = (t0.max(along - half), t1.min(along + half));
+        (ta < tb).then_some((ta, tb))
+    }
+
+    /// The first crossing of the sweep's side with t in (t0, t1), and its arc length.
+    fn side_hit(&self, o: &Point3<f64>, d: &Vector3<f64>, t0: f64, t1: f64) -> Option<(f64, f64)> {
+        match self.shape {
+            SweepShape::Cylinder { start, along } => {
+                let w = o - start;
+                let (wh, dh) = (w.dot(&along), d.dot(&along));
+                let (wp, dp) = (w - along * wh, d - along * dh);
+                let qa = dp.norm_squared();
+                if qa < 1e-18 {
+                    return None;
+                }
+                let qb = wp.dot(&dp);
+                let qc = wp.norm_squared() - self.r * self.r;
+                let disc = qb * qb - qa * qc;
+                if disc < 0.0 {
+                    return None;
+                }
+                // The root of larger magnitude directly, the other from their product.
+                let q = -(qb + qb.signum() * disc.sqrt());
+                let (ra, rb) = if q != 0.0 {
+                    (q / qa, qc / q)
+                } else {
+                    (0.0, 0.0)
+                };
+                [ra.min(rb), ra.max(rb)].into_iter().find_map(|t| {
+                    let u = wh + t * dh;
+                    (t > t0 && t < t1 && u >= 0.0 && u <= self.s1 - self.s0)
+                        .then_some((t, self.s0 + u))
+                })
+            }
+            SweepShape::Torus {
+                centre,
+                big_r,
+                radial0,
+                turn_sign,
+            } => {
+                let rel = o - centre;
+                // τ = t + b measures from the ray's point nearest the torus centre, m: there
+                // F(τ) = (|p|² + R² − r²)² − 4R²(px² + py²) has no cubic term.
+                let b = rel.dot(d);
+                let m = rel - d * b;
+                let aa = m.norm_squared() + big_r * big_r - self.r * self.r;
+                let four_r2 = 4.0 * big_r * big_r;
+                let c2 = 2.0 * aa - four_r2 * (d.x * d.x + d.y * d.y);
+                let c1 = -2.0 * four_r2 * (m.x * d.x + m.y * d.y);
+                let c0 = aa * aa - four_r2 * (m.x * m.x + m.y * m.y);
+                // The torus lies within R + r of its centre, so every root does.
+                let bound = big_r + self.r + 1e-3;
+                let (roots, n) =
+                    quartic_roots(c2, c1, c0, (t0 + b).max(-bound), (t1 + b).min(bound));
+                let span = (self.s1 - self.s0) / big_r;
+                roots[..n].iter().find_map(|&tau| {
+                    let t = tau - b;
+                    let p = rel + d * t;
+                    // Angle turned from the sector's first radius, in the centreline's sense.
+                    let turn = turn_sign
+                        * (radial0[0] * p.y - radial0[1] * p.x)
+                            .atan2(radial0[0] * p.x + radial0[1] * p.y);
+                    let turn = if turn < -1e-12 {
+                        turn + std::f64::consts::TAU
+                    } else {
+                        turn.max(0.0)
+                    };
+                    (turn <= span + 1e-12).then(|| (t, (self.s0 + turn * big_r).min(self.s1)))
+                })
+            }
+        }
+    }
+}
+
+/// A sweep's centreline piece, in the form its ray test needs.
+#[derive(Debug, Clone)]
+enum SweepShape {
+    /// A straight piece from `start` (its s0 point) along the unit `along`.
+    Cylinder {
+        start: Point3<f64>,
+        along: Vector3<f64>,
+    },
+    /// An arc about the vertical axis through `centre` of radius `big_r`, starting along the
+    /// horizontal unit `radial0` from it and turning by `turn_sign` (±1, counter-clockwise +).
+    Torus {
+        centre: Point3<f64>,
+        big_r: f64,
+        radial0: [f64; 2],
+        turn_sign: f64,
+    },
+}
+
+impl SweepShape {
+    fn of(piece: &Piece, s0: f64, z0: f64) -> SweepShape {
+        let a = piece.point(s0);
+        let h = piece.heading(s0);
+        if piece.k == 0.0 {
+            return SweepShape::Cylinder {
+                start: Point3::new(a[0], a[1], z0),
+                along: Vector3::new(h.cos(), h.sin(), 0.0),
+            };
+        }
+        let c = piece.centre();
+        let big_r = 1.0 / piece.k.abs();
+        SweepShape::Torus {
+            centre: Point3::new(c[0], c[1], z0),
+            big_r,
+            radial0: [(a[0] - c[0]) / big_r, (a[1] - c[1]) / big_r],
+            turn_sign: piece.k.signum(),
+        }
+    }
+}
+
+/// Real roots in [lo, hi], ascending, of the depressed quartic τ⁴ + c2 τ² + c1 τ + c0: each
+/// bracketed between the turning points (roots of the cubic derivative) and polished by
+/// safeguarded Newton. A root where the quartic only touches zero (a ray grazing the tube) is
+/// found only if rounding puts the turning point's value on the far side of zero.
+fn quartic_roots(c2: f64, c1: f64, c0: f64, lo: f64, hi: f64) -> ([f64; 4], usize) {
+    let mut out = [0.0; 4];
+    let mut n = 0;
+    if lo >= hi {
+        return (out, n);
+    }
+    let f = |x: f64| ((x * x + c2) * x + c1) * x + c0;
+    let df = |x: f64| (4.0 * x * x + 2.0 * c2) * x + c1;
+    let (turns, n_turns) = depressed_cubic_roots(0.5 * c2, 0.25 * c1);
+    let mut edges = [lo; 5];
+    let mut n_edges = 1;
+    for &c in &turns[..n_turns] {
+        if c > lo && c < hi {
+            edges[n_edges] = c;
+            n_edges += 1;
+        }
+    }
+    edges[n_edges] = hi;
+    n_edges += 1;
+    for w in edges[..n_edges].windows(2) {
+        let (mut a, mut b) = (w[0], w[1]);
+        let (fa, fb) = (f(a), f(b));
+        if fa == 0.0 {
+            out[n] = a;
+            n += 1;
+            continue;
+        }
+        if fa.signum() == fb.signum() {
+            continue;
+        }
+        let rising = fb > fa;
+        let mut x = 0.5 * (a + b);
+        for _ in 0..100 {
+            let fx = f(x);
+            if fx == 0.0 {
+                break;
+            }
+            if (fx > 0.0) == rising {
+                b = x;
+            } else {
+                a = x;
+            }
+            let dfx = df(x);
+            let newton = x - fx / dfx;
+            let next = if dfx != 0.0 && newton > a && newton < b {
+                newton
+            } else {
+                0.5 * (a + b)
+            };
+            if (next - x).abs() <= 1e-15 * (1.0 + x.abs()) || b - a <= 1e-15 {
+                x = next;
+                break;
+            }
+            x = next;
+        }
+        out[n] = x;
+        n += 1;
+    }
+    (out, n)
+}
+
+/// Real roots, ascending, of x³ + p x + q (Cardano for one, the trigonometric form for three),
+/// each polished by a Newton step.
+fn depressed_cubic_roots(p: f64, q: f64) -> ([f64; 3], usize) {
+    let mut out = [0.0; 3];
+    let disc = 0.25 * q * q + p * p * p / 27.0;
+    let n = if disc > 0.0 {
+        // The larger of Cardano's two cube roots, free of cancellation; their product is −p/3.
+        let w = (-0.5 * q - q.signum() * disc.sqrt()).cbrt();
+        out[0] = if w != 0.0 { w - p / (3.0 * w) } else { 0.0 };
+        1
+    } else if p == 0.0 {
+        1
+    } else {
+        let m = 2.0 * (-p / 3.0).sqrt();
+        let arg = (3.0 * q / (p * m)).clamp(-1.0, 1.0);
+        let phi = arg.acos() / 3.0;
+        for (k, r) in out.iter_mut().enumerate() {
+            *r = m * (phi - std::f64::consts::TAU * k as f64 / 3.0).cos();
+        }
+        out.sort_by(f64::total_cmp);
+        3
+    };
+    for x in &mut out[..n] {
+        let dfx = 3.0 * *x * *x + p;
+        if dfx != 0.0 {
+            *x -= (*x * *x * *x + p * *x + q) / dfx;
+        }
+    }
+    (out, n)
+}
+
 fn build_chain(pieces: &[(f64, f64)], start: [f64; 2], heading: f64) -> Vec<Piece> {
-    let mut chain = vec![Piece {
-        s0: f64::NEG_INFINITY,
-        s1: 0.0,
-        s_a: 0.0,
-        pa: start,
-        ha: heading,
-        k: 0.0,
-    }];
+    let mut chain = vec![Piece::new(f64::NEG_INFINITY, 0.0, 0.0, start, heading, 0.0)];
     let (mut s, mut p, mut h) = (0.0, start, heading);
     for &(len, k) in pieces {
-        let piece = Piece {
-            s0: s,
-            s1: s + len,
-            s_a: s,
-            pa: p,
-            ha: h,
-            k,
-        };
+        let piece = Piece::new(s, s + len, s, p, h, k);
         p = piece.point(s + len);
         h = piece.heading(s + len);
         s += len;
         chain.push(piece);
     }
-    chain.push(Piece {
-        s0: s,
-        s1: f64::INFINITY,
-        s_a: s,
-        pa: p,
-        ha: h,
-        k: 0.0,
-    });
+    chain.push(Piece::new(s, f64::INFINITY, s, p, h, 0.0));
     chain
 }
 
