@@ -433,7 +433,18 @@ impl CurvedPipe {
                     let s0 = a + (b - a) * i as f64 / n as f64;
                     let s1 = a + (b - a) * (i + 1) as f64 / n as f64;
                     let mid = piece.point(0.5 * (s0 + s1));
+                    let (pa, pb) = (piece.point(s0), piece.point(s1));
+                    let half_chord = 0.5 * (pb[0] - pa[0]).hypot(pb[1] - pa[1]);
+                    let sagitta = if piece.k == 0.0 {
+                        0.0
+                    } else {
+                        let big_r = 1.0 / piece.k.abs();
+                        big_r - (big_r * big_r - half_chord * half_chord).max(0.0).sqrt()
+                    };
                     sweeps.push(Sweep {
+                        chord_a: Point3::new(pa[0], pa[1], z0),
+                        chord: Vector3::new(pb[0] - pa[0], pb[1] - pa[1], 0.0),
+                        reach: top.r + sagitta + 1e-9,
                         shape: SweepShape::of(piece, s0, z0),
                         top: top_index,
                         s0,
@@ -608,6 +619,9 @@ impl CurvedPipe {
             let Some((ta, tb)) = sweep.bound_span(o, d, t0, t_best) else {
                 continue;
             };
+            if !sweep.chord_reached(o, d) {
+                continue;
+            }
             if let Some((t, s)) = sweep.side_hit(o, d, ta, tb) {
                 t_best = t;
                 best = Some((t, SurfaceHit::Side { top: sweep.top, s }));
@@ -680,9 +694,29 @@ struct Sweep {
     /// point: half the arc length, plus the radius).
     bound_c: Point3<f64>,
     bound_r: f64,
+    /// The centreline's chord from its s0 point, and how far from that chord the sweep
+    /// reaches (the radius plus the arc's sagitta).
+    chord_a: Point3<f64>,
+    chord: Vector3<f64>,
+    reach: f64,
 }
 
 impl Sweep {
+    /// Whether the ray's line passes within `reach` of the chord: a line misses the sweep
+    /// otherwise, so the quartic is only solved for rays that can meet the tube.
+    fn chord_reached(&self, o: &Point3<f64>, d: &Vector3<f64>) -> bool {
+        let w = self.chord_a - o;
+        let w_perp = w - d * w.dot(d);
+        let e_perp = self.chord - d * self.chord.dot(d);
+        let e2 = e_perp.norm_squared();
+        let u = if e2 > 0.0 {
+            (-w_perp.dot(&e_perp) / e2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (w_perp + e_perp * u).norm_squared() <= self.reach * self.reach
+    }
+
     /// The part of (t0, t1) the ray spends within the bounding sphere, if any.
     fn bound_span(
         &self,
