@@ -32,6 +32,10 @@ pub use seabed::SeabedModel;
 pub use state::{assess_states, SeabedState, StateAssessment, StateConfig};
 pub use unroll::{unroll, UnrollConfig, UnrolledSurface};
 
+/// The straight cylinder fit's warning when it stops at its iteration limit. On a bent pipe it
+/// usually does (no one line fits an arc), and the centreline that replaces it withdraws it.
+pub const CYLINDER_NOT_CONVERGED: &str = "cylinder fit did not converge within the iteration limit";
+
 /// Every tunable of [`fit_pipe`]. The defaults are chosen for inspection-class clouds
 /// (pipe OD 20–500 mm, noise ≤ 1 mm, point spacing ≤ a few mm); see each field.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -530,7 +534,7 @@ fn fit(
         ));
     }
     if !cyl.converged {
-        warnings.push("cylinder fit did not converge within the iteration limit".into());
+        warnings.push(CYLINDER_NOT_CONVERGED.into());
     }
     let yaw_deg = cyl.direction.x.clamp(-1.0, 1.0).acos().to_degrees();
     if yaw_deg > 30.0 {

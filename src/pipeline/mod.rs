@@ -495,6 +495,13 @@ pub fn reconstruct(
         match fit_centreline(&world, Some(&frames), m, &ccfg) {
             Ok(c) => {
                 if let Some(c) = &c {
+                    warnings.retain(|w| w != crate::assess::CYLINDER_NOT_CONVERGED);
+                    warnings.push(format!(
+                        "the pipe bends (up to {:.1} mm off its chord, tightest bend radius \
+                         {:.2} m): measured along a fitted centreline, the straight cylinder \
+                         only seeding it",
+                        c.max_deviation_from_chord_mm, c.min_bend_radius_m
+                    ));
                     warnings.extend(c.warnings.iter().cloned());
                 }
                 c
