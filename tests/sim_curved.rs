@@ -2,6 +2,7 @@
 //! tube (a torus section for curved-a's single bend), the end caps, the centreline's length
 //! and chord, and the scenarios' track keeping the pipe in the camera's view.
 use nalgebra::{Point3, Vector3};
+use uwsld::sim::curved::{BendPiece, BendSpec, CurvedPipe};
 use uwsld::sim::scene::material;
 use uwsld::sim::{plan, Plan, SimOptions};
 
@@ -258,7 +259,7 @@ fn the_track_keeps_the_whole_curved_pipe_in_view() {
 
 /// Whether a point lies in the pipe by its tube coordinates (foot on the centreline, distance
 /// from it): the definition the ray tracer's cylinders and torus sectors must reproduce.
-fn inside_by_coords(c: &uwsld::sim::curved::CurvedPipe, p: &Point3<f64>) -> bool {
+fn inside_by_coords(c: &CurvedPipe, p: &Point3<f64>) -> bool {
     let tc = c.coords(p);
     tc.s >= 0.0 && tc.s <= c.length() && tc.rho <= c.radius_at(tc.s)
 }
@@ -268,10 +269,38 @@ fn camera_rays_stop_where_the_tube_coordinates_first_enter_the_pipe() {
     // Rays from above the pipe through points scattered around it (flanges, joints between
     // arcs, end caps): the hit must lie on the surface, and no point of the ray before it
     // (sampled every 20 µm) may lie inside; a ray reported to miss must stay outside.
-    for name in ["curved-a", "curved-b"] {
-        let p = plan_of(name);
-        let c = p.scene.curved().expect("a curved pipe");
-        let z0 = p.spec.pipe.as_ref().unwrap().start[2];
+    // curved-a and curved-b are arcs only; the third pipe puts a straight between two arcs
+    // (cylinder sweeps).
+    let b = plan_of("curved-b");
+    let mut with_straight = b.spec.pipe.clone().unwrap();
+    let bend = BendSpec {
+        pieces: vec![
+            BendPiece {
+                length_m: 0.2,
+                curvature_per_m: 1.5,
+            },
+            BendPiece {
+                length_m: 0.15,
+                curvature_per_m: 0.0,
+            },
+            BendPiece {
+                length_m: 1.0,
+                curvature_per_m: -1.5,
+            },
+        ],
+    };
+    with_straight.bend = Some(bend.clone());
+    let pipes = [
+        (
+            "curved-a",
+            plan_of("curved-a").scene.curved().unwrap().clone(),
+        ),
+        ("curved-b", b.scene.curved().unwrap().clone()),
+        ("arc-straight-arc", CurvedPipe::new(&with_straight, &bend)),
+    ];
+    let z0 = b.spec.pipe.as_ref().unwrap().start[2];
+    for (name, c) in &pipes {
+        let c = &c;
         let mut state = 0x9e37_79b9_7f4a_7c15u64;
         let mut uniform = || {
             state ^= state << 13;

@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::SceneConfig;
 use super::scene::{
-    material, Hit, PipeSpec, Scene, SceneSpec, SeabedSpec, SegmentKind, SegmentSpec,
+    cylinder_roots, material, Hit, PipeSpec, Scene, SceneSpec, SeabedSpec, SegmentKind, SegmentSpec,
 };
 
 /// One piece of a bent centreline: `length_m` of circular arc with signed curvature
@@ -741,26 +741,13 @@ impl Sweep {
     fn side_hit(&self, o: &Point3<f64>, d: &Vector3<f64>, t0: f64, t1: f64) -> Option<(f64, f64)> {
         match self.shape {
             SweepShape::Cylinder { start, along } => {
+                // In the frame of the axis (x along it), the straight pipe's cylinder roots.
+                let side = Vector3::new(-along.y, along.x, 0.0);
                 let w = o - start;
                 let (wh, dh) = (w.dot(&along), d.dot(&along));
-                let (wp, dp) = (w - along * wh, d - along * dh);
-                let qa = dp.norm_squared();
-                if qa < 1e-18 {
-                    return None;
-                }
-                let qb = wp.dot(&dp);
-                let qc = wp.norm_squared() - self.r * self.r;
-                let disc = qb * qb - qa * qc;
-                if disc < 0.0 {
-                    return None;
-                }
-                // The root of larger magnitude directly, the other from their product.
-                let q = -(qb + qb.signum() * disc.sqrt());
-                let (ra, rb) = if q != 0.0 {
-                    (q / qa, qc / q)
-                } else {
-                    (0.0, 0.0)
-                };
+                let local_o = Vector3::new(wh, w.dot(&side), w.z);
+                let local_d = Vector3::new(dh, d.dot(&side), d.z);
+                let (ra, rb) = cylinder_roots(&local_o, &local_d, self.r)?;
                 [ra.min(rb), ra.max(rb)].into_iter().find_map(|t| {
                     let u = wh + t * dh;
                     (t > t0 && t < t1 && u >= 0.0 && u <= self.s1 - self.s0)

@@ -420,7 +420,7 @@ impl Defect {
 }
 
 /// Ray parameters where the ray meets the infinite cylinder ρ = r about the local x axis.
-fn cylinder_roots(o: &Vector3<f64>, d: &Vector3<f64>, r: f64) -> Option<(f64, f64)> {
+pub(super) fn cylinder_roots(o: &Vector3<f64>, d: &Vector3<f64>, r: f64) -> Option<(f64, f64)> {
     let a = d.y * d.y + d.z * d.z;
     if a < 1e-18 {
         return None;
